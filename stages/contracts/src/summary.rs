@@ -1,0 +1,1 @@
+//! Contract module: filled by the stage that writes it.
