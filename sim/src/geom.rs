@@ -1,0 +1,394 @@
+//! Narrow-phase geometry of convex polyhedra in world coordinates, allocation-free in the
+//! hot loop (scratch buffers reused per thread).
+//!
+//! * Separation and penetration depth by the separating-axis test over the face normals of
+//!   both blocks and the cross products of their edge directions. For convex polytopes the
+//!   minimum-translation direction is one of these axes, so the minimum overlap over them is
+//!   the exact penetration depth d (what EPA converges to; cross-checked against parry's
+//!   GJK/EPA in the tests) and its axis, oriented from A to B, is the contact normal.
+//! * The overlap polyhedron A∩B by convex clipping: every face of A clipped by the planes of
+//!   B and every face of B clipped by the planes of A (Sutherland–Hodgman per face) are its
+//!   boundary; volume and centroid follow by fanning those polygons to a reference point.
+//!   A face of B coplanar with, and oriented like, a face of A is skipped (A's copy covers it).
+
+use nalgebra::{Point3, Vector3};
+use std::cell::RefCell;
+
+/// A convex polyhedron posed in world coordinates (borrowed from the per-body cache).
+#[derive(Clone, Copy)]
+pub struct Posed<'a> {
+    pub verts: &'a [Point3<f64>],
+    pub faces: &'a [Vec<u32>],
+    /// Outward unit normals and plane offsets (n·x = d on the face), world frame.
+    pub normals: &'a [Vector3<f64>],
+    pub offsets: &'a [f64],
+    /// Edge direction vectors (unnormalised), world frame.
+    pub edge_dirs: &'a [Vector3<f64>],
+}
+
+/// Result of the separating-axis test.
+#[derive(Debug, Clone, Copy)]
+pub struct Penetration {
+    /// Penetration depth, m (> 0).
+    pub depth: f64,
+    /// Unit normal from A to B: translating B by depth·normal separates the blocks.
+    pub normal: Vector3<f64>,
+}
+
+#[inline]
+fn project(verts: &[Point3<f64>], axis: &Vector3<f64>) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for v in verts {
+        let p = axis.dot(&v.coords);
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    (lo, hi)
+}
+
+/// Exact penetration depth and direction, or `None` when the blocks are separated
+/// (or only touching).
+pub fn penetration(a: &Posed, b: &Posed) -> Option<Penetration> {
+    let mut best = Penetration { depth: f64::INFINITY, normal: Vector3::zeros() };
+    // returns false when separated along this axis
+    let test = |axis: Vector3<f64>, best: &mut Penetration| -> bool {
+        let (amin, amax) = project(a.verts, &axis);
+        let (bmin, bmax) = project(b.verts, &axis);
+        let pos = amax - bmin; // move B along +axis
+        let neg = bmax - amin; // move B along -axis
+        if pos <= 0.0 || neg <= 0.0 {
+            return false;
+        }
+        if pos < best.depth {
+            *best = Penetration { depth: pos, normal: axis };
+        }
+        if neg < best.depth {
+            *best = Penetration { depth: neg, normal: -axis };
+        }
+        true
+    };
+    for n in a.normals.iter().chain(b.normals.iter()) {
+        if !test(*n, &mut best) {
+            return None;
+        }
+    }
+    for ea in a.edge_dirs {
+        for eb in b.edge_dirs {
+            let c = ea.cross(eb);
+            let n2 = c.norm_squared();
+            if n2 <= 1e-12 * ea.norm_squared() * eb.norm_squared() {
+                continue;
+            }
+            if !test(c / n2.sqrt(), &mut best) {
+                return None;
+            }
+        }
+    }
+    Some(best)
+}
+
+/// Volume (m³) and centroid of an overlap region.
+#[derive(Debug, Clone, Copy)]
+pub struct OverlapVolume {
+    pub volume: f64,
+    pub centroid: Point3<f64>,
+}
+
+/// Reusable buffers for polygon clipping.
+#[derive(Default)]
+pub struct Scratch {
+    p: Vec<Point3<f64>>,
+    q: Vec<Point3<f64>>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
+}
+
+/// Run `f` with this thread's scratch buffers.
+pub fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
+    SCRATCH.with(|s| f(&mut s.borrow_mut()))
+}
+
+/// Clip the polygon in `s.p` by the half-space n·x ≤ d (result back in `s.p`).
+#[inline]
+fn clip(s: &mut Scratch, n: &Vector3<f64>, d: f64) {
+    let Scratch { p, q } = s;
+    q.clear();
+    let len = p.len();
+    if len == 0 {
+        return;
+    }
+    for i in 0..len {
+        let cur = p[i];
+        let nxt = p[(i + 1) % len];
+        let dc = n.dot(&cur.coords) - d;
+        let dn = n.dot(&nxt.coords) - d;
+        if dc <= 0.0 {
+            q.push(cur);
+        }
+        if (dc < 0.0 && dn > 0.0) || (dc > 0.0 && dn < 0.0) {
+            let t = dc / (dc - dn);
+            q.push(cur + (nxt - cur) * t);
+        }
+    }
+    std::mem::swap(p, q);
+}
+
+/// Accumulate the fan tetrahedra of polygon `s.p` to reference `r`.
+#[inline]
+fn fan(s: &Scratch, r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
+    let p = &s.p;
+    if p.len() < 3 {
+        return;
+    }
+    let a = p[0] - r;
+    for w in p[1..].windows(2) {
+        let b = w[0] - r;
+        let c = w[1] - r;
+        let v = a.dot(&b.cross(&c)) / 6.0;
+        *vol += v;
+        *mom += (a + b + c) * (v / 4.0);
+    }
+}
+
+/// Volume and centroid of A∩B (both convex). `reference` should lie near the overlap.
+pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, s: &mut Scratch) -> OverlapVolume {
+    let r = *reference;
+    let mut vol = 0.0;
+    let mut mom = Vector3::zeros();
+    for (x, y, skip_coplanar) in [(a, b, false), (b, a, true)] {
+        'faces: for (fi, f) in x.faces.iter().enumerate() {
+            if skip_coplanar {
+                let (nf, df) = (x.normals[fi], x.offsets[fi]);
+                for (n, d) in y.normals.iter().zip(y.offsets) {
+                    if nf.dot(n) > 1.0 - 1e-9 && (df - d).abs() <= 1e-9 * (df.abs() + d.abs() + 1e-30) {
+                        continue 'faces;
+                    }
+                }
+            }
+            s.p.clear();
+            s.p.extend(f.iter().map(|&v| x.verts[v as usize]));
+            for (n, d) in y.normals.iter().zip(y.offsets) {
+                clip(s, n, *d);
+                if s.p.len() < 3 {
+                    continue 'faces;
+                }
+            }
+            fan(s, &r, &mut vol, &mut mom);
+        }
+    }
+    let centroid = if vol > 0.0 { r + mom / vol } else { r };
+    OverlapVolume { volume: vol.max(0.0), centroid }
+}
+
+/// Volume and centroid of the part of a convex polyhedron on the negative side of the plane
+/// n·(x − p) ≤ 0 (the part inside a wall whose normal n points into the domain).
+pub fn halfspace_overlap(x: &Posed, p: &Point3<f64>, n: &Vector3<f64>, s: &mut Scratch) -> OverlapVolume {
+    // reference on the plane: the cap face then contributes nothing to the fan
+    let c = x.verts.iter().fold(Vector3::zeros(), |acc, v| acc + v.coords) / x.verts.len() as f64;
+    let r = Point3::from(c - n * n.dot(&(c - p.coords)));
+    let d = n.dot(&p.coords);
+    let mut vol = 0.0;
+    let mut mom = Vector3::zeros();
+    for f in x.faces {
+        s.p.clear();
+        s.p.extend(f.iter().map(|&v| x.verts[v as usize]));
+        clip(s, n, d);
+        fan(s, &r, &mut vol, &mut mom);
+    }
+    let centroid = if vol > 0.0 { r + mom / vol } else { r };
+    OverlapVolume { volume: vol.max(0.0), centroid }
+}
+
+/// Owned world-frame copy of a shape (tests and setup; the simulator keeps these per body).
+#[derive(Debug, Clone, Default)]
+pub struct PosedBuf {
+    pub verts: Vec<Point3<f64>>,
+    pub faces: Vec<Vec<u32>>,
+    pub normals: Vec<Vector3<f64>>,
+    pub offsets: Vec<f64>,
+    pub edge_dirs: Vec<Vector3<f64>>,
+    pub edges: Vec<(u32, u32)>,
+}
+
+impl PosedBuf {
+    pub fn from_shape(shape: &crate::body::Shape) -> Self {
+        PosedBuf {
+            verts: shape.verts.clone(),
+            faces: shape.faces.clone(),
+            normals: shape.normals.clone(),
+            offsets: shape.offsets.clone(),
+            edge_dirs: shape.edges.iter().map(|&(i, j)| shape.verts[j as usize] - shape.verts[i as usize]).collect(),
+            edges: shape.edges.clone(),
+        }
+    }
+
+    /// Re-pose from body-frame shape data with rotation `rot` and translation `t` (no allocation).
+    pub fn update(&mut self, shape: &crate::body::Shape, iso: &nalgebra::Isometry3<f64>) {
+        for (w, v) in self.verts.iter_mut().zip(&shape.verts) {
+            *w = iso * v;
+        }
+        for ((n, d), (n0, d0)) in
+            self.normals.iter_mut().zip(self.offsets.iter_mut()).zip(shape.normals.iter().zip(&shape.offsets))
+        {
+            *n = iso.rotation * n0;
+            *d = d0 + n.dot(&iso.translation.vector);
+        }
+        for (e, &(i, j)) in self.edge_dirs.iter_mut().zip(&self.edges) {
+            *e = self.verts[j as usize] - self.verts[i as usize];
+        }
+    }
+
+    pub fn posed(&self) -> Posed<'_> {
+        Posed {
+            verts: &self.verts,
+            faces: &self.faces,
+            normals: &self.normals,
+            offsets: &self.offsets,
+            edge_dirs: &self.edge_dirs,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::build_shape;
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    use proptest::prelude::*;
+
+    /// A shape with the pose that puts it back where its vertices were given.
+    type Placed = (crate::body::Shape, Isometry3<f64>);
+
+    fn place(v: &[Point3<f64>], f: &[Vec<u32>]) -> Placed {
+        let (s, c, q) = build_shape(0, v, f).unwrap();
+        (s, Isometry3::from_parts(Translation3::from(c.coords), q))
+    }
+
+    fn cube(side: f64) -> Placed {
+        let h = 0.5 * side;
+        let v: Vec<Point3<f64>> = (0..8)
+            .map(|i| {
+                Point3::new(
+                    if i & 1 == 1 { h } else { -h },
+                    if i & 2 == 2 { h } else { -h },
+                    if i & 4 == 4 { h } else { -h },
+                )
+            })
+            .collect();
+        let f = vec![
+            vec![0, 2, 3, 1],
+            vec![4, 5, 7, 6],
+            vec![0, 1, 5, 4],
+            vec![2, 6, 7, 3],
+            vec![0, 4, 6, 2],
+            vec![1, 3, 7, 5],
+        ];
+        place(&v, &f)
+    }
+
+    fn tet() -> Placed {
+        let v = vec![
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+            Point3::new(0.0, 0.0, 1.0),
+        ];
+        let f = vec![vec![0, 2, 1], vec![0, 1, 3], vec![1, 2, 3], vec![0, 3, 2]];
+        place(&v, &f)
+    }
+
+    fn posed(s: &Placed, iso: Isometry3<f64>) -> PosedBuf {
+        let mut p = PosedBuf::from_shape(&s.0);
+        p.update(&s.0, &(iso * s.1));
+        p
+    }
+
+    #[test]
+    fn offset_cubes_overlap_box() {
+        let c = cube(1.0);
+        let a = posed(&c, Isometry3::identity());
+        let b = posed(&c, Isometry3::translation(0.9, 0.2, 0.1));
+        let pen = penetration(&a.posed(), &b.posed()).unwrap();
+        assert!((pen.depth - 0.1).abs() < 1e-12 && (pen.normal - Vector3::x()).norm() < 1e-12);
+        let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), s));
+        assert!((ov.volume - 0.1 * 0.8 * 0.9).abs() < 1e-12, "{}", ov.volume);
+        // overlap box [0.4,0.5]x[-0.3,0.5]x[-0.4,0.5] in body coords (cube centred at origin)
+        assert!((ov.centroid - Point3::new(0.45, 0.1, 0.05)).norm() < 1e-12, "{:?}", ov.centroid);
+        // contact area = V/d = the face-overlap rectangle
+        assert!((ov.volume / pen.depth - 0.72).abs() < 1e-10);
+    }
+
+    #[test]
+    fn coplanar_side_faces_are_not_double_counted() {
+        let c = cube(1.0);
+        let a = posed(&c, Isometry3::identity());
+        let b = posed(&c, Isometry3::translation(0.0, 0.0, 0.75));
+        let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), s));
+        assert!((ov.volume - 0.25).abs() < 1e-12, "{}", ov.volume);
+        let same = with_scratch(|s| overlap_volume(&a.posed(), &a.posed(), &Point3::origin(), s));
+        assert!((same.volume - 1.0).abs() < 1e-12, "{}", same.volume);
+    }
+
+    #[test]
+    fn halfspace_clip_of_cube() {
+        let c = cube(1.0);
+        let a = posed(&c, Isometry3::translation(0.0, 0.0, 0.5)); // z in [0, 1]
+        let ov = with_scratch(|s| halfspace_overlap(&a.posed(), &Point3::new(0.0, 0.0, 0.2), &Vector3::z(), s));
+        assert!((ov.volume - 0.2).abs() < 1e-12 && (ov.centroid.z - 0.1).abs() < 1e-12);
+    }
+
+    fn to_parry(p: &PosedBuf) -> parry3d_f64::shape::ConvexPolyhedron {
+        parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&p.verts).unwrap()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// Depth from the SAT equals parry's GJK/EPA penetration depth.
+        #[test]
+        fn sat_depth_matches_parry_epa(dx in -0.6f64..0.6, dy in -0.6f64..0.6, dz in -0.6f64..0.6,
+                                       ax in -1.0f64..1.0, ay in -1.0f64..1.0, az in -1.0f64..1.0, ang in 0.0f64..3.1) {
+            let t = tet();
+            let a = posed(&t, Isometry3::identity());
+            let rot = UnitQuaternion::from_scaled_axis(Vector3::new(ax, ay, az).normalize() * ang);
+            let b = posed(&t, Isometry3::from_parts(Translation3::new(dx, dy, dz), rot));
+            let pa = to_parry(&a);
+            let pb = to_parry(&b);
+            let id = Isometry3::identity();
+            let c = parry3d_f64::query::contact(&id, &pa, &id, &pb, 0.0).unwrap();
+            match (penetration(&a.posed(), &b.posed()), c) {
+                (Some(p), Some(c)) if c.dist < -1e-9 => {
+                    prop_assert!((p.depth + c.dist).abs() < 1e-6 * (1.0 + p.depth), "sat {} parry {}", p.depth, -c.dist);
+                    let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), s));
+                    prop_assert!(ov.volume > 0.0);
+                    // a volume cannot exceed either block's volume
+                    prop_assert!(ov.volume <= t.0.volume_m3 * (1.0 + 1e-9));
+                }
+                (None, Some(c)) => prop_assert!(c.dist > -1e-9, "sat separated, parry dist {}", c.dist),
+                (Some(p), None) => prop_assert!(p.depth < 1e-9),
+                _ => {}
+            }
+        }
+
+        /// Overlap volume is symmetric in A and B and its centroid lies in both.
+        #[test]
+        fn overlap_volume_is_symmetric(dx in -0.5f64..0.5, dy in -0.5f64..0.5, dz in -0.5f64..0.5, ang in 0.0f64..3.1) {
+            let t = tet();
+            let a = posed(&t, Isometry3::identity());
+            let rot = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.5, 0.8).normalize() * ang);
+            let b = posed(&t, Isometry3::from_parts(Translation3::new(dx, dy, dz), rot));
+            let ab = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), s));
+            let ba = with_scratch(|s| overlap_volume(&b.posed(), &a.posed(), &Point3::new(0.3, 0.1, 0.0), s));
+            prop_assert!((ab.volume - ba.volume).abs() < 1e-12);
+            if ab.volume > 1e-9 {
+                for p in [&a, &b] {
+                    for (n, d) in p.normals.iter().zip(&p.offsets) {
+                        prop_assert!(n.dot(&ab.centroid.coords) - d < 1e-9);
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,128 @@
+//! Explicit time integration of rigid bodies.
+//!
+//! Translation: leapfrog / velocity Verlet (PFC "law of motion"): with forces F^t at the
+//! positions x^t and mid-step velocities v^{t−½},
+//! v^{t+½} = v^{t−½} + Δt (F^t/m_i + g m_g/m_i),  x^{t+1} = x^t + Δt v^{t+½}.
+//! (m_i is the inertial mass, which density scaling multiplies; m_g the gravitational mass.)
+//!
+//! Rotation: the Dullweber–Leimkuhler–McLachlan (1997) symplectic splitting, the scheme that
+//! NO_SQUISH (Miller et al. 2002) writes in quaternions. The state is the unit quaternion q
+//! (body→world; the body frame is the principal frame) and the body-frame angular momentum π.
+//! One step: kick π ← π + Δt Rᵀ(q) τ_world; then the free rotation over Δt split as
+//! R1(Δt/2) R2(Δt/2) R3(Δt) R2(Δt/2) R1(Δt/2), where Rk(h) is the exact flow of
+//! T_k = π_k²/(2I_k): the body turns about its principal axis k by φ = h π_k/I_k
+//! (q ← q ⊗ rot(e_k, φ)) and π turns the other way (π ← rot(e_k, −φ) π). Each sub-flow keeps
+//! the world angular momentum R(q)π exactly, so L and |π| are conserved to rounding; the
+//! kinetic energy is conserved with a bounded O(Δt²) error and no drift (symplectic).
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// Rotate (q, π) freely for time `h` about principal axis `k` (exact sub-flow).
+#[inline]
+fn free_axis(q: &mut UnitQuaternion<f64>, pi: &mut Vector3<f64>, inv_i: &Vector3<f64>, k: usize, h: f64) {
+    let phi = h * pi[k] * inv_i[k];
+    if phi == 0.0 {
+        return;
+    }
+    let (s, c) = phi.sin_cos();
+    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    // π ← rot(e_k, −φ) π : components (i, j) turn by −φ
+    let (pi_i, pi_j) = (pi[i], pi[j]);
+    pi[i] = c * pi_i + s * pi_j;
+    pi[j] = -s * pi_i + c * pi_j;
+    let axis = match k {
+        0 => Vector3::x_axis(),
+        1 => Vector3::y_axis(),
+        _ => Vector3::z_axis(),
+    };
+    *q *= UnitQuaternion::from_axis_angle(&axis, phi);
+}
+
+/// Free rotation of a rigid body over `dt` (symmetric DLM splitting). `inv_i` holds the
+/// inverse principal moments (0 for an infinite moment).
+pub fn free_rotation(q: &mut UnitQuaternion<f64>, pi: &mut Vector3<f64>, inv_i: &Vector3<f64>, dt: f64) {
+    let h = 0.5 * dt;
+    free_axis(q, pi, inv_i, 0, h);
+    free_axis(q, pi, inv_i, 1, h);
+    free_axis(q, pi, inv_i, 2, dt);
+    free_axis(q, pi, inv_i, 1, h);
+    free_axis(q, pi, inv_i, 0, h);
+    q.renormalize_fast();
+}
+
+/// Cundall's local (non-viscous) damping applied per world component: F_i ← F_i − α|F_i| sign(v_i).
+/// Returns the damped force; `v` is the velocity estimate at the time of the force.
+#[inline]
+pub fn local_damping(f: Vector3<f64>, v: Vector3<f64>, alpha: f64) -> Vector3<f64> {
+    if alpha == 0.0 {
+        return f;
+    }
+    Vector3::from_fn(|i, _| {
+        let s = if v[i] > 0.0 {
+            1.0
+        } else if v[i] < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        f[i] - alpha * f[i].abs() * s
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn energy(pi: &Vector3<f64>, inv_i: &Vector3<f64>) -> f64 {
+        0.5 * (pi[0] * pi[0] * inv_i[0] + pi[1] * pi[1] * inv_i[1] + pi[2] * pi[2] * inv_i[2])
+    }
+
+    #[test]
+    fn free_asymmetric_body_conserves_l_and_energy() {
+        let inertia = Vector3::new(1.0, 2.0, 3.0);
+        let inv_i = inertia.map(|x| 1.0 / x);
+        let mut q = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0);
+        let omega = Vector3::new(0.5, 0.01, 2.0);
+        let mut pi = inertia.component_mul(&omega);
+        let l0 = q * pi;
+        let e0 = energy(&pi, &inv_i);
+        let dt = 1e-3;
+        let mut max_de: f64 = 0.0;
+        for _ in 0..100_000 {
+            free_rotation(&mut q, &mut pi, &inv_i, dt);
+            max_de = max_de.max((energy(&pi, &inv_i) - e0).abs() / e0);
+        }
+        let l1 = q * pi;
+        assert!((l1 - l0).norm() / l0.norm() < 1e-10, "L drift {}", (l1 - l0).norm() / l0.norm());
+        assert!(max_de < 1e-6, "energy error {max_de}");
+    }
+
+    #[test]
+    fn intermediate_axis_is_unstable_and_others_are_not() {
+        let inertia = Vector3::new(1.0, 2.0, 3.0);
+        let inv_i = inertia.map(|x| 1.0 / x);
+        let run = |k: usize| {
+            let mut omega = Vector3::repeat(1e-4);
+            omega[k] = 3.0;
+            let mut pi = inertia.component_mul(&omega);
+            let mut q = UnitQuaternion::identity();
+            let mut max_off: f64 = 0.0;
+            for _ in 0..20_000 {
+                free_rotation(&mut q, &mut pi, &inv_i, 1e-3);
+                let w = pi.component_mul(&inv_i);
+                max_off = max_off.max(w[k].abs().recip() * (w.norm_squared() - w[k] * w[k]).sqrt());
+            }
+            max_off
+        };
+        assert!(run(0) < 1e-2);
+        assert!(run(2) < 1e-2);
+        // about the intermediate axis the spin flips: the off-axis rate grows to order 1
+        assert!(run(1) > 0.5, "{}", run(1));
+    }
+
+    #[test]
+    fn local_damping_opposes_motion() {
+        let f = local_damping(Vector3::new(1.0, -2.0, 3.0), Vector3::new(1.0, 1.0, 0.0), 0.7);
+        assert!((f - Vector3::new(0.3, -2.0 - 1.4, 3.0)).norm() < 1e-12);
+    }
+}
