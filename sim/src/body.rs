@@ -346,14 +346,8 @@ mod tests {
         assert!((s.volume_m3 - 6.0).abs() < 1e-12);
         assert!((c - Point3::new(0.5, 1.0, 1.5)).norm() < 1e-12);
         // I = V/12 (b²+c²) ascending: (4+9)/2, (1+9)/2, (1+4)/2
-        let want = [5.0 * 6.0 / 12.0, 10.0 * 6.0 / 12.0, 13.0 * 6.0 / 12.0];
-        for k in 0..3 {
-            assert!(
-                (s.principal_inertia_per_density[k] - want[k]).abs() < 1e-10,
-                "{:?}",
-                s.principal_inertia_per_density
-            );
-        }
+        let want = Vector3::new(5.0, 10.0, 13.0) * (6.0 / 12.0);
+        assert!((s.principal_inertia_per_density - want).norm() < 1e-10, "{:?}", s.principal_inertia_per_density);
         assert!((s.enclosing_radius_m - 0.5 * 14f64.sqrt()).abs() < 1e-12);
     }
 
