@@ -24,8 +24,8 @@ pub use raw::{read_raw, read_raw_bytes, read_raw_with, write_raw, ByteOrder, Raw
 #[doc(hidden)]
 pub use tiff_io::PageMeta;
 pub use tiff_io::{
-    read_tiff, read_tiff_bytes, read_tiff_folder, tiff_kind_for_bytes, write_tiff, write_tiff_with, TiffKindChoice,
-    TiffWriteOptions, CLASSIC_TIFF_LIMIT_BYTES,
+    check_tiff_size, read_tiff, read_tiff_bytes, read_tiff_folder, tiff_kind_for_bytes, write_tiff, write_tiff_with,
+    TiffKindChoice, TiffWriteOptions, CLASSIC_TIFF_LIMIT_BYTES,
 };
 
 /// Voxel edge lengths in micrometres, by physical axis.

@@ -60,6 +60,7 @@ struct PageInfo {
     /// (chunk width, chunk height): (width, rows per strip) for strips.
     chunk_dims: (usize, usize),
     n_chunks: usize,
+    compressed: bool,
 }
 
 impl PageInfo {
@@ -177,7 +178,32 @@ fn scan_page<R: Read + Seek>(
         ));
     }
     let size = dtype.size_bytes() as u128;
+    // Uncompressed, the page's samples must fit in the file: reject impossible headers before
+    // looking at single strips (and long before allocating anything).
+    let page_bytes = width as u128 * height as u128 * size;
+    if compression == 1 && page_bytes > file_len as u128 {
+        return Err(VolumeError::ClaimsTooMuch {
+            path: path.to_path_buf(),
+            claimed_bytes: page_bytes,
+            file_bytes: file_len,
+        });
+    }
     for i in 0..n_chunks {
+        let (cx, cy) = (i % across, i / across);
+        let dw = chunk_dims.0.min(width - cx * chunk_dims.0) as u128;
+        let dh = chunk_dims.1.min(height - cy * chunk_dims.1) as u128;
+        // Uncompressed: every sample that will be read must lie inside the chunk's byte range.
+        let needed = match chunk_type {
+            ChunkType::Strip => dw * dh * size,
+            ChunkType::Tile => ((dh - 1) * chunk_dims.0 as u128 + dw) * size,
+        };
+        if compression != 1 && needed > (counts[i] as u128).max(1) * MAX_COMPRESSION_RATIO {
+            return Err(VolumeError::ClaimsTooMuch {
+                path: path.to_path_buf(),
+                claimed_bytes: needed,
+                file_bytes: counts[i],
+            });
+        }
         let end = offsets[i] as u128 + counts[i] as u128;
         if end > file_len as u128 {
             return Err(corrupt(
@@ -188,29 +214,15 @@ fn scan_page<R: Read + Seek>(
                 ),
             ));
         }
-        let (cx, cy) = (i % across, i / across);
-        let dw = chunk_dims.0.min(width - cx * chunk_dims.0) as u128;
-        let dh = chunk_dims.1.min(height - cy * chunk_dims.1) as u128;
-        // Uncompressed: every sample that will be read must lie inside the chunk's byte range.
-        let needed = match chunk_type {
-            ChunkType::Strip => dw * dh * size,
-            ChunkType::Tile => ((dh - 1) * chunk_dims.0 as u128 + dw) * size,
-        };
         if compression == 1 && (counts[i] as u128) < needed {
             return Err(corrupt(
                 path,
                 format!("page {page} strip/tile {i} has {} bytes but needs {needed}", counts[i]),
             ));
         }
-        if compression != 1 && needed > (counts[i] as u128).max(1) * MAX_COMPRESSION_RATIO {
-            return Err(VolumeError::ClaimsTooMuch {
-                path: path.to_path_buf(),
-                claimed_bytes: needed,
-                file_bytes: counts[i],
-            });
-        }
     }
-    Ok(PageInfo { width, height, dtype, chunk_type, chunk_dims, n_chunks })
+    let compressed = compression != 1;
+    Ok(PageInfo { width, height, dtype, chunk_type, chunk_dims, n_chunks, compressed })
 }
 
 fn unsupported_type(path: &Path, page: usize, what: String) -> VolumeError {
@@ -260,9 +272,9 @@ fn read_spacing<R: Read + Seek>(dec: &mut Decoder<R>) -> Spacing {
     imagej::spacing_from_tags(info.as_ref(), unit, xr, yr)
 }
 
-fn check_total(path: &Path, nz: usize, p: &PageInfo, file_len: u64) -> Result<usize, VolumeError> {
+fn check_total(path: &Path, nz: usize, p: &PageInfo, file_len: u64, uncompressed: bool) -> Result<usize, VolumeError> {
     let bytes = nz as u128 * p.width as u128 * p.height as u128 * p.dtype.size_bytes() as u128;
-    if bytes > isize::MAX as u128 {
+    if bytes > isize::MAX as u128 || (uncompressed && bytes > file_len as u128) {
         return Err(VolumeError::ClaimsTooMuch {
             path: path.to_path_buf(),
             claimed_bytes: bytes,
@@ -295,6 +307,7 @@ fn read_tiff_from<R: Read + Seek>(r: R, file_len: u64, path: &Path) -> Result<An
     }
     let first = scan_page(&mut dec, file_len, path, 0)?;
     let mut nz = 1usize;
+    let mut all_uncompressed = !first.compressed;
     while dec.more_images() {
         // Every IFD takes at least 18 bytes: more pages than that is a loop or garbage.
         if nz as u64 > file_len / 18 {
@@ -310,9 +323,10 @@ fn read_tiff_from<R: Read + Seek>(r: R, file_len: u64, path: &Path) -> Result<An
                 expected: first.describe(),
             });
         }
+        all_uncompressed &= !p.compressed;
         nz += 1;
     }
-    check_total(path, nz, &first, file_len)?;
+    check_total(path, nz, &first, file_len, all_uncompressed)?;
     match first.dtype {
         Dtype::U8 => decode_all::<u8, R>(&mut dec, &first, nz, spacing, path, file_len).map(AnyVolume::U8),
         Dtype::U16 => decode_all::<u16, R>(&mut dec, &first, nz, spacing, path, file_len).map(AnyVolume::U16),
@@ -443,7 +457,7 @@ pub fn read_tiff_folder(dir: &Path) -> Result<AnyVolume, VolumeError> {
         }
     }
     let (p0, spacing) = first.expect("at least one file");
-    check_total(dir, files.len(), &p0, u64::MAX)?;
+    check_total(dir, files.len(), &p0, u64::MAX, false)?;
     fn all<T: Voxel>(files: &[PathBuf], p0: &PageInfo, sp: Spacing) -> Result<Volume<T>, VolumeError> {
         let page_len = p0.width * p0.height;
         let mut buf = vec![T::default(); files.len() * page_len];
@@ -502,6 +516,21 @@ pub fn tiff_kind_for_bytes(voxel_bytes: u128, nz: usize) -> bool {
     estimated_file_bytes(voxel_bytes, nz) > CLASSIC_TIFF_LIMIT_BYTES as u128
 }
 
+/// Decide classic (false) or BigTIFF (true) for `voxel_bytes` in `nz` pages; with
+/// [`TiffKindChoice::Classic`] a volume that does not fit 4 GiB is an error, before any file is made.
+pub fn check_tiff_size(path: &Path, voxel_bytes: u128, nz: usize, kind: TiffKindChoice) -> Result<bool, VolumeError> {
+    Ok(match kind {
+        TiffKindChoice::Auto => tiff_kind_for_bytes(voxel_bytes, nz),
+        TiffKindChoice::Big => true,
+        TiffKindChoice::Classic => {
+            if tiff_kind_for_bytes(voxel_bytes, nz) {
+                return Err(VolumeError::TooLargeForClassicTiff { path: path.to_path_buf(), bytes: voxel_bytes });
+            }
+            false
+        }
+    })
+}
+
 /// Write `vol` as a multi-page TIFF (one page per z), uncompressed, with ImageJ voxel size,
 /// atomically. Classic TIFF when it fits, BigTIFF otherwise.
 pub fn write_tiff<T: Voxel>(vol: &Volume<T>, path: &Path) -> Result<(), VolumeError> {
@@ -521,16 +550,7 @@ pub fn write_tiff_with<T: Voxel>(vol: &Volume<T>, path: &Path, opts: &TiffWriteO
         return Err(VolumeError::InvalidSpacing { path: path.to_path_buf(), spacing: vol.spacing });
     }
     let bytes = vol.len() as u128 * T::DTYPE.size_bytes() as u128;
-    let big = match opts.kind {
-        TiffKindChoice::Auto => tiff_kind_for_bytes(bytes, nz),
-        TiffKindChoice::Big => true,
-        TiffKindChoice::Classic => {
-            if tiff_kind_for_bytes(bytes, nz) {
-                return Err(VolumeError::TooLargeForClassicTiff { path: path.to_path_buf(), bytes });
-            }
-            false
-        }
-    };
+    let big = check_tiff_size(path, bytes, nz, opts.kind)?;
     let mut af = AtomicFile::create(path)?;
     let w = af.writer();
     let res = if big {
