@@ -2,8 +2,402 @@
 //! isotropic remeshing, and STL/PLY files.
 //!
 //! Surfaces are in physical (x, y, z) coordinates, micrometres, with outward normals
-//! (counter-clockwise triangles seen from outside).
+//! (counter-clockwise triangles seen from outside). Method and accuracy: docs/mesh.md.
 
+pub mod field;
+
+pub mod mc;
+
+pub mod spatial;
 pub mod trimesh;
 
-pub use trimesh::TriMesh;
+pub use trimesh::{MeshTopology, TriMesh};
+
+use bbm_volume::Volume;
+use ndarray::{s, Array3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// What can go wrong in this crate.
+#[derive(Debug, thiserror::Error)]
+pub enum SurfaceError {
+    #[error("label {label} is not present in the volume; pick one of the labels it contains (0 is background)")]
+    LabelAbsent { label: u32 },
+    #[error(
+        "grain {label} has only {voxels} voxels (equivalent diameter {diameter_vox:.1} voxels); below {min_voxels} \
+         voxels a marching-cubes surface cannot be trusted (volume and shape errors grow past 10%, see \
+         docs/mesh.md); rescan finer, merge it, or lower SurfaceOptions::min_voxels"
+    )]
+    TooFewVoxels { label: u32, voxels: usize, min_voxels: usize, diameter_vox: f64 },
+    #[error("invalid parameter {name} = {value}: {reason}")]
+    BadParameter { name: &'static str, value: String, reason: &'static str },
+    #[error("mesh is not usable: {0}")]
+    InvalidMesh(String),
+    #[error("cannot read or write {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("{path} is not a valid {format} file: {reason}")]
+    Format { path: String, format: &'static str, reason: String },
+    #[error(
+        "{path}: the mesh is not a closed, consistently oriented surface ({boundary_edges} boundary edges, \
+         {nonmanifold_edges} edges in more than two triangles, {misoriented_edges} inconsistently wound edges, \
+         {nonmanifold_vertices} pinched vertices); repair it or read it without validation"
+    )]
+    NotClosed {
+        path: String,
+        boundary_edges: usize,
+        nonmanifold_edges: usize,
+        misoriented_edges: usize,
+        nonmanifold_vertices: usize,
+    },
+}
+
+/// How grain surfaces are made (docs/mesh.md explains each default).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SurfaceOptions {
+    /// Standard deviation (voxels) of the Gaussian that smooths the grain indicator before
+    /// contouring. 0 contours the raw indicator (staircase).
+    pub sigma_vox: f64,
+    /// Iso-value the contour starts from (inside where the smoothed indicator exceeds it).
+    pub iso: f64,
+    /// Adjust the iso-value per grain (secant steps) so the enclosed volume matches the
+    /// grain's voxel volume, cancelling the curvature shrinkage of the smoothing.
+    pub match_voxel_volume: bool,
+    /// Relative volume tolerance of that adjustment.
+    pub volume_tolerance: f64,
+    /// Grains touching the volume border are capped flat against it (closed). When false,
+    /// their surface is cut open at the border (triangles outside the voxel-centre box are
+    /// dropped) and is not watertight.
+    pub close_border: bool,
+    /// Refuse ([`SurfaceError::TooFewVoxels`]) grains with fewer voxels than this.
+    pub min_voxels: usize,
+    /// Warn (in [`GrainSurface::warnings`]) below this equivalent diameter, voxels.
+    pub warn_diameter_vox: f64,
+}
+
+impl Default for SurfaceOptions {
+    fn default() -> Self {
+        SurfaceOptions {
+            sigma_vox: 0.7,
+            iso: 0.5,
+            match_voxel_volume: true,
+            volume_tolerance: 2e-4,
+            close_border: true,
+            min_voxels: 33,
+            warn_diameter_vox: 8.0,
+        }
+    }
+}
+
+/// One grain's surface and its figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GrainSurface {
+    pub label: u32,
+    /// The surface: µm, (x, y, z), outward.
+    pub mesh: TriMesh,
+    pub triangles: usize,
+    pub vertices: usize,
+    pub area_um2: f64,
+    pub enclosed_volume_um3: f64,
+    /// Voxel count × voxel volume.
+    pub voxel_volume_um3: f64,
+    pub voxels: usize,
+    /// Diameter of the sphere of the voxel volume, in voxels (geometric-mean voxel edge).
+    pub equivalent_diameter_vox: f64,
+    pub watertight: bool,
+    pub manifold: bool,
+    pub euler_characteristic: i64,
+    /// Closed components of the surface (one per 6/18-connected piece of the grain, roughly).
+    pub components: usize,
+    /// π^(1/3) (6V)^(2/3) / A: 1 for a sphere.
+    pub sphericity: f64,
+    pub touches_border: bool,
+    /// Iso-value the surface was contoured at.
+    pub iso: f64,
+    /// Human-readable cautions (border contact, low resolution).
+    pub warnings: Vec<String>,
+}
+
+/// Voxel bounding box (inclusive, z, y, x) and count of one label.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LabelBox {
+    pub lo: [usize; 3],
+    pub hi: [usize; 3],
+    pub voxels: usize,
+}
+
+/// Bounding boxes and voxel counts of every non-zero label, in label order.
+pub fn label_boxes(labels: &Volume<u32>) -> BTreeMap<u32, LabelBox> {
+    let data = labels.data.as_standard_layout();
+    let (nz, ny, nx) = data.dim();
+    let slab = |z: usize| {
+        let mut m: BTreeMap<u32, LabelBox> = BTreeMap::new();
+        let mut last: Option<(u32, LabelBox)> = None;
+        for y in 0..ny {
+            for x in 0..nx {
+                let l = data[[z, y, x]];
+                if l == 0 {
+                    continue;
+                }
+                // Runs of one label are common: keep the current one out of the map.
+                match &mut last {
+                    Some((ll, b)) if *ll == l => {
+                        b.hi[1] = b.hi[1].max(y);
+                        b.lo[2] = b.lo[2].min(x);
+                        b.hi[2] = b.hi[2].max(x);
+                        b.voxels += 1;
+                    }
+                    _ => {
+                        if let Some((ll, b)) = last.take() {
+                            merge(&mut m, ll, b);
+                        }
+                        last = Some((l, LabelBox { lo: [z, y, x], hi: [z, y, x], voxels: 1 }));
+                    }
+                }
+            }
+        }
+        if let Some((ll, b)) = last {
+            merge(&mut m, ll, b);
+        }
+        m
+    };
+    let parts: Vec<BTreeMap<u32, LabelBox>> = (0..nz).into_par_iter().map(slab).collect();
+    let mut all = BTreeMap::new();
+    for p in parts {
+        for (l, b) in p {
+            merge(&mut all, l, b);
+        }
+    }
+    all
+}
+
+fn merge(m: &mut BTreeMap<u32, LabelBox>, l: u32, b: LabelBox) {
+    m.entry(l)
+        .and_modify(|a| {
+            for k in 0..3 {
+                a.lo[k] = a.lo[k].min(b.lo[k]);
+                a.hi[k] = a.hi[k].max(b.hi[k]);
+            }
+            a.voxels += b.voxels;
+        })
+        .or_insert(b);
+}
+
+fn check_options(o: &SurfaceOptions) -> Result<(), SurfaceError> {
+    let bad = |name, value: f64, reason| Err(SurfaceError::BadParameter { name, value: value.to_string(), reason });
+    if !(o.sigma_vox.is_finite() && (0.0..=4.0).contains(&o.sigma_vox)) {
+        return bad("sigma_vox", o.sigma_vox, "must be between 0 and 4 voxels");
+    }
+    if !(o.iso > 0.0 && o.iso < 1.0) {
+        return bad("iso", o.iso, "must lie strictly between 0 and 1 (the indicator's range)");
+    }
+    if !(o.volume_tolerance > 0.0 && o.volume_tolerance.is_finite()) {
+        return bad("volume_tolerance", o.volume_tolerance, "must be a positive fraction");
+    }
+    Ok(())
+}
+
+/// Surface of one grain (`label`) of a label volume.
+pub fn grain_surface(labels: &Volume<u32>, label: u32, opts: &SurfaceOptions) -> Result<GrainSurface, SurfaceError> {
+    check_options(opts)?;
+    if label == 0 {
+        return Err(SurfaceError::LabelAbsent { label });
+    }
+    let boxes = label_boxes(labels);
+    let b = boxes.get(&label).ok_or(SurfaceError::LabelAbsent { label })?;
+    surface_in_box(labels, label, b, opts)
+}
+
+/// One grain's label and its surface, or why it has none.
+pub type GrainResult = (u32, Result<GrainSurface, SurfaceError>);
+
+/// Surfaces of the grains `which` (all non-zero labels when `None`), in parallel over grains,
+/// in label order. Each grain gets its own result: one refused grain does not stop the rest.
+pub fn grain_surfaces(
+    labels: &Volume<u32>,
+    which: Option<&[u32]>,
+    opts: &SurfaceOptions,
+) -> Result<Vec<GrainResult>, SurfaceError> {
+    check_options(opts)?;
+    let boxes = label_boxes(labels);
+    let mut wanted: Vec<u32> = match which {
+        Some(w) => w.to_vec(),
+        None => boxes.keys().copied().collect(),
+    };
+    wanted.sort_unstable();
+    wanted.dedup();
+    // Largest boxes first keeps the threads busy to the end; results are put back in order.
+    let mut order: Vec<usize> = (0..wanted.len()).collect();
+    let vol = |l: u32| boxes.get(&l).map_or(0, |b| (0..3).map(|k| b.hi[k] + 1 - b.lo[k]).product::<usize>());
+    order.sort_by_key(|&i| std::cmp::Reverse(vol(wanted[i])));
+    let mut out: Vec<(usize, GrainResult)> = order
+        .par_iter()
+        .map(|&i| {
+            let l = wanted[i];
+            let r = match boxes.get(&l) {
+                Some(b) if l != 0 => surface_in_box(labels, l, b, opts),
+                _ => Err(SurfaceError::LabelAbsent { label: l }),
+            };
+            (i, (l, r))
+        })
+        .collect();
+    out.sort_by_key(|x| x.0);
+    Ok(out.into_iter().map(|x| x.1).collect())
+}
+
+/// Smoothed values are held at least this far on the right side of the iso-value at every
+/// voxel centre, so the surface separates exactly the grain's voxels from the rest.
+const SIGN_MARGIN: f32 = 0.02;
+
+fn surface_in_box(
+    labels: &Volume<u32>,
+    label: u32,
+    b: &LabelBox,
+    opts: &SurfaceOptions,
+) -> Result<GrainSurface, SurfaceError> {
+    let sp = labels.spacing;
+    let h = sp.voxel_volume_um3().cbrt();
+    let diameter_vox = (6.0 * b.voxels as f64 / std::f64::consts::PI).cbrt();
+    if b.voxels < opts.min_voxels {
+        return Err(SurfaceError::TooFewVoxels { label, voxels: b.voxels, min_voxels: opts.min_voxels, diameter_vox });
+    }
+    let shape = labels.shape_zyx();
+    let kernel = field::gaussian_kernel(opts.sigma_vox);
+    let r = kernel.len() / 2;
+    let pad = r + 1;
+    let touches_border = (0..3).any(|k| b.lo[k] == 0 || b.hi[k] + 1 == shape[k]);
+    // Padded box in volume index space (may extend outside the volume).
+    let lo: [isize; 3] = std::array::from_fn(|k| b.lo[k] as isize - pad as isize);
+    let dims: [usize; 3] = std::array::from_fn(|k| b.hi[k] + 1 - b.lo[k] + 2 * pad);
+    let mut ind = Array3::<f32>::zeros((dims[0], dims[1], dims[2]));
+    {
+        let src = labels.data.slice(s![b.lo[0]..=b.hi[0], b.lo[1]..=b.hi[1], b.lo[2]..=b.hi[2]]);
+        let mut dst = ind.slice_mut(s![pad..dims[0] - pad, pad..dims[1] - pad, pad..dims[2] - pad]);
+        ndarray::Zip::from(&mut dst).and(&src).for_each(|d, &s| *d = f32::from(u8::from(s == label)));
+        if !opts.close_border && touches_border {
+            // Replicate the border voxels outwards so the cut surface runs straight through it.
+            replicate_border(&mut ind, b, shape, pad);
+        }
+    }
+    let inside: Vec<bool> = ind.iter().map(|&v| v > 0.5).collect();
+    let smooth = field::smooth(ind, &kernel);
+    let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
+    let o = labels.origin;
+    let origin_xyz =
+        [o.x_um + lo[2] as f64 * sp.x_um, o.y_um + lo[1] as f64 * sp.y_um, o.z_um + lo[0] as f64 * sp.z_um];
+    let voxel_volume = b.voxels as f64 * sp.voxel_volume_um3();
+    let contour = |iso: f64| {
+        let field = field::sign_preserving(&smooth, &inside, iso as f32, SIGN_MARGIN);
+        let mut m = mc::marching_cubes(field.view(), iso as f32, spacing_xyz, origin_xyz);
+        if !opts.close_border && touches_border {
+            cut_outside(&mut m, labels, shape);
+        }
+        m
+    };
+    let mut iso = opts.iso;
+    let mut mesh = contour(iso);
+    if opts.match_voxel_volume && opts.close_border {
+        // Secant on V(iso); the first slope is that of a smoothed planar step:
+        // dV/diso = -A h / w0 with w0 the kernel's centre tap (field rise per voxel).
+        let w0 = kernel[r] as f64;
+        let mut v = mesh.signed_volume();
+        let mut prev: Option<(f64, f64)> = None;
+        for _ in 0..4 {
+            if (v - voxel_volume).abs() <= opts.volume_tolerance * voxel_volume {
+                break;
+            }
+            let slope = match prev {
+                Some((pi, pv)) if (pv - v).abs() > 0.0 && (pi - iso).abs() > 0.0 => (v - pv) / (iso - pi),
+                _ => -mesh.area() * h / w0,
+            };
+            if slope.is_nan() || slope >= 0.0 {
+                break;
+            }
+            let next = (iso + (voxel_volume - v) / slope).clamp(0.05, 0.95);
+            prev = Some((iso, v));
+            iso = next;
+            mesh = contour(iso);
+            v = mesh.signed_volume();
+        }
+    }
+    let topo = mesh.topology();
+    let area = mesh.area();
+    let volume = mesh.signed_volume();
+    let sphericity =
+        if area > 0.0 { std::f64::consts::PI.cbrt() * (6.0 * volume.max(0.0)).powf(2.0 / 3.0) / area } else { 0.0 };
+    let mut warnings = Vec::new();
+    if touches_border {
+        warnings.push(if opts.close_border {
+            "grain touches the volume border: its surface is capped flat against the border, not its true shape"
+                .to_string()
+        } else {
+            "grain touches the volume border: its surface is cut open there (not watertight)".to_string()
+        });
+    }
+    if diameter_vox < opts.warn_diameter_vox {
+        warnings.push(format!(
+            "grain is only {diameter_vox:.1} voxels across (< {:.1}): volume and shape errors of its surface exceed \
+             a few percent (docs/mesh.md, resolution sweep)",
+            opts.warn_diameter_vox
+        ));
+    }
+    Ok(GrainSurface {
+        label,
+        triangles: mesh.triangles.len(),
+        vertices: mesh.vertices.len(),
+        mesh,
+        area_um2: area,
+        enclosed_volume_um3: volume,
+        voxel_volume_um3: voxel_volume,
+        voxels: b.voxels,
+        equivalent_diameter_vox: diameter_vox,
+        watertight: topo.is_watertight(),
+        manifold: topo.is_manifold(),
+        euler_characteristic: topo.euler_characteristic,
+        components: topo.components,
+        sphericity,
+        touches_border,
+        iso,
+        warnings,
+    })
+}
+
+/// Copy the indicator on the volume's border planes outwards through the padding.
+fn replicate_border(ind: &mut Array3<f32>, b: &LabelBox, shape: [usize; 3], pad: usize) {
+    let dims = ind.dim();
+    let dims = [dims.0, dims.1, dims.2];
+    for k in 0..3 {
+        if b.lo[k] == 0 {
+            let src = ind.index_axis(ndarray::Axis(k), pad).to_owned();
+            for i in 0..pad {
+                ind.index_axis_mut(ndarray::Axis(k), i).assign(&src);
+            }
+        }
+        if b.hi[k] + 1 == shape[k] {
+            let src = ind.index_axis(ndarray::Axis(k), dims[k] - pad - 1).to_owned();
+            for i in dims[k] - pad..dims[k] {
+                ind.index_axis_mut(ndarray::Axis(k), i).assign(&src);
+            }
+        }
+    }
+}
+
+/// Drop triangles whose centroid lies outside the box of voxel centres (cut surface).
+fn cut_outside(m: &mut TriMesh, labels: &Volume<u32>, shape: [usize; 3]) {
+    let sp = labels.spacing;
+    let o = labels.origin;
+    let lo = [o.x_um, o.y_um, o.z_um];
+    let hi = [
+        o.x_um + (shape[2] - 1) as f64 * sp.x_um,
+        o.y_um + (shape[1] - 1) as f64 * sp.y_um,
+        o.z_um + (shape[0] - 1) as f64 * sp.z_um,
+    ];
+    let verts = &m.vertices;
+    m.triangles.retain(|t| {
+        (0..3).all(|k| {
+            let c = (verts[t[0] as usize][k] + verts[t[1] as usize][k] + verts[t[2] as usize][k]) / 3.0;
+            c >= lo[k] && c <= hi[k]
+        })
+    });
+    m.compact();
+}

@@ -9,6 +9,71 @@ pub struct TriMesh {
     pub triangles: Vec<[u32; 3]>,
 }
 
+/// Edge and vertex topology of a mesh, as counted by [`TriMesh::topology`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MeshTopology {
+    /// Edges with one triangle (holes).
+    pub boundary_edges: usize,
+    /// Edges with more than two triangles.
+    pub nonmanifold_edges: usize,
+    /// Edges with two triangles that traverse it in the same direction (inconsistent winding).
+    pub misoriented_edges: usize,
+    /// Vertices whose triangles do not form one fan or one closed cycle (pinched).
+    pub nonmanifold_vertices: usize,
+    /// Vertices no triangle uses.
+    pub unreferenced_vertices: usize,
+    /// Distinct undirected edges.
+    pub edges: usize,
+    /// Connected components (through shared vertices).
+    pub components: usize,
+    /// V − E + F over referenced vertices (2 per closed sphere-like component).
+    pub euler_characteristic: i64,
+}
+
+impl MeshTopology {
+    /// Closed: every edge in exactly two triangles.
+    pub fn is_watertight(&self) -> bool {
+        self.boundary_edges == 0 && self.nonmanifold_edges == 0
+    }
+    /// A consistently oriented 2-manifold (possibly with boundary).
+    pub fn is_manifold(&self) -> bool {
+        self.nonmanifold_edges == 0 && self.misoriented_edges == 0 && self.nonmanifold_vertices == 0
+    }
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+fn norm(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+/// Union-find with path halving.
+pub(crate) struct Dsu(Vec<u32>);
+impl Dsu {
+    pub fn new(n: usize) -> Self {
+        Dsu((0..n as u32).collect())
+    }
+    pub fn find(&mut self, mut x: u32) -> u32 {
+        while self.0[x as usize] != x {
+            let p = self.0[self.0[x as usize] as usize];
+            self.0[x as usize] = p;
+            x = p;
+        }
+        x
+    }
+    pub fn union(&mut self, a: u32, b: u32) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+            self.0[hi as usize] = lo;
+        }
+    }
+}
+
 impl TriMesh {
     /// Signed enclosed volume (µm³) by the divergence theorem; positive for outward triangles.
     pub fn signed_volume(&self) -> f64 {
@@ -21,5 +86,265 @@ impl TriMesh {
                     / 6.0
             })
             .sum()
+    }
+
+    /// Corner positions of triangle `t`.
+    pub fn triangle(&self, t: usize) -> [[f64; 3]; 3] {
+        self.triangles[t].map(|i| self.vertices[i as usize])
+    }
+
+    /// Area-weighted (non-normalised, twice the area) normal of triangle `t`.
+    pub fn triangle_normal2(&self, t: usize) -> [f64; 3] {
+        let [a, b, c] = self.triangle(t);
+        cross(sub(b, a), sub(c, a))
+    }
+
+    /// Area of triangle `t` (µm²).
+    pub fn triangle_area(&self, t: usize) -> f64 {
+        0.5 * norm(self.triangle_normal2(t))
+    }
+
+    /// Total surface area (µm²).
+    pub fn area(&self) -> f64 {
+        (0..self.triangles.len()).map(|t| self.triangle_area(t)).sum()
+    }
+
+    /// Centroid of the enclosed solid (µm) for a closed mesh of non-zero volume; the
+    /// area-weighted centroid of the surface otherwise.
+    pub fn centroid(&self) -> [f64; 3] {
+        let (mut c, mut v6) = ([0.0; 3], 0.0);
+        for t in 0..self.triangles.len() {
+            let [a, b, d] = self.triangle(t);
+            let w = a[0] * (b[1] * d[2] - b[2] * d[1]) - a[1] * (b[0] * d[2] - b[2] * d[0])
+                + a[2] * (b[0] * d[1] - b[1] * d[0]);
+            v6 += w;
+            for k in 0..3 {
+                c[k] += w * (a[k] + b[k] + d[k]) / 4.0;
+            }
+        }
+        let scale = self.area().max(f64::MIN_POSITIVE);
+        if v6.abs() > 1e-12 * scale.powf(1.5) {
+            return c.map(|x| x / v6);
+        }
+        let (mut c, mut aw) = ([0.0; 3], 0.0);
+        for t in 0..self.triangles.len() {
+            let [a, b, d] = self.triangle(t);
+            let w = self.triangle_area(t);
+            aw += w;
+            for k in 0..3 {
+                c[k] += w * (a[k] + b[k] + d[k]) / 3.0;
+            }
+        }
+        if aw > 0.0 {
+            c.map(|x| x / aw)
+        } else {
+            c
+        }
+    }
+
+    /// Axis-aligned bounds (min, max) of the vertices, µm.
+    pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in &self.vertices {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Mean edge length over triangle edges (µm), each interior edge counted twice.
+    pub fn mean_edge_length(&self) -> f64 {
+        let mut s = 0.0;
+        for t in 0..self.triangles.len() {
+            let [a, b, c] = self.triangle(t);
+            s += norm(sub(a, b)) + norm(sub(b, c)) + norm(sub(c, a));
+        }
+        if self.triangles.is_empty() {
+            0.0
+        } else {
+            s / (3 * self.triangles.len()) as f64
+        }
+    }
+
+    /// Edge, vertex and component topology (see [`MeshTopology`]).
+    pub fn topology(&self) -> MeshTopology {
+        let nv = self.vertices.len();
+        // Directed edges keyed by (min, max); low bit says whether it runs min -> max.
+        let mut keys: Vec<(u64, bool)> = Vec::with_capacity(self.triangles.len() * 3);
+        for t in &self.triangles {
+            for j in 0..3 {
+                let (a, b) = (t[j], t[(j + 1) % 3]);
+                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                keys.push(((lo as u64) << 32 | hi as u64, a < b));
+            }
+        }
+        keys.sort_unstable();
+        let mut topo = MeshTopology::default();
+        let mut i = 0;
+        while i < keys.len() {
+            let mut j = i;
+            let mut fwd = 0;
+            while j < keys.len() && keys[j].0 == keys[i].0 {
+                fwd += usize::from(keys[j].1);
+                j += 1;
+            }
+            let n = j - i;
+            topo.edges += 1;
+            match n {
+                1 => topo.boundary_edges += 1,
+                2 if fwd != 1 => topo.misoriented_edges += 1,
+                2 => {}
+                _ => topo.nonmanifold_edges += 1,
+            }
+            i = j;
+        }
+        // Vertex links: the opposite edges of a vertex's triangles must form one path or cycle.
+        let mut deg = vec![0u32; nv + 1];
+        for t in &self.triangles {
+            for &v in t {
+                deg[v as usize + 1] += 1;
+            }
+        }
+        for v in 0..nv {
+            deg[v + 1] += deg[v];
+        }
+        let mut fill = deg.clone();
+        let mut vt = vec![0u32; self.triangles.len() * 3];
+        for (ti, t) in self.triangles.iter().enumerate() {
+            for &v in t {
+                vt[fill[v as usize] as usize] = ti as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        let mut link: Vec<(u32, u32)> = Vec::new();
+        let mut nodes: Vec<u32> = Vec::new();
+        for v in 0..nv {
+            let (s, e) = (deg[v] as usize, deg[v + 1] as usize);
+            if s == e {
+                topo.unreferenced_vertices += 1;
+                continue;
+            }
+            link.clear();
+            nodes.clear();
+            for &ti in &vt[s..e] {
+                let t = self.triangles[ti as usize];
+                let k = t.iter().position(|&x| x == v as u32).unwrap_or(0);
+                let (b, c) = (t[(k + 1) % 3], t[(k + 2) % 3]);
+                link.push((b, c));
+                nodes.push(b);
+                nodes.push(c);
+            }
+            nodes.sort_unstable();
+            nodes.dedup();
+            let mut local = Dsu::new(nodes.len());
+            let mut ldeg = vec![0u8; nodes.len()];
+            let idx = |x: u32| nodes.binary_search(&x).unwrap_or(0) as u32;
+            let mut bad = false;
+            for &(b, c) in &link {
+                let (ib, ic) = (idx(b), idx(c));
+                ldeg[ib as usize] = ldeg[ib as usize].saturating_add(1);
+                ldeg[ic as usize] = ldeg[ic as usize].saturating_add(1);
+                local.union(ib, ic);
+            }
+            if ldeg.iter().any(|&d| d > 2) {
+                bad = true;
+            }
+            let root = local.find(0);
+            if (0..nodes.len() as u32).any(|i| local.find(i) != root) {
+                bad = true;
+            }
+            if bad {
+                topo.nonmanifold_vertices += 1;
+            }
+        }
+        topo.components = self.components().1;
+        topo.euler_characteristic =
+            (nv - topo.unreferenced_vertices) as i64 - topo.edges as i64 + self.triangles.len() as i64;
+        topo
+    }
+
+    /// Component id of each triangle (connected through shared vertices, ids in order of
+    /// first appearance) and the number of components.
+    pub fn components(&self) -> (Vec<u32>, usize) {
+        let mut d = Dsu::new(self.vertices.len());
+        for t in &self.triangles {
+            d.union(t[0], t[1]);
+            d.union(t[0], t[2]);
+        }
+        let mut id = vec![u32::MAX; self.vertices.len()];
+        let mut n = 0u32;
+        let comp = self
+            .triangles
+            .iter()
+            .map(|t| {
+                let r = d.find(t[0]) as usize;
+                if id[r] == u32::MAX {
+                    id[r] = n;
+                    n += 1;
+                }
+                id[r]
+            })
+            .collect();
+        (comp, n as usize)
+    }
+
+    /// Closed: every edge in exactly two triangles.
+    pub fn is_watertight(&self) -> bool {
+        self.topology().is_watertight()
+    }
+
+    /// Consistently oriented 2-manifold (each edge in at most two triangles, traversed in
+    /// opposite directions; every vertex a single fan).
+    pub fn is_manifold(&self) -> bool {
+        self.topology().is_manifold()
+    }
+
+    /// V − E + F.
+    pub fn euler_characteristic(&self) -> i64 {
+        self.topology().euler_characteristic
+    }
+
+    /// Triangles with a repeated vertex index or an area at most `min_area_um2`.
+    pub fn degenerate_triangles(&self, min_area_um2: f64) -> usize {
+        (0..self.triangles.len())
+            .filter(|&t| {
+                let [a, b, c] = self.triangles[t];
+                a == b || b == c || a == c || self.triangle_area(t) <= min_area_um2
+            })
+            .count()
+    }
+
+    /// Triangles whose vertex set repeats an earlier triangle's (either winding).
+    pub fn duplicate_triangles(&self) -> usize {
+        let mut s: Vec<[u32; 3]> = self
+            .triangles
+            .iter()
+            .map(|t| {
+                let mut t = *t;
+                t.sort_unstable();
+                t
+            })
+            .collect();
+        s.sort_unstable();
+        s.windows(2).filter(|w| w[0] == w[1]).count()
+    }
+
+    /// Drop vertices no triangle uses, renumbering the rest in order.
+    pub fn compact(&mut self) {
+        let mut map = vec![u32::MAX; self.vertices.len()];
+        let mut verts = Vec::new();
+        for t in self.triangles.iter_mut() {
+            for v in t.iter_mut() {
+                if map[*v as usize] == u32::MAX {
+                    map[*v as usize] = verts.len() as u32;
+                    verts.push(self.vertices[*v as usize]);
+                }
+                *v = map[*v as usize];
+            }
+        }
+        self.vertices = verts;
     }
 }

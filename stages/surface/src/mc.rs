@@ -1,0 +1,331 @@
+//! Marching cubes (Lorensen & Cline 1987) with a topologically consistent case table.
+//!
+//! The case table is not the classic hand-written one (whose ambiguous cases leave holes);
+//! it is generated at first use from two rules, so the surface is a closed, consistently
+//! oriented 2-manifold by construction:
+//!
+//! 1. **Faces.** On each cube face the contour segments are decided from the four corner
+//!    values of that face alone. An ambiguous face (inside corners on one diagonal) is
+//!    resolved by the asymptotic decider (Nielson & Hamann 1991): the inside corners are
+//!    joined through the face iff the bilinear saddle value exceeds the iso-value, i.e.
+//!    iff `a·c > b·d` with `a, c` the inside and `b, d` the outside values minus the
+//!    iso-value. Both cubes sharing a face compute the same two products from the same
+//!    numbers, so they always agree (ties separate the inside corners).
+//! 2. **Interior.** The face segments of one cube chain into closed loops (every edge vertex
+//!    lies on exactly two faces). Each loop is capped by one disc: a triangle fan when no
+//!    two non-consecutive loop vertices share a face (so no fan diagonal can be repeated by
+//!    the neighbouring cube), otherwise a fan around an extra vertex at the loop centroid.
+//!    Interior tunnels of the trilinear interpolant are therefore never made.
+//!
+//! Every mesh edge is then either a face segment (used by exactly one triangle in each of
+//! the two cubes sharing the face) or internal to one cube's disc (two triangles), and the
+//! loops around each edge vertex chain into one cycle: a closed 2-manifold. Vertices are
+//! indexed by the grid edge they lie on, so they are welded exactly.
+
+use crate::TriMesh;
+use ndarray::ArrayView3;
+use std::sync::OnceLock;
+
+/// Cube corner `i` sits at offset (x, y, z) = (i & 1, (i >> 1) & 1, (i >> 2) & 1).
+const fn corner_offset(i: usize) -> [usize; 3] {
+    [i & 1, (i >> 1) & 1, (i >> 2) & 1]
+}
+
+/// The 12 cube edges as (corner a, corner b), b = a + axis bit: 0-3 along x, 4-7 along y, 8-11 along z.
+pub(crate) const EDGES: [(usize, usize); 12] =
+    [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)];
+
+fn edge_of(a: usize, b: usize) -> usize {
+    let (a, b) = if a < b { (a, b) } else { (b, a) };
+    EDGES.iter().position(|&e| e == (a, b)).expect("cube edge")
+}
+
+/// The six faces, each as its four corners counter-clockwise seen from outside the cube.
+fn faces() -> [[usize; 4]; 6] {
+    let mut out = [[0; 4]; 6];
+    for k in 0..3 {
+        // (u, v, k) right-handed: k = x -> (y, z), k = y -> (z, x), k = z -> (x, y).
+        let (u, v) = ((k + 1) % 3, (k + 2) % 3);
+        for side in 0..2 {
+            let uv = [(0, 0), (1, 0), (1, 1), (0, 1)];
+            let mut c = [0usize; 4];
+            for (j, &(du, dv)) in uv.iter().enumerate() {
+                c[j] = (du << u) | (dv << v) | (side << k);
+            }
+            if side == 0 {
+                c.reverse();
+            }
+            out[2 * k + side] = c;
+        }
+    }
+    out
+}
+
+/// One loop of a case: the cube edges it visits in order (outward by the right-hand rule),
+/// and whether it is capped around a centroid vertex.
+#[derive(Debug, Clone)]
+pub(crate) struct Loop {
+    pub edges: Vec<u8>,
+    pub centre: bool,
+}
+
+/// An ambiguous face: (face index, inside diagonal corners, outside diagonal corners).
+pub(crate) type AmbiguousFace = (u8, [u8; 2], [u8; 2]);
+
+pub(crate) struct Table {
+    /// Indexed by `case * 64 + face_join_bits` (bits of non-ambiguous faces are zero).
+    pub loops: Vec<Vec<Loop>>,
+    /// For each case, the ambiguous faces as (face index, inside diagonal corner pair,
+    /// outside diagonal corner pair).
+    pub ambiguous: Vec<Vec<AmbiguousFace>>,
+}
+
+fn build_case(case: usize, join: u8) -> Vec<Loop> {
+    let fs = faces();
+    let inside = |c: usize| case >> c & 1 == 1;
+    // next[edge] = the edge the directed contour goes to next (segments run exit -> entry,
+    // reversed at the end so that triangles face outward).
+    let mut next = [usize::MAX; 12];
+    for (fi, f) in fs.iter().enumerate() {
+        // Crossings in CCW order: (edge, is_exit) where exit = inside -> outside along CCW.
+        let mut cr: Vec<(usize, bool)> = Vec::new();
+        for j in 0..4 {
+            let (a, b) = (f[j], f[(j + 1) % 4]);
+            if inside(a) != inside(b) {
+                cr.push((edge_of(a, b), inside(a)));
+            }
+        }
+        let n = cr.len();
+        let joined = n == 4 && join >> fi & 1 == 1;
+        for i in 0..n {
+            if cr[i].1 {
+                // Separate: pair each exit with the preceding entry; join: with the next one.
+                let partner = if joined { cr[(i + 1) % n] } else { cr[(i + n - 1) % n] };
+                debug_assert!(!partner.1);
+                next[cr[i].0] = partner.0;
+            }
+        }
+    }
+    // Face memberships of each edge, to decide fan versus centroid.
+    let mut edge_faces = [[0usize; 2]; 12];
+    let mut cnt = [0usize; 12];
+    for (fi, f) in fs.iter().enumerate() {
+        for j in 0..4 {
+            let e = edge_of(f[j], f[(j + 1) % 4]);
+            edge_faces[e][cnt[e]] = fi;
+            cnt[e] += 1;
+        }
+    }
+    let mut seen = [false; 12];
+    let mut loops = Vec::new();
+    for start in 0..12 {
+        if next[start] == usize::MAX || seen[start] {
+            continue;
+        }
+        let mut l = Vec::new();
+        let mut e = start;
+        while !seen[e] {
+            seen[e] = true;
+            l.push(e as u8);
+            e = next[e];
+        }
+        debug_assert_eq!(e, start);
+        l.reverse();
+        let m = l.len();
+        let mut centre = false;
+        for i in 0..m {
+            for j in i + 2..m {
+                if i == 0 && j == m - 1 {
+                    continue;
+                }
+                let (fa, fb) = (edge_faces[l[i] as usize], edge_faces[l[j] as usize]);
+                if fa.iter().any(|f| fb.contains(f)) {
+                    centre = true;
+                }
+            }
+        }
+        loops.push(Loop { edges: l, centre: centre || m >= 7 });
+    }
+    loops
+}
+
+pub(crate) fn table() -> &'static Table {
+    static T: OnceLock<Table> = OnceLock::new();
+    T.get_or_init(|| {
+        let fs = faces();
+        let mut loops = Vec::with_capacity(256 * 64);
+        let mut ambiguous = Vec::with_capacity(256);
+        for case in 0..256usize {
+            let inside = |c: usize| case >> c & 1 == 1;
+            let mut amb = Vec::new();
+            for (fi, f) in fs.iter().enumerate() {
+                if inside(f[0]) == inside(f[2]) && inside(f[1]) == inside(f[3]) && inside(f[0]) != inside(f[1]) {
+                    let (ins, outs) =
+                        if inside(f[0]) { ([f[0], f[2]], [f[1], f[3]]) } else { ([f[1], f[3]], [f[0], f[2]]) };
+                    amb.push((fi as u8, ins.map(|c| c as u8), outs.map(|c| c as u8)));
+                }
+            }
+            let amb_mask: u8 = amb.iter().fold(0, |m, a| m | 1 << a.0);
+            for join in 0..64u8 {
+                if join & !amb_mask != 0 {
+                    loops.push(Vec::new());
+                } else {
+                    loops.push(build_case(case, join));
+                }
+            }
+            ambiguous.push(amb);
+        }
+        Table { loops, ambiguous }
+    })
+}
+
+/// Lowest allowed interpolation parameter along an edge: keeps a vertex off the grid point,
+/// so that a field value exactly at the iso-value cannot weld two vertices into one point.
+const T_EPS: f32 = 1e-3;
+
+const NONE: u32 = u32::MAX;
+
+/// Contour `field` (shape (nz, ny, nx)) at `iso`, inside where `field > iso`.
+///
+/// Grid point (z, y, x) maps to `origin + (x·sx, y·sy, z·sz)`. Returns a mesh in (x, y, z)
+/// with outward normals (pointing towards decreasing field). The field must be below `iso`
+/// on its whole outer layer for the result to be closed.
+pub fn marching_cubes(field: ArrayView3<f32>, iso: f32, spacing_xyz: [f64; 3], origin_xyz: [f64; 3]) -> TriMesh {
+    let tab = table();
+    let (nz, ny, nx) = field.dim();
+    let mut mesh = TriMesh::default();
+    if nz < 2 || ny < 2 || nx < 2 {
+        return mesh;
+    }
+    let f = field.as_standard_layout();
+    let fs = f.as_slice().expect("standard layout");
+    let plane = nx * ny;
+    // Edge vertex caches: x- and y-edges of the lower and upper slice, z-edges between them.
+    let mut xe = [vec![NONE; plane], vec![NONE; plane]];
+    let mut ye = [vec![NONE; plane], vec![NONE; plane]];
+    let mut ze = vec![NONE; plane];
+    let pos = |g: [usize; 3], axis: usize, t: f32| -> [f64; 3] {
+        let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
+        p[axis] += t as f64;
+        [
+            origin_xyz[0] + p[0] * spacing_xyz[0],
+            origin_xyz[1] + p[1] * spacing_xyz[1],
+            origin_xyz[2] + p[2] * spacing_xyz[2],
+        ]
+    };
+    // Inside bits of the previous row, to skip uniform cubes quickly.
+    for z in 0..nz - 1 {
+        for y in 0..ny - 1 {
+            let r00 = z * plane + y * nx;
+            let rows = [r00, r00 + nx, r00 + plane, r00 + plane + nx];
+            for x in 0..nx - 1 {
+                let v = [
+                    fs[rows[0] + x],
+                    fs[rows[0] + x + 1],
+                    fs[rows[1] + x],
+                    fs[rows[1] + x + 1],
+                    fs[rows[2] + x],
+                    fs[rows[2] + x + 1],
+                    fs[rows[3] + x],
+                    fs[rows[3] + x + 1],
+                ];
+                let mut case = 0usize;
+                for (i, &vi) in v.iter().enumerate() {
+                    if vi > iso {
+                        case |= 1 << i;
+                    }
+                }
+                if case == 0 || case == 255 {
+                    continue;
+                }
+                let mut join = 0usize;
+                for &(fi, ins, outs) in &tab.ambiguous[case] {
+                    let a = (v[ins[0] as usize] - iso) * (v[ins[1] as usize] - iso);
+                    let b = (v[outs[0] as usize] - iso) * (v[outs[1] as usize] - iso);
+                    if a > b {
+                        join |= 1 << fi;
+                    }
+                }
+                let mut vid = [NONE; 12];
+                for l in &tab.loops[case * 64 + join] {
+                    for &e in &l.edges {
+                        let e = e as usize;
+                        if vid[e] != NONE {
+                            continue;
+                        }
+                        let (ca, cb) = EDGES[e];
+                        let oa = corner_offset(ca);
+                        let (slot, idx) = match e {
+                            0..=3 => (&mut xe[oa[2]][(y + oa[1]) * nx + x], 0),
+                            4..=7 => (&mut ye[oa[2]][y * nx + x + oa[0]], 1),
+                            _ => (&mut ze[(y + oa[1]) * nx + x + oa[0]], 2),
+                        };
+                        if *slot == NONE {
+                            let (va, vb) = (v[ca], v[cb]);
+                            let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
+                            let g = [x + oa[0], y + oa[1], z + oa[2]];
+                            *slot = mesh.vertices.len() as u32;
+                            mesh.vertices.push(pos(g, idx, t));
+                        }
+                        vid[e] = *slot;
+                    }
+                    let ids: Vec<u32> = l.edges.iter().map(|&e| vid[e as usize]).collect();
+                    if l.centre {
+                        let mut c = [0.0; 3];
+                        for &i in &ids {
+                            let p = mesh.vertices[i as usize];
+                            for k in 0..3 {
+                                c[k] += p[k] / ids.len() as f64;
+                            }
+                        }
+                        let ci = mesh.vertices.len() as u32;
+                        mesh.vertices.push(c);
+                        for j in 0..ids.len() {
+                            mesh.triangles.push([ci, ids[j], ids[(j + 1) % ids.len()]]);
+                        }
+                    } else {
+                        for j in 1..ids.len() - 1 {
+                            mesh.triangles.push([ids[0], ids[j], ids[j + 1]]);
+                        }
+                    }
+                }
+            }
+        }
+        xe.swap(0, 1);
+        ye.swap(0, 1);
+        xe[1].fill(NONE);
+        ye[1].fill(NONE);
+        ze.fill(NONE);
+    }
+    mesh
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_case_has_closed_loops_and_each_edge_vertex_in_one_loop() {
+        let t = table();
+        for case in 1..255usize {
+            let crossing: Vec<usize> =
+                (0..12).filter(|&e| (case >> EDGES[e].0 & 1) != (case >> EDGES[e].1 & 1)).collect();
+            let amb_mask: usize = t.ambiguous[case].iter().fold(0, |m, a| m | 1 << a.0);
+            for join in 0..64usize {
+                if join & !amb_mask != 0 {
+                    continue;
+                }
+                let mut used = [0; 12];
+                for l in &t.loops[case * 64 + join] {
+                    assert!(l.edges.len() >= 3, "case {case} join {join}: loop {:?}", l.edges);
+                    for &e in &l.edges {
+                        used[e as usize] += 1;
+                    }
+                }
+                for (e, &u) in used.iter().enumerate() {
+                    assert_eq!(u, usize::from(crossing.contains(&e)), "case {case} join {join} edge {e}");
+                }
+            }
+        }
+    }
+}

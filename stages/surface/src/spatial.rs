@@ -1,0 +1,242 @@
+//! A uniform grid over triangles: closest-point queries (remesh projection, accuracy tests)
+//! and a self-intersection check (exact orientation predicates, `robust`).
+
+use crate::TriMesh;
+use robust::{orient3d, Coord3D};
+
+/// Triangles bucketed by the grid cells their bounding boxes overlap.
+pub struct TriangleGrid {
+    tris: Vec<[[f64; 3]; 3]>,
+    lo: [f64; 3],
+    cell: f64,
+    dims: [usize; 3],
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn add_scaled(a: [f64; 3], b: [f64; 3], s: f64) -> [f64; 3] {
+    [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s]
+}
+
+/// Closest point to `p` on triangle (a, b, c) (Ericson, Real-Time Collision Detection 5.1.5).
+pub fn closest_point_triangle(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [f64; 3] {
+    let ab = sub(b, a);
+    let ac = sub(c, a);
+    let ap = sub(p, a);
+    let d1 = dot(ab, ap);
+    let d2 = dot(ac, ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = sub(p, b);
+    let d3 = dot(ab, bp);
+    let d4 = dot(ac, bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return add_scaled(a, ab, d1 / (d1 - d3));
+    }
+    let cp = sub(p, c);
+    let d5 = dot(ab, cp);
+    let d6 = dot(ac, cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return add_scaled(a, ac, d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return add_scaled(b, sub(c, b), (d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    add_scaled(add_scaled(a, ab, v), ac, w)
+}
+
+impl TriangleGrid {
+    /// Bucket the triangles of `mesh`; `cell_um <= 0` picks twice the mean edge length.
+    pub fn new(mesh: &TriMesh, cell_um: f64) -> Self {
+        let tris: Vec<[[f64; 3]; 3]> = (0..mesh.triangles.len()).map(|t| mesh.triangle(t)).collect();
+        let (mut lo, mut hi) = mesh.bounds();
+        if tris.is_empty() {
+            lo = [0.0; 3];
+            hi = [0.0; 3];
+        }
+        let mut cell = if cell_um > 0.0 { cell_um } else { 2.0 * mesh.mean_edge_length() };
+        let ext = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+        if cell.is_nan() || cell <= 0.0 {
+            cell = ext.max(1.0);
+        }
+        // At most ~64 cells per triangle on average along the longest axis keeps memory sane.
+        cell = cell.max(ext / 512.0);
+        let dims: [usize; 3] = std::array::from_fn(|k| (((hi[k] - lo[k]) / cell).floor() as usize + 1).max(1));
+        let ncell = dims[0] * dims[1] * dims[2];
+        let range = |t: &[[f64; 3]; 3]| {
+            let mut r = [[0usize; 2]; 3];
+            for k in 0..3 {
+                let mn = t.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+                let mx = t.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+                r[k][0] = (((mn - lo[k]) / cell).floor().max(0.0) as usize).min(dims[k] - 1);
+                r[k][1] = (((mx - lo[k]) / cell).floor().max(0.0) as usize).min(dims[k] - 1);
+            }
+            r
+        };
+        let mut count = vec![0u32; ncell + 1];
+        for t in &tris {
+            let r = range(t);
+            for z in r[2][0]..=r[2][1] {
+                for y in r[1][0]..=r[1][1] {
+                    for x in r[0][0]..=r[0][1] {
+                        count[(z * dims[1] + y) * dims[0] + x + 1] += 1;
+                    }
+                }
+            }
+        }
+        for i in 0..ncell {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut items = vec![0u32; count[ncell] as usize];
+        for (ti, t) in tris.iter().enumerate() {
+            let r = range(t);
+            for z in r[2][0]..=r[2][1] {
+                for y in r[1][0]..=r[1][1] {
+                    for x in r[0][0]..=r[0][1] {
+                        let c = (z * dims[1] + y) * dims[0] + x;
+                        items[fill[c] as usize] = ti as u32;
+                        fill[c] += 1;
+                    }
+                }
+            }
+        }
+        TriangleGrid { tris, lo, cell, dims, start: count, items }
+    }
+
+    fn cell_of(&self, p: [f64; 3]) -> [isize; 3] {
+        std::array::from_fn(|k| ((p[k] - self.lo[k]) / self.cell).floor() as isize)
+    }
+
+    /// Closest point on the mesh to `p`, with its triangle and distance; `None` for an empty mesh.
+    pub fn closest_point(&self, p: [f64; 3]) -> Option<([f64; 3], u32, f64)> {
+        if self.tris.is_empty() {
+            return None;
+        }
+        let c = self.cell_of(p);
+        let d = self.dims.map(|x| x as isize);
+        // Clamp the search centre into the grid, and count the distance from p to the grid.
+        let cc: [isize; 3] = std::array::from_fn(|k| c[k].clamp(0, d[k] - 1));
+        let maxr = (0..3).map(|k| d[k]).max().unwrap_or(1) + (0..3).map(|k| (c[k] - cc[k]).abs()).max().unwrap_or(0);
+        let mut best: Option<([f64; 3], u32, f64)> = None;
+        for ring in 0..=maxr {
+            if let Some(b) = best {
+                // Every cell of this ring is at least (ring - 1) cells away from p.
+                if ((ring - 1) as f64) * self.cell > b.2 {
+                    break;
+                }
+            }
+            let lo: [isize; 3] = std::array::from_fn(|k| (cc[k] - ring).max(0));
+            let hi: [isize; 3] = std::array::from_fn(|k| (cc[k] + ring).min(d[k] - 1));
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        let shell = (x - cc[0]).abs().max((y - cc[1]).abs()).max((z - cc[2]).abs());
+                        if shell != ring {
+                            continue;
+                        }
+                        let ci = ((z * d[1] + y) * d[0] + x) as usize;
+                        for &ti in &self.items[self.start[ci] as usize..self.start[ci + 1] as usize] {
+                            let [a, b2, c2] = self.tris[ti as usize];
+                            let q = closest_point_triangle(p, a, b2, c2);
+                            let dq = sub(q, p);
+                            let dist = dot(dq, dq).sqrt();
+                            if !matches!(best, Some(b) if dist >= b.2) {
+                                best = Some((q, ti, dist));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// Indices of triangles in the cells that the box [lo, hi] overlaps (may repeat).
+    fn candidates(&self, lo: [f64; 3], hi: [f64; 3], out: &mut Vec<u32>) {
+        out.clear();
+        let a = self.cell_of(lo);
+        let b = self.cell_of(hi);
+        let d = self.dims.map(|x| x as isize);
+        for z in a[2].max(0)..=b[2].min(d[2] - 1) {
+            for y in a[1].max(0)..=b[1].min(d[1] - 1) {
+                for x in a[0].max(0)..=b[0].min(d[0] - 1) {
+                    let ci = ((z * d[1] + y) * d[0] + x) as usize;
+                    out.extend_from_slice(&self.items[self.start[ci] as usize..self.start[ci + 1] as usize]);
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+}
+
+fn c3(p: [f64; 3]) -> Coord3D<f64> {
+    Coord3D { x: p[0], y: p[1], z: p[2] }
+}
+
+/// Whether the open segment (p, q) crosses the interior of triangle (a, b, c) (strictly:
+/// touching at an endpoint, edge or vertex does not count; coplanar overlaps are missed).
+fn segment_crosses_triangle(p: [f64; 3], q: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> bool {
+    let sp = orient3d(c3(a), c3(b), c3(c), c3(p));
+    let sq = orient3d(c3(a), c3(b), c3(c), c3(q));
+    if sp == 0.0 || sq == 0.0 || (sp > 0.0) == (sq > 0.0) {
+        return false;
+    }
+    let s1 = orient3d(c3(p), c3(q), c3(a), c3(b));
+    let s2 = orient3d(c3(p), c3(q), c3(b), c3(c));
+    let s3 = orient3d(c3(p), c3(q), c3(c), c3(a));
+    (s1 > 0.0 && s2 > 0.0 && s3 > 0.0) || (s1 < 0.0 && s2 < 0.0 && s3 < 0.0)
+}
+
+/// Pairs of triangles (i < j) that cross each other, excluding contacts at shared vertices
+/// and edges (exact predicates; coplanar overlaps are not detected). Brute force over a grid.
+pub fn self_intersections(mesh: &TriMesh) -> Vec<(u32, u32)> {
+    let grid = TriangleGrid::new(mesh, 0.0);
+    let mut out = Vec::new();
+    let mut cand = Vec::new();
+    for i in 0..mesh.triangles.len() {
+        let ti = mesh.triangles[i];
+        let pi = mesh.triangle(i);
+        let lo: [f64; 3] = std::array::from_fn(|k| pi.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min));
+        let hi: [f64; 3] = std::array::from_fn(|k| pi.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max));
+        grid.candidates(lo, hi, &mut cand);
+        for &j in &cand {
+            let j = j as usize;
+            if j <= i {
+                continue;
+            }
+            let tj = mesh.triangles[j];
+            let shared = ti.iter().filter(|v| tj.contains(v)).count();
+            if shared >= 2 {
+                continue;
+            }
+            let pj = mesh.triangle(j);
+            let hit = (0..3).any(|e| segment_crosses_triangle(pi[e], pi[(e + 1) % 3], pj[0], pj[1], pj[2]))
+                || (0..3).any(|e| segment_crosses_triangle(pj[e], pj[(e + 1) % 3], pi[0], pi[1], pi[2]));
+            if hit {
+                out.push((i as u32, j as u32));
+            }
+        }
+    }
+    out
+}
