@@ -8,9 +8,11 @@
 //! a truth label volume. docs/phantom.md describes the scenes and grey levels.
 
 pub mod geom;
+pub mod render;
 pub mod shape;
 
 pub use geom::{Aabb, Rotation, V3};
+pub use render::{render, GreyLevels, Grid, Mold, RenderInput, Rendered, ScanParams};
 pub use shape::{two_grains, two_grains_unequal, Class, RoughGrain, RoughMode, Shape};
 
 /// Everything that can go wrong when building or rendering a phantom.

@@ -482,6 +482,20 @@ mod tests {
     }
 
     #[test]
+    fn rough_normals_stay_within_51_degrees_of_radius() {
+        // The renderer's supersampling margin (1.6 × half-diagonal) relies on this.
+        for seed in 0..8 {
+            let s = rough(seed);
+            for w in geom::fibonacci_sphere(500) {
+                let p = s.surface_point(w);
+                let n = s.normal(p);
+                let radial = geom::normalize(geom::sub(p, s.center_um()));
+                assert!(geom::dot(n, radial) > 1.0 / 1.6, "seed {seed}: cos = {}", geom::dot(n, radial));
+            }
+        }
+    }
+
+    #[test]
     fn cube_signed_distance_is_euclidean() {
         let c = Shape::Cube { center_um: [0.0; 3], edge_um: 2.0, rotation: Rotation::IDENTITY };
         assert!((c.signed_um([3.0, 0.0, 0.0]) - 2.0).abs() < 1e-12);
