@@ -488,6 +488,148 @@ impl Bond {
     }
 }
 
+/// What the bonding pass needs to know about one block.
+#[derive(Debug, Clone, Copy)]
+pub struct BondingBlock {
+    pub grain: u32,
+    /// Body → world pose at bonding (translation = centroid).
+    pub pose: Isometry3<f64>,
+    /// Radius of the minimal enclosing sphere, m (the R of k̄n = Ē/(R1+R2)).
+    pub enclosing_radius_m: f64,
+    /// Largest vertex distance from the centroid, m (a shared face must lie within it).
+    pub bounding_radius_m: f64,
+}
+
+/// Why a shared face of the blocks file got no bond.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SkipReason {
+    /// `a == b`.
+    SameBlock,
+    /// `a` or `b` is not a block of the file.
+    UnknownBlock,
+    /// The blocks belong to different grains (bonds are installed only within a grain).
+    DifferentGrains,
+    /// The pair was already bonded by an earlier (valid) face record.
+    DuplicatePair,
+    /// Area not finite or ≤ 0.
+    DegenerateArea,
+    /// Normal not finite, zero, or not of unit length within 1e-3.
+    BadNormal,
+    /// The face centroid lies outside one of the blocks' bounding spheres.
+    FaceOffBlocks,
+    /// Bad enclosing radius (or parameters) for the bond stiffness.
+    BadGeometry,
+}
+
+/// One face that got no bond.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SkippedFace {
+    /// Index of the face in the blocks file's `shared_faces`.
+    pub face: usize,
+    pub a: u32,
+    pub b: u32,
+    pub reason: SkipReason,
+}
+
+/// Bonds created against shared faces found (the run summary's bonding section).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct BondingReport {
+    pub shared_faces: usize,
+    pub bonds_created: usize,
+    /// Faces whose normal pointed from b to a and was reversed before bonding.
+    pub normals_flipped: usize,
+    pub skipped: Vec<SkippedFace>,
+}
+
+impl BondingReport {
+    /// Number of faces skipped for `reason`.
+    pub fn count(&self, reason: SkipReason) -> usize {
+        self.skipped.iter().filter(|s| s.reason == reason).count()
+    }
+}
+
+/// A bond and the blocks it joins (A = `a`, B = `b`, normal A → B).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BondedPair {
+    /// Index of the face in the blocks file's `shared_faces`.
+    pub face: usize,
+    pub a: u32,
+    pub b: u32,
+    pub bond: Bond,
+}
+
+/// Installs a bond on every shared face of two blocks of one grain (blocks-file records, lengths
+/// in metres after `length_to_m`), and reports each face not bonded with its reason. Bonding does
+/// not look at gaps: it uses the face records only, so it never depends on tiny gaps or overlaps
+/// between the blocks. A normal pointing from b to a (checked against the centroids) is reversed
+/// and counted. The result is in face order (deterministic).
+pub fn bond_shared_faces(
+    faces: &[bbm_contracts::blocks::SharedFace],
+    length_to_m: f64,
+    blocks: &[BondingBlock],
+    params: &BondParams,
+) -> (Vec<BondedPair>, BondingReport) {
+    let mut report = BondingReport { shared_faces: faces.len(), ..Default::default() };
+    let mut bonds = Vec::with_capacity(faces.len());
+    let mut seen = std::collections::HashSet::with_capacity(faces.len());
+    for (i, f) in faces.iter().enumerate() {
+        let mut skip = |reason| report.skipped.push(SkippedFace { face: i, a: f.a, b: f.b, reason });
+        if f.a == f.b {
+            skip(SkipReason::SameBlock);
+            continue;
+        }
+        let (Some(ba), Some(bb)) = (blocks.get(f.a as usize), blocks.get(f.b as usize)) else {
+            skip(SkipReason::UnknownBlock);
+            continue;
+        };
+        if ba.grain != bb.grain {
+            skip(SkipReason::DifferentGrains);
+            continue;
+        }
+        let area_m2 = f.area * length_to_m * length_to_m;
+        if !(area_m2.is_finite() && area_m2 > 0.0) {
+            skip(SkipReason::DegenerateArea);
+            continue;
+        }
+        let n = Vector3::from(f.normal);
+        let len = n.norm();
+        if !len.is_finite() || (len - 1.0).abs() > 1e-3 {
+            skip(SkipReason::BadNormal);
+            continue;
+        }
+        let c = Point3::from(Vector3::from(f.centroid) * length_to_m);
+        let (xa, xb) = (Point3::from(ba.pose.translation.vector), Point3::from(bb.pose.translation.vector));
+        let within = |x: &Point3<f64>, r: f64| (c - x).norm() <= r * (1.0 + 1e-6);
+        if !c.coords.iter().all(|v| v.is_finite())
+            || !within(&xa, ba.bounding_radius_m)
+            || !within(&xb, bb.bounding_radius_m)
+        {
+            skip(SkipReason::FaceOffBlocks);
+            continue;
+        }
+        let pair = (f.a.min(f.b), f.a.max(f.b));
+        if seen.contains(&pair) {
+            skip(SkipReason::DuplicatePair);
+            continue;
+        }
+        let mut n = n / len;
+        if (xb - xa).dot(&n) < 0.0 {
+            n = -n;
+            report.normals_flipped += 1;
+        }
+        match Bond::try_new(c, n, area_m2, ba.enclosing_radius_m, bb.enclosing_radius_m, params) {
+            Ok(bond) => {
+                seen.insert(pair);
+                bonds.push(BondedPair { face: i, a: f.a, b: f.b, bond: bond.attached(&ba.pose, &bb.pose) });
+            }
+            Err(_) => skip(SkipReason::BadGeometry),
+        }
+    }
+    report.bonds_created = bonds.len();
+    (bonds, report)
+}
+
 /// sin and cos, by a Taylor series for the tiny angles of one step (exact to rounding for
 /// |φ| < 1e-3), else the library call.
 #[inline]
@@ -781,5 +923,59 @@ mod tests {
         assert!((k.displacement_increment_m - Vector3::new(-1.5, 0.0, 0.0)).norm() < 1e-15);
         assert!((k.rotation_increment_rad - Vector3::new(0.0, -1.0, 2.0)).norm() < 1e-15);
         assert!((k.mean_spin_increment_rad - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn bonding_reports_every_face_not_bonded() {
+        use bbm_contracts::blocks::SharedFace;
+        let blk = |x: f64, grain| BondingBlock {
+            grain,
+            pose: Isometry3::translation(x, 0.0, 0.0),
+            enclosing_radius_m: 43e-6,
+            bounding_radius_m: 44e-6,
+        };
+        // Blocks 0,1,2 of grain 0 in a row along x (edge 50 µm), block 3 of grain 1.
+        let blocks = [blk(0.0, 0), blk(50e-6, 0), blk(100e-6, 0), blk(150e-6, 1)];
+        let face =
+            |a, b, x: f64, nx: f64, area| SharedFace { a, b, area, centroid: [x, 0.0, 0.0], normal: [nx, 0.0, 0.0] };
+        let faces = [
+            face(0, 1, 25.0, 1.0, 2500.0),  // ok
+            face(2, 1, 75.0, 1.0, 2500.0),  // normal reversed (points 1 → 2 for a = 2): flipped, ok
+            face(1, 0, 25.0, -1.0, 2500.0), // duplicate of the first pair
+            face(2, 3, 125.0, 1.0, 2500.0), // different grains
+            face(1, 1, 50.0, 1.0, 2500.0),  // same block
+            face(0, 9, 25.0, 1.0, 2500.0),  // unknown block
+            face(0, 2, 50.0, 1.0, 2500.0),  // 50 µm from both centroids: outside their 44 µm spheres
+            face(0, 2, 400.0, 1.0, 2500.0), // face far away
+            face(1, 2, 75.0, 2.0, 2500.0),  // not a unit normal
+            face(1, 2, 75.0, 1.0, 0.0),     // zero area
+        ];
+        let (bonds, report) = bond_shared_faces(&faces, 1e-6, &blocks, &BondParams::default());
+        assert_eq!(report.shared_faces, 10);
+        assert_eq!(report.bonds_created, bonds.len());
+        assert_eq!(bonds.iter().map(|b| b.face).collect::<Vec<_>>(), vec![0, 1]);
+        assert_eq!(report.normals_flipped, 1);
+        let reasons: Vec<_> = report.skipped.iter().map(|s| (s.face, s.reason)).collect();
+        assert_eq!(
+            reasons,
+            vec![
+                (2, SkipReason::DuplicatePair),
+                (3, SkipReason::DifferentGrains),
+                (4, SkipReason::SameBlock),
+                (5, SkipReason::UnknownBlock),
+                (6, SkipReason::FaceOffBlocks),
+                (7, SkipReason::FaceOffBlocks),
+                (8, SkipReason::BadNormal),
+                (9, SkipReason::DegenerateArea),
+            ]
+        );
+        assert_eq!(report.bonds_created + report.skipped.len(), report.shared_faces);
+        // The flipped face's bond points from its a (block 2) to its b (block 1): −x.
+        let flipped = &bonds[1];
+        assert_eq!((flipped.a, flipped.b), (2, 1));
+        let g = flipped.bond.current_geometry(&blocks[2].pose, &blocks[1].pose);
+        assert!((g.normal + Vector3::x()).norm() < 1e-12 && g.gap_m.abs() < 1e-18);
+        assert!((flipped.bond.area_m2() - 2.5e-9).abs() < 1e-21);
+        assert_eq!(report.count(SkipReason::DuplicatePair), 1);
     }
 }
