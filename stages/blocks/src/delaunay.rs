@@ -15,6 +15,8 @@
 //! Tetrahedra are positively oriented: `orient(a, b, c, d) > 0`, i.e. the right-handed volume
 //! `det[b-a, c-a, d-a] / 6` is positive.
 
+#![allow(clippy::needless_range_loop)]
+
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

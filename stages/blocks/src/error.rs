@@ -1,0 +1,25 @@
+//! The one error type of `bbm-blocks`.
+
+/// Everything that can stop a grain from being filled with blocks.
+#[derive(Debug, thiserror::Error)]
+pub enum BlocksError {
+    /// The surface has a hole, a non-manifold edge or inconsistent orientation.
+    #[error("surface is not closed: {detail}; give one closed, consistently oriented surface per grain (every edge in exactly two triangles)")]
+    NotClosed { detail: String },
+
+    /// The surface encloses no (or negative) volume.
+    #[error("surface encloses volume {volume_um3:.3e} um^3; triangles must be counter-clockwise seen from outside and the grain non-empty")]
+    EmptyVolume { volume_um3: f64 },
+
+    /// A size parameter is out of range.
+    #[error("bad size: {detail}")]
+    BadSize { detail: String },
+
+    /// Boundary recovery did not converge.
+    #[error("could not recover {missing} surface triangles as block faces after {rounds} rounds; remesh the surface more isotropically (--surface-edge-um) or use a smaller --edge-um")]
+    Recovery { missing: usize, rounds: usize },
+
+    /// Writing an output failed.
+    #[error("{path}: {detail}")]
+    Write { path: String, detail: String },
+}

@@ -1,0 +1,735 @@
+//! Fill one closed grain surface with tetrahedral blocks that tile it exactly.
+//!
+//! 1. The surface is checked (closed, oriented) and refined by longest-edge bisection to the
+//!    surface edge target (bisection keeps the piecewise-linear surface, so its enclosed
+//!    volume, exactly). On flat axis-aligned patches (a cube's faces) vertices are jittered
+//!    in-plane and the patch is made 2D-Delaunay by Lawson flips, so no four surface points
+//!    are co-circular and the patch's triangles are Delaunay faces.
+//! 2. Interior points: a body-centred cubic lattice of cube side `spacing` (its Delaunay
+//!    tetrahedra have dihedral angles of 60° and 90°, no slivers), lightly jittered (seeded
+//!    ChaCha), kept inside and at least `gap` spacings from the surface.
+//! 3. Delaunay tetrahedralisation ([`crate::delaunay`]); boundary recovery: a surface
+//!    triangle that is not a tet face has its diametral ball cleared of interior points, or,
+//!    when only surface points encroach, its longest edge is split at the midpoint (a Steiner
+//!    point on the surface); repeat until every surface triangle is a face.
+//! 4. Tets are classified by a flood fill from the bounding tetrahedron that never crosses a
+//!    surface triangle, so the union's boundary is exactly the (refined) surface.
+//! 5. Sliver removal: interior vertices of blocks with a dihedral angle below the target are
+//!    perturbed (random and circumcentre-directed trials, scored on a local Delaunay
+//!    re-triangulation, Tournois et al. 2009 style), then the mesh is rebuilt and re-checked.
+
+#![allow(clippy::needless_range_loop)]
+
+use crate::delaunay::{orient, Delaunay, FACE};
+use crate::error::BlocksError;
+use crate::geom::*;
+use bbm_surface::TriMesh;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::{HashMap, HashSet};
+
+/// How to fill a grain.
+#[derive(Debug, Clone)]
+pub struct FillOptions {
+    /// Interior lattice cube side, µm (BCC: edges 0.87 and 1.0 of it).
+    pub spacing_um: f64,
+    /// Longest surface edge after refinement, µm.
+    pub surface_edge_um: f64,
+    /// Seed of the jitter and perturbation.
+    pub seed: u64,
+    /// Blocks with a smaller dihedral angle are treated as slivers, degrees.
+    pub min_dihedral_deg: f64,
+    /// Interior points keep this many spacings from the surface.
+    pub gap: f64,
+    /// Lattice jitter, fraction of the spacing.
+    pub jitter: f64,
+    /// Grading: coarse lattice (twice the spacing) deeper than `grade_depth` spacings from
+    /// the surface, and deeper than that from the given planes.
+    pub grade: bool,
+    /// Grade depth, spacings.
+    pub grade_depth: f64,
+    /// Sliver-perturbation rounds.
+    pub perturb_rounds: usize,
+}
+
+impl FillOptions {
+    /// Defaults for a target block edge of `edge_um`.
+    pub fn for_edge(edge_um: f64) -> Self {
+        FillOptions {
+            spacing_um: 0.95 * edge_um,
+            surface_edge_um: edge_um,
+            seed: 1,
+            min_dihedral_deg: 10.0,
+            gap: 0.45,
+            jitter: 0.04,
+            grade: false,
+            grade_depth: 2.0,
+            perturb_rounds: 8,
+        }
+    }
+}
+
+/// Counters of what the fill did.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct FillStats {
+    pub surface_triangles_in: usize,
+    pub surface_triangles: usize,
+    pub surface_vertices: usize,
+    pub interior_points: usize,
+    pub recovery_rounds: usize,
+    pub removed_interior_points: usize,
+    pub steiner_points: usize,
+    pub perturbed_vertices: usize,
+    pub slivers_before_perturbation: usize,
+    pub surface_volume_um3: f64,
+    pub union_volume_um3: f64,
+}
+
+/// Tetrahedral blocks of one grain.
+#[derive(Debug, Clone)]
+pub struct TetMesh {
+    /// Vertices; the first `n_surface` are the refined surface's.
+    pub points: Vec<P3>,
+    pub n_surface: usize,
+    /// Positively oriented tets (indices into `points`).
+    pub tets: Vec<[u32; 4]>,
+    /// The refined surface (vertices = `points[..n_surface]`).
+    pub surface: TriMesh,
+    pub stats: FillStats,
+}
+
+/// Check a surface is closed and consistently oriented: every directed edge once, with its
+/// reverse once.
+pub fn check_closed(m: &TriMesh) -> Result<(), BlocksError> {
+    if m.triangles.is_empty() {
+        return Err(BlocksError::NotClosed { detail: "no triangles".into() });
+    }
+    let mut e: HashSet<(u32, u32)> = HashSet::with_capacity(m.triangles.len() * 3);
+    for t in &m.triangles {
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            return Err(BlocksError::NotClosed { detail: format!("degenerate triangle {t:?}") });
+        }
+        for k in 0..3 {
+            if t.iter().any(|&v| v as usize >= m.vertices.len()) {
+                return Err(BlocksError::NotClosed { detail: format!("triangle {t:?} indexes a missing vertex") });
+            }
+            if !e.insert((t[k], t[(k + 1) % 3])) {
+                return Err(BlocksError::NotClosed {
+                    detail: format!(
+                        "edge {}-{} used twice in one direction (non-manifold or flipped)",
+                        t[k],
+                        t[(k + 1) % 3]
+                    ),
+                });
+            }
+        }
+    }
+    for &(a, b) in &e {
+        if !e.contains(&(b, a)) {
+            return Err(BlocksError::NotClosed { detail: format!("edge {a}-{b} is on one triangle only (a hole)") });
+        }
+    }
+    let v = m.signed_volume();
+    if v.is_nan() || v <= 0.0 {
+        return Err(BlocksError::EmptyVolume { volume_um3: v });
+    }
+    Ok(())
+}
+
+fn directed_edges(m: &TriMesh) -> HashMap<(u32, u32), u32> {
+    let mut e = HashMap::with_capacity(m.triangles.len() * 3);
+    for (i, t) in m.triangles.iter().enumerate() {
+        for k in 0..3 {
+            e.insert((t[k], t[(k + 1) % 3]), i as u32);
+        }
+    }
+    e
+}
+
+/// Split edge `u-v` (shared by triangles `t1 = (u, v, w1)` and `t2 = (v, u, w2)`) at its
+/// midpoint. Returns the new vertex.
+fn split_edge(m: &mut TriMesh, t1: usize, t2: usize, u: u32, v: u32) -> u32 {
+    let (pu, pv) = (m.vertices[u as usize], m.vertices[v as usize]);
+    let mid = scale(&add(&pu, &pv), 0.5);
+    let mi = m.vertices.len() as u32;
+    m.vertices.push(mid);
+    let rot = |t: [u32; 3], a: u32| -> [u32; 3] {
+        let k = t.iter().position(|&x| x == a).unwrap();
+        [t[k], t[(k + 1) % 3], t[(k + 2) % 3]]
+    };
+    let a = rot(m.triangles[t1], u); // (u, v, w1)
+    let b = rot(m.triangles[t2], v); // (v, u, w2)
+    m.triangles[t1] = [u, mi, a[2]];
+    m.triangles.push([mi, v, a[2]]);
+    m.triangles[t2] = [v, mi, b[2]];
+    m.triangles.push([mi, u, b[2]]);
+    mi
+}
+
+/// Longest-edge bisection until no edge is longer than `max_edge`.
+pub fn refine_surface(m: &mut TriMesh, max_edge: f64) {
+    loop {
+        let e = directed_edges(m);
+        let len = |m: &TriMesh, a: u32, b: u32| dist(&m.vertices[a as usize], &m.vertices[b as usize]);
+        let mut cand: Vec<(f64, u32, u32)> =
+            e.keys().filter(|(a, b)| a < b).map(|&(a, b)| (len(m, a, b), a, b)).filter(|c| c.0 > max_edge).collect();
+        if cand.is_empty() {
+            return;
+        }
+        cand.sort_by(|x, y| y.0.total_cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+        let mut touched = vec![false; m.triangles.len()];
+        let longest_of = |m: &TriMesh, t: usize, l: f64| {
+            let tr = m.triangles[t];
+            (0..3).all(|k| len(m, tr[k], tr[(k + 1) % 3]) <= l)
+        };
+        let mut did = false;
+        for (l, a, b) in cand {
+            let t1 = e[&(a, b)] as usize;
+            let t2 = e[&(b, a)] as usize;
+            if touched[t1] || touched[t2] || !longest_of(m, t1, l) || !longest_of(m, t2, l) {
+                continue;
+            }
+            touched[t1] = true;
+            touched[t2] = true;
+            split_edge(m, t1, t2, a, b);
+            touched.push(true);
+            touched.push(true);
+            did = true;
+        }
+        if !did {
+            // Cannot happen (the globally longest edge is longest in both its triangles).
+            return;
+        }
+    }
+}
+
+/// Normal axis of a triangle lying in an axis-aligned plane, if it does.
+fn axis_plane(m: &TriMesh, t: &[u32; 3]) -> Option<usize> {
+    let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+    (0..3).find(|&k| a[k] == b[k] && b[k] == c[k])
+}
+
+/// Move vertices of flat axis-aligned patches within their plane (or along their axis-aligned
+/// crease) by up to `amp` of their shortest edge, never folding a triangle.
+pub fn jitter_flat_patches(m: &mut TriMesh, amp: f64, rng: &mut ChaCha8Rng) {
+    let n = m.vertices.len();
+    let mut vt: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (i, t) in m.triangles.iter().enumerate() {
+        for &v in t {
+            vt[v as usize].push(i as u32);
+        }
+    }
+    for v in 0..n {
+        let mut fixed = [false; 3];
+        let mut ok = true;
+        for &t in &vt[v] {
+            match axis_plane(m, &m.triangles[t as usize]) {
+                Some(k) => fixed[k] = true,
+                None => ok = false,
+            }
+        }
+        if !ok || fixed.iter().all(|&f| f) {
+            continue;
+        }
+        let area2 = |m: &TriMesh, t: u32| -> f64 {
+            let tr = m.triangles[t as usize];
+            let k = axis_plane(m, &tr).unwrap();
+            let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+            let [a, b, c] = tr.map(|q| m.vertices[q as usize]);
+            (b[i] - a[i]) * (c[j] - a[j]) - (b[j] - a[j]) * (c[i] - a[i])
+        };
+        let before: Vec<f64> = vt[v].iter().map(|&t| area2(m, t)).collect();
+        let mut lmin = f64::INFINITY;
+        for &t in &vt[v] {
+            for &q in &m.triangles[t as usize] {
+                if q as usize != v {
+                    lmin = lmin.min(dist(&m.vertices[v], &m.vertices[q as usize]));
+                }
+            }
+        }
+        let old = m.vertices[v];
+        let mut p = old;
+        for k in 0..3 {
+            if !fixed[k] {
+                p[k] += amp * lmin * rng.gen_range(-1.0..1.0);
+            }
+        }
+        m.vertices[v] = p;
+        let good = vt[v].iter().zip(&before).all(|(&t, &b)| {
+            let a = area2(m, t);
+            a.signum() == b.signum() && a.abs() > 0.5 * b.abs()
+        });
+        if !good {
+            m.vertices[v] = old;
+        }
+    }
+}
+
+/// Lawson flips inside exactly flat patches until each is 2D-Delaunay.
+pub fn delaunay_flip_flat(m: &mut TriMesh) {
+    for _pass in 0..50 {
+        let e = directed_edges(m);
+        let mut touched = vec![false; m.triangles.len()];
+        let mut keys: Vec<(u32, u32)> = e.keys().filter(|(a, b)| a < b).cloned().collect();
+        keys.sort_unstable();
+        let mut did = false;
+        for (u, v) in keys {
+            let (t1, t2) = (e[&(u, v)] as usize, e[&(v, u)] as usize);
+            if touched[t1] || touched[t2] {
+                continue;
+            }
+            let third = |t: [u32; 3]| *t.iter().find(|&&x| x != u && x != v).unwrap();
+            let a = third(m.triangles[t1]);
+            let b = third(m.triangles[t2]);
+            let p = |i: u32| m.vertices[i as usize];
+            if orient(&p(u), &p(v), &p(a), &p(b)) != 0.0 || e.contains_key(&(a, b)) || e.contains_key(&(b, a)) {
+                continue;
+            }
+            // Apex off the plane, on the outer side of (u, v, a).
+            let nrm = cross(&sub(&p(v), &p(u)), &sub(&p(a), &p(u)));
+            let l = norm(&nrm).sqrt();
+            if l == 0.0 {
+                continue;
+            }
+            let cen = scale(&add(&add(&p(u), &p(v)), &p(a)), 1.0 / 3.0);
+            let apex = add(&cen, &scale(&nrm, 1.0 / l));
+            let s = orient(&p(u), &p(v), &p(a), &apex);
+            let inc = if s > 0.0 {
+                crate::delaunay::insphere(&p(u), &p(v), &p(a), &apex, &p(b))
+            } else {
+                crate::delaunay::insphere(&p(v), &p(u), &p(a), &apex, &p(b))
+            };
+            if inc <= 0.0 {
+                continue;
+            }
+            // Quad u, b, v, a (CCW): new triangles (u, b, a) and (b, v, a) must keep the side.
+            let s1 = orient(&p(u), &p(b), &p(a), &apex);
+            let s2 = orient(&p(b), &p(v), &p(a), &apex);
+            if s1.signum() != s.signum() || s2.signum() != s.signum() {
+                continue;
+            }
+            m.triangles[t1] = [u, b, a];
+            m.triangles[t2] = [b, v, a];
+            touched[t1] = true;
+            touched[t2] = true;
+            did = true;
+        }
+        if !did {
+            return;
+        }
+    }
+}
+
+/// Interior points: jittered BCC lattice inside the surface, `gap` spacings from it.
+fn interior_points(surf: &TriMesh, idx: &SurfaceIndex, o: &FillOptions, rng: &mut ChaCha8Rng) -> Vec<P3> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for p in &surf.vertices {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let mut out = Vec::new();
+    let lattice = |a: f64, keep: &dyn Fn(&P3) -> bool, out: &mut Vec<P3>, rng: &mut ChaCha8Rng| {
+        let n = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / a).ceil() as i64 + 1);
+        for sub_lattice in 0..2 {
+            let off = 0.5 * a * sub_lattice as f64;
+            for iz in 0..n[2] {
+                for iy in 0..n[1] {
+                    for ix in 0..n[0] {
+                        let mut p =
+                            [lo[0] + off + ix as f64 * a, lo[1] + off + iy as f64 * a, lo[2] + off + iz as f64 * a];
+                        for v in p.iter_mut() {
+                            *v += o.jitter * a * rng.gen_range(-1.0..1.0);
+                        }
+                        if keep(&p) && !idx.closer_than(&p, o.gap * o.spacing_um) && idx.inside(&p) {
+                            out.push(p);
+                        }
+                    }
+                }
+            }
+        }
+    };
+    if o.grade {
+        let depth = o.grade_depth * o.spacing_um;
+        // Fine lattice near the surface, coarse (double) deep inside.
+        lattice(o.spacing_um, &|p: &P3| idx.closer_than(p, depth), &mut out, rng);
+        lattice(2.0 * o.spacing_um, &|p: &P3| !idx.closer_than(p, depth + o.spacing_um), &mut out, rng);
+    } else {
+        lattice(o.spacing_um, &|_| true, &mut out, rng);
+    }
+    out
+}
+
+fn face_key(a: u32, b: u32, c: u32) -> [u32; 3] {
+    let mut k = [a, b, c];
+    k.sort_unstable();
+    k
+}
+
+/// Inside tets of a triangulation whose faces include every surface triangle: flood fill from
+/// the bounding tetrahedron, never crossing a surface triangle.
+fn classify(dt: &Delaunay, surf_faces: &HashSet<[u32; 3]>) -> Vec<bool> {
+    let nt = dt.tets.len();
+    let mut outside = vec![false; nt];
+    let mut stack: Vec<u32> = Vec::new();
+    for t in 0..nt {
+        if dt.alive[t] && !dt.is_finite(t) {
+            outside[t] = true;
+            stack.push(t as u32);
+        }
+    }
+    while let Some(t) = stack.pop() {
+        let tv = dt.tets[t as usize];
+        for j in 0..4 {
+            let n = dt.nbr[t as usize][j];
+            if n == crate::delaunay::NONE || outside[n as usize] {
+                continue;
+            }
+            let f = FACE[j];
+            if surf_faces.contains(&face_key(tv[f[0]], tv[f[1]], tv[f[2]])) {
+                continue;
+            }
+            outside[n as usize] = true;
+            stack.push(n);
+        }
+    }
+    (0..nt).map(|t| dt.alive[t] && !outside[t]).collect()
+}
+
+struct Built {
+    dt: Delaunay,
+    inside: Vec<bool>,
+}
+
+/// Triangulate, recover the surface (clearing diametral balls, splitting edges), classify.
+fn build(
+    surf: &mut TriMesh,
+    interior: &mut Vec<P3>,
+    stats: &mut FillStats,
+    seed: u64,
+    spacing: f64,
+) -> Result<Built, BlocksError> {
+    const MAX_ROUNDS: usize = 40;
+    for round in 0..MAX_ROUNDS {
+        let ns = surf.vertices.len();
+        let mut pts = surf.vertices.clone();
+        pts.extend_from_slice(interior);
+        let dt = Delaunay::new(&pts, seed);
+        if let Some(&d) = dt.duplicates.first() {
+            return Err(BlocksError::NotClosed { detail: format!("point {d} duplicates another vertex") });
+        }
+        let mut faces: HashSet<[u32; 3]> = HashSet::with_capacity(dt.tets.len() * 2);
+        for (t, tv) in dt.tets.iter().enumerate() {
+            if dt.alive[t] {
+                for f in FACE {
+                    faces.insert(face_key(tv[f[0]], tv[f[1]], tv[f[2]]));
+                }
+            }
+        }
+        let missing: Vec<usize> = (0..surf.triangles.len())
+            .filter(|&i| {
+                let t = surf.triangles[i];
+                !faces.contains(&face_key(t[0], t[1], t[2]))
+            })
+            .collect();
+        stats.recovery_rounds = round;
+        if missing.is_empty() {
+            let surf_faces: HashSet<[u32; 3]> = surf.triangles.iter().map(|t| face_key(t[0], t[1], t[2])).collect();
+            let inside = classify(&dt, &surf_faces);
+            return Ok(Built { dt, inside });
+        }
+        if round + 1 == MAX_ROUNDS {
+            return Err(BlocksError::Recovery { missing: missing.len(), rounds: MAX_ROUNDS });
+        }
+        let grid = PointGrid::new(interior, spacing);
+        let mut remove = vec![false; interior.len()];
+        let mut splits: Vec<(u32, u32)> = Vec::new();
+        let mut near = Vec::new();
+        for &i in &missing {
+            let t = surf.triangles[i];
+            let [a, b, c] = t.map(|q| surf.vertices[q as usize]);
+            let (cc, r) = tri_circumcircle(&a, &b, &c);
+            near.clear();
+            grid.within(interior, &cc, r * (1.0 + 1e-9), &mut near);
+            if near.is_empty() {
+                let l = [dist(&a, &b), dist(&b, &c), dist(&c, &a)];
+                let k = (0..3).max_by(|&x, &y| l[x].total_cmp(&l[y])).unwrap();
+                let (u, v) = (t[k], t[(k + 1) % 3]);
+                splits.push((u.min(v), u.max(v)));
+            } else {
+                for &q in &near {
+                    remove[q as usize] = true;
+                }
+            }
+        }
+        let _ = ns;
+        let before = interior.len();
+        let mut k = 0;
+        interior.retain(|_| {
+            k += 1;
+            !remove[k - 1]
+        });
+        stats.removed_interior_points += before - interior.len();
+        splits.sort_unstable();
+        splits.dedup();
+        for (u, v) in splits {
+            let e = directed_edges(surf);
+            if let (Some(&t1), Some(&t2)) = (e.get(&(u, v)), e.get(&(v, u))) {
+                split_edge(surf, t1 as usize, t2 as usize, u, v);
+                stats.steiner_points += 1;
+            }
+        }
+    }
+    unreachable!()
+}
+
+fn tet_points(points: &[P3], t: &[u32; 4]) -> [P3; 4] {
+    t.map(|i| points[i as usize])
+}
+
+/// Fill a closed surface with tetrahedral blocks.
+pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> {
+    check_closed(surface)?;
+    if !(o.spacing_um > 0.0 && o.surface_edge_um > 0.0) {
+        return Err(BlocksError::BadSize { detail: "edge lengths must be positive".into() });
+    }
+    let mut stats = FillStats { surface_triangles_in: surface.triangles.len(), ..Default::default() };
+    let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
+    let mut surf = surface.clone();
+    // Bisection halves edges: allow 1.25x so the mean surface edge stays near the target.
+    refine_surface(&mut surf, 1.25 * o.surface_edge_um);
+    jitter_flat_patches(&mut surf, 0.15, &mut rng);
+    delaunay_flip_flat(&mut surf);
+    stats.surface_volume_um3 = surf.signed_volume();
+    let idx_tris = surf.triangles.clone();
+    let idx_verts = surf.vertices.clone();
+    let idx = SurfaceIndex::new(&idx_verts, &idx_tris, o.spacing_um);
+    let mut interior = interior_points(&surf, &idx, o, &mut rng);
+    let mut built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um)?;
+
+    // Sliver removal by perturbing interior vertices.
+    let mut first = true;
+    for _round in 0..o.perturb_rounds {
+        let ns = surf.vertices.len();
+        let mut pts = surf.vertices.clone();
+        pts.extend_from_slice(&interior);
+        let bad: Vec<usize> = (0..built.dt.tets.len())
+            .filter(|&t| built.inside[t] && min_dihedral_deg(&tet_points(&pts, &built.dt.tets[t])) < o.min_dihedral_deg)
+            .collect();
+        if first {
+            stats.slivers_before_perturbation = bad.len();
+            first = false;
+        }
+        if bad.is_empty() {
+            break;
+        }
+        let moved = perturb(&pts, ns, &built, &bad, &surf, &idx, o, &mut rng);
+        if moved.is_empty() {
+            break;
+        }
+        stats.perturbed_vertices += moved.len();
+        for (v, q) in moved {
+            interior[v - ns] = q;
+        }
+        built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um)?;
+    }
+
+    let ns = surf.vertices.len();
+    let mut pts = surf.vertices.clone();
+    pts.extend_from_slice(&interior);
+    let mut tets = Vec::new();
+    for t in 0..built.dt.tets.len() {
+        if built.inside[t] {
+            let tv = built.dt.tets[t];
+            let tp = tet_points(&pts, &tv);
+            if orient(&tp[0], &tp[1], &tp[2], &tp[3]) > 0.0 {
+                tets.push(tv);
+            }
+        }
+    }
+    // Drop points used by no block (interior points cut off by recovery cannot be; keep all
+    // surface points so the surface indexing stays valid).
+    let mut used = vec![false; pts.len()];
+    for t in &tets {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    let mut remap = vec![u32::MAX; pts.len()];
+    let mut new_pts = Vec::with_capacity(pts.len());
+    for (i, p) in pts.iter().enumerate() {
+        if i < ns || used[i] {
+            remap[i] = new_pts.len() as u32;
+            new_pts.push(*p);
+        }
+    }
+    // Deterministic block order: by Hilbert-ish sort of the lowest vertex id after remap.
+    let mut tets: Vec<[u32; 4]> = tets.into_iter().map(|t| t.map(|v| remap[v as usize])).collect();
+    tets.sort_unstable_by_key(|t| {
+        let m = *t.iter().min().unwrap();
+        (m, *t)
+    });
+    stats.surface_triangles = surf.triangles.len();
+    stats.surface_vertices = ns;
+    stats.interior_points = new_pts.len() - ns;
+    stats.union_volume_um3 = tets
+        .iter()
+        .map(|t| {
+            crate::delaunay::tet_volume(
+                &new_pts[t[0] as usize],
+                &new_pts[t[1] as usize],
+                &new_pts[t[2] as usize],
+                &new_pts[t[3] as usize],
+            )
+        })
+        .sum();
+    Ok(TetMesh { points: new_pts, n_surface: ns, tets, surface: surf, stats })
+}
+
+/// One round of sliver-vertex perturbation. Returns (vertex, new position) for accepted moves.
+#[allow(clippy::too_many_arguments)]
+fn perturb(
+    pts: &[P3],
+    ns: usize,
+    built: &Built,
+    bad: &[usize],
+    surf: &TriMesh,
+    idx: &SurfaceIndex,
+    o: &FillOptions,
+    rng: &mut ChaCha8Rng,
+) -> Vec<(usize, P3)> {
+    let dt = &built.dt;
+    let n = pts.len();
+    let mut vt: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for t in 0..dt.tets.len() {
+        if dt.is_finite(t) {
+            for &v in &dt.tets[t] {
+                vt[v as usize].push(t as u32);
+            }
+        }
+    }
+    let ring = |v: usize| -> Vec<u32> {
+        let mut r: Vec<u32> = vt[v].iter().flat_map(|&t| dt.tets[t as usize]).filter(|&q| q as usize != v).collect();
+        r.sort_unstable();
+        r.dedup();
+        r
+    };
+    let surf_set: HashSet<[u32; 3]> = surf.triangles.iter().map(|t| face_key(t[0], t[1], t[2])).collect();
+    let mut done = vec![false; n];
+    let mut moved = Vec::new();
+    let mut cur = pts.to_vec();
+    for &b in bad {
+        let tv = dt.tets[b];
+        let tp = tet_points(&cur, &tv);
+        if min_dihedral_deg(&tp) >= o.min_dihedral_deg {
+            continue;
+        }
+        let cc = tet_circumcenter(&tp);
+        // Movers: the block's interior vertices, else interior neighbours nearest its circumcentre.
+        let mut movers: Vec<usize> = tv.iter().map(|&v| v as usize).filter(|&v| v >= ns).collect();
+        if movers.is_empty() {
+            let mut nb: Vec<u32> = tv.iter().flat_map(|&v| ring(v as usize)).filter(|&q| q as usize >= ns).collect();
+            nb.sort_unstable();
+            nb.dedup();
+            nb.sort_by(|&x, &y| dist(&cur[x as usize], &cc).total_cmp(&dist(&cur[y as usize], &cc)));
+            movers = nb.into_iter().take(3).map(|q| q as usize).collect();
+        }
+        for v in movers {
+            if done[v] {
+                continue;
+            }
+            done[v] = true;
+            let n1 = ring(v);
+            let mut region: Vec<u32> = n1.clone();
+            region.extend(tv.iter().filter(|&&q| q as usize != v));
+            region.sort_unstable();
+            region.dedup();
+            let mut local: Vec<u32> =
+                region.iter().flat_map(|&q| ring(q as usize)).filter(|&q| q as usize != v).collect();
+            local.extend(&region);
+            local.sort_unstable();
+            local.dedup();
+            let lmin = n1.iter().map(|&q| dist(&cur[q as usize], &cur[v])).fold(f64::INFINITY, f64::min);
+            let score = |q: &P3| -> f64 {
+                let mut lp: Vec<P3> = local.iter().map(|&i| cur[i as usize]).collect();
+                lp.push(*q);
+                let qi = local.len() as u32;
+                let in_region: HashSet<u32> = local
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, g)| region.binary_search(g).is_ok())
+                    .map(|(i, _)| i as u32)
+                    .chain(std::iter::once(qi))
+                    .collect();
+                let ldt = Delaunay::new(&lp, 3);
+                let gid = |i: u32| if i == qi { v as u32 } else { local[i as usize] };
+                let mut s = 180.0f64;
+                let mut faces: HashSet<[u32; 3]> = HashSet::new();
+                for t in ldt.finite_tets() {
+                    if !t.iter().all(|i| in_region.contains(i)) {
+                        continue;
+                    }
+                    let g = t.map(gid);
+                    for f in FACE {
+                        faces.insert(face_key(g[f[0]], g[f[1]], g[f[2]]));
+                    }
+                    let p4 = t.map(|i| lp[i as usize]);
+                    if g.iter().all(|&x| (x as usize) < ns) {
+                        let c = scale(&add(&add(&p4[0], &p4[1]), &add(&p4[2], &p4[3])), 0.25);
+                        if !idx.inside(&c) {
+                            continue;
+                        }
+                    }
+                    s = s.min(min_dihedral_deg(&p4));
+                }
+                // Every surface triangle within the region must stay a face.
+                for &a in &region {
+                    if (a as usize) >= ns {
+                        continue;
+                    }
+                    for &t in &vt[a as usize] {
+                        let tt = dt.tets[t as usize];
+                        for f in FACE {
+                            let k = face_key(tt[f[0]], tt[f[1]], tt[f[2]]);
+                            if surf_set.contains(&k)
+                                && k.iter().all(|x| region.binary_search(x).is_ok())
+                                && !faces.contains(&k)
+                            {
+                                return -1.0;
+                            }
+                        }
+                    }
+                }
+                s
+            };
+            let base = score(&cur[v]);
+            let mut best = (base, cur[v]);
+            for trial in 0..24 {
+                let q = if trial < 6 && !tv.contains(&(v as u32)) {
+                    let f = 0.25 + 0.15 * trial as f64;
+                    add(&cur[v], &scale(&sub(&cc, &cur[v]), f))
+                } else {
+                    let r = 0.35 * lmin;
+                    let d = [rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)];
+                    add(&cur[v], &scale(&d, r))
+                };
+                if idx.closer_than(&q, 0.2 * o.spacing_um) || !idx.inside(&q) {
+                    continue;
+                }
+                let s = score(&q);
+                if s > best.0 {
+                    best = (s, q);
+                }
+                if best.0 >= o.min_dihedral_deg + 5.0 {
+                    break;
+                }
+            }
+            if best.0 > base {
+                cur[v] = best.1;
+                moved.push((v, best.1));
+            }
+        }
+    }
+    moved
+}
