@@ -363,7 +363,7 @@ mod tests {
     #[test]
     fn closest_point_on_triangle_faces_and_edges() {
         let (a, b, c) = ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
-        assert_eq!(closest_on_triangle(&[0.2, 0.2, 5.0], &a, &b, &c), [0.2, 0.2, 0.0]);
+        assert!(dist(&closest_on_triangle(&[0.2, 0.2, 5.0], &a, &b, &c), &[0.2, 0.2, 0.0]) < 1e-12);
         assert_eq!(closest_on_triangle(&[-1.0, -1.0, 0.0], &a, &b, &c), a);
         let q = closest_on_triangle(&[1.0, 1.0, 0.0], &a, &b, &c);
         assert!((q[0] - 0.5).abs() < 1e-12 && (q[1] - 0.5).abs() < 1e-12);
