@@ -175,3 +175,55 @@ fn two_blocks_pulled_apart_dynamically_break_at_tensile_strength() {
     }
     panic!("bond did not break");
 }
+
+#[test]
+fn prestressed_bond_rotated_rigidly_keeps_its_stress_and_turns_with_the_pair() {
+    // Load a two-block bond in shear, tension, bending and twist, then spin the pair rigidly by
+    // 90° about an oblique axis (kinematically driven): the force and moment on B must turn
+    // with the pair and the strain energy must stay the same (objectivity of the update).
+    let mut c = chain(1, &BondParams::default());
+    c.blocks[1].fixed = true;
+    let dt = c.dt();
+    let (kn, _) = c.bonds[0].2.translational_stiffness_n_per_m();
+    let load_steps = 200;
+    let target = 0.3 * 290e6 * c.bonds[0].2.area_m2() / kn;
+    c.blocks[1].v = Vector3::new(0.3, 1.0, -0.6).normalize() * (target / (load_steps as f64 * dt));
+    c.blocks[1].w = Vector3::new(0.5, -0.2, 0.4) * 0.3 * 290e6 / (1e15 * 25e-6) / (load_steps as f64 * dt);
+    for _ in 0..load_steps {
+        assert_eq!(c.step(dt, Vector3::zeros(), 0.0)[0], BondOutcome::Intact);
+        let b = &mut c.blocks[1];
+        let rot = UnitQuaternion::from_scaled_axis(b.w * dt);
+        b.pose = Isometry3::from_parts(Translation3::from(b.pose.translation.vector + b.v * dt), rot * b.pose.rotation);
+    }
+    let bond = &c.bonds[0].2;
+    let (f0, m0, e0) = (bond.force_on_b(), bond.moment_on_b(), bond.strain_energy_j());
+    assert!(bond.shear_force_n().norm() > 0.1 * f0.norm() && bond.bending_moment_nm().norm() > 0.0);
+    assert!(bond.twist_moment_nm().abs() > 0.0);
+    // Rigid spin about the pair's midpoint.
+    let axis = Vector3::new(1.0, 2.0, 2.0).normalize();
+    let spin_steps = 20_000;
+    let omega = axis * (std::f64::consts::FRAC_PI_2 / (spin_steps as f64 * dt));
+    let o = nalgebra::center(
+        &Point3::from(c.blocks[0].pose.translation.vector),
+        &Point3::from(c.blocks[1].pose.translation.vector),
+    );
+    c.blocks[0].fixed = true;
+    for _ in 0..spin_steps {
+        for b in c.blocks.iter_mut() {
+            b.w = omega;
+            b.v = omega.cross(&(Point3::from(b.pose.translation.vector) - o));
+        }
+        assert_eq!(c.step(dt, Vector3::zeros(), 0.0)[0], BondOutcome::Intact);
+        let step_rot = UnitQuaternion::from_scaled_axis(omega * dt);
+        for b in c.blocks.iter_mut() {
+            let x = o + step_rot * (Point3::from(b.pose.translation.vector) - o);
+            b.pose = Isometry3::from_parts(Translation3::from(x.coords), step_rot * b.pose.rotation);
+        }
+    }
+    let r = UnitQuaternion::from_scaled_axis(axis * std::f64::consts::FRAC_PI_2);
+    let bond = &c.bonds[0].2;
+    let (f1, m1, e1) = (bond.force_on_b(), bond.moment_on_b(), bond.strain_energy_j());
+    assert!((f1 - r * f0).norm() < 5e-4 * f0.norm(), "force {f1:?} vs rotated {:?}", r * f0);
+    assert!((m1 - r * m0).norm() < 5e-4 * m0.norm(), "moment {m1:?} vs rotated {:?}", r * m0);
+    assert!((e1 - e0).abs() < 1e-9 * e0, "energy {e1:e} vs {e0:e}");
+}
