@@ -5,6 +5,7 @@
 //! (counter-clockwise triangles seen from outside). Method and accuracy: docs/mesh.md.
 
 pub mod field;
+pub mod io;
 
 pub mod mc;
 
