@@ -1,1 +1,106 @@
-//! Contract module: filled by the stage that writes it.
+//! `summary.json`: the report `bbm-simulate` writes at the end of a run
+//! (docs/contracts.d/sim.md, "Summary file"). SI units in every key name.
+
+use serde::{Deserialize, Serialize};
+
+/// Current value of [`SummaryFile::format_version`].
+pub const SUMMARY_FORMAT_VERSION: u32 = 1;
+
+/// The whole summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SummaryFile {
+    /// "bbm-simulate".
+    pub tool: String,
+    pub version: String,
+    pub format_version: u32,
+    /// The scene file as given on the command line.
+    pub scene_file: String,
+    /// The scene with every default filled in, as run (repeatable from this alone).
+    pub scene: crate::scene::SceneFile,
+    /// Command-line overrides in effect.
+    pub dt_factor: f64,
+    pub threads: usize,
+    pub n_blocks: usize,
+    pub n_grains: usize,
+    /// Largest top-plate force, N (compression positive).
+    pub peak_load_n: f64,
+    /// Top-plate displacement at the peak, m.
+    pub displacement_at_peak_m: f64,
+    /// Least-squares slope of force against displacement over `stiffness_range_m`, N/m.
+    pub stiffness_n_per_m: Option<f64>,
+    /// Displacement range of that fit, m (pre-peak points with force in the stated fraction of the peak).
+    pub stiffness_range_m: Option<[f64; 2]>,
+    pub stiffness_fit_fraction_of_peak: [f64; 2],
+    /// Time step used (the last one when automatic), s.
+    pub dt_s: f64,
+    /// Critical-step estimate it was derived from and what set it.
+    pub dt_critical_s: f64,
+    pub dt_limit: String,
+    /// Inertial density scaling factor (1 = none).
+    pub density_scaling: f64,
+    pub steps: u64,
+    pub simulated_time_s: f64,
+    pub wall_time_s: f64,
+    pub steps_per_s: f64,
+    /// Block–block contact evaluations (pairs that reached the narrow phase or a bond update), summed over steps.
+    pub contact_steps: u64,
+    pub contact_steps_per_s: f64,
+    pub energy: EnergySummary,
+    /// |E_in − E_stored − E_dissipated| / max(E_in, tiny), E_in = boundary work + body work.
+    pub energy_balance_error: f64,
+    pub stages: Vec<StageSummary>,
+    /// Bond counts (present when the scene has a bond group).
+    pub bonds: Option<BondSummary>,
+    /// Fracture results written by the fracture module (breakage energy, fragments, ...).
+    #[serde(default)]
+    pub fracture: Option<serde_json::Value>,
+}
+
+/// Energy partitions at the end of the run, J (dem-notes §1.9; dissipations ≥ 0).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct EnergySummary {
+    /// Work done by the walls on the blocks.
+    pub boundary_work_j: f64,
+    /// Work done by gravity (and prescribed-velocity fixity reactions are excluded).
+    pub body_work_j: f64,
+    pub kinetic_j: f64,
+    /// Linear contact strain energy ½(N²/kn + |S|²/ks), block–block and block–wall.
+    pub strain_j: f64,
+    pub bond_strain_j: f64,
+    pub slip_j: f64,
+    pub damping_j: f64,
+    /// Bond strain energy released at breakage.
+    pub broken_bond_j: f64,
+    /// Kinetic + strain at the start (initial state), J.
+    pub initial_j: f64,
+}
+
+/// One stage's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageSummary {
+    pub kind: String,
+    pub steps: u64,
+    pub end_time_s: f64,
+    /// Why it ended: "max_steps", "unbalanced_force_ratio", "kinetic_energy_ratio",
+    /// "max_displacement", "force_dropped".
+    pub end_reason: String,
+}
+
+/// Bonds installed and broken.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct BondSummary {
+    pub shared_faces: usize,
+    pub bonds_created: usize,
+    /// Each shared face not bonded, with the reason.
+    pub not_bonded: Vec<NotBonded>,
+    pub broken_tension: usize,
+    pub broken_shear: usize,
+}
+
+/// A shared face that got no bond.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NotBonded {
+    pub a: u32,
+    pub b: u32,
+    pub reason: String,
+}
