@@ -1,0 +1,143 @@
+//! `bbm-scene BLOCKS.json --out DIR`: write DIR/scene.json for a specimen made by bbm-mesh,
+//! with the loading plates placed on the blocks' extremes (paper Table 1 defaults).
+use anyhow::Context;
+use bbm_contracts::scene::BondGroup;
+use bbm_report::scene::{make_scene, SceneOptions};
+use clap::Parser;
+use std::path::PathBuf;
+
+/// Make a bbm-simulate scene file (1D compression between plates) for a blocks file.
+#[derive(Parser)]
+#[command(version)]
+struct Args {
+    /// blocks.json written by bbm-mesh.
+    input: PathBuf,
+    /// Folder to write scene.json into (created if absent).
+    #[arg(long)]
+    out: PathBuf,
+    /// Frictionless cylindrical mold radius, µm (default: none, unconfined).
+    #[arg(long)]
+    mold_radius_um: Option<f64>,
+    /// No bonds: blocks only touch through linear contacts.
+    #[arg(long)]
+    unbonded: bool,
+    /// Bond tensile and shear strength, MPa (290).
+    #[arg(long, default_value_t = 290.0)]
+    bond_strength_mpa: f64,
+    /// Bond effective modulus, GPa (70).
+    #[arg(long, default_value_t = 70.0)]
+    bond_modulus_gpa: f64,
+    /// Bond normal-to-shear stiffness ratio (2).
+    #[arg(long, default_value_t = 2.0)]
+    bond_kappa: f64,
+    /// Bond radius multiplier (1).
+    #[arg(long, default_value_t = 1.0)]
+    bond_radius_multiplier: f64,
+    /// Linear contact effective modulus, GPa (70).
+    #[arg(long, default_value_t = 70.0)]
+    linear_modulus_gpa: f64,
+    /// Linear contact friction coefficient (0.5).
+    #[arg(long, default_value_t = 0.5)]
+    friction: f64,
+    /// Plate–block normal stiffness, N/m (default: modulus-based, kn = A·E/R).
+    #[arg(long)]
+    plate_stiffness_n_per_m: Option<f64>,
+    /// Stop loading at this plate displacement, µm (100).
+    #[arg(long, default_value_t = 100.0)]
+    max_displacement_um: f64,
+    /// Stop loading once the force has dropped to this fraction of its peak (0.5).
+    #[arg(long, default_value_t = 0.5)]
+    stop_fraction: f64,
+    /// Plate speed, m/s (0.035, the paper's rate).
+    #[arg(long, default_value_t = 0.035)]
+    plate_speed_m_per_s: f64,
+    /// Settling steps under gravity before loading (2000; 0 = none).
+    #[arg(long, default_value_t = 2000)]
+    settle_steps: u64,
+    /// Upper bound on loading steps (2,000,000).
+    #[arg(long, default_value_t = 2_000_000)]
+    max_load_steps: u64,
+    /// Safety factor on the critical time step (0.8).
+    #[arg(long, default_value_t = 0.8)]
+    dt_factor: f64,
+    /// Inertial density scaling factor, ≥ 1 (1 = none).
+    #[arg(long, default_value_t = 1.0)]
+    density_scaling: f64,
+    /// A history row every this many steps (100).
+    #[arg(long, default_value_t = 100)]
+    history_every: u64,
+    /// A frame every this many steps (0 = first and last only).
+    #[arg(long, default_value_t = 0)]
+    frame_every: u64,
+}
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("bbm-scene: error: {e:#}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}
+
+fn run() -> anyhow::Result<()> {
+    let a = Args::parse();
+    let text = std::fs::read_to_string(&a.input).with_context(|| format!("cannot read {}", a.input.display()))?;
+    let blocks: bbm_contracts::blocks::BlocksFile =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a blocks file", a.input.display()))?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let out_abs = std::fs::canonicalize(&a.out)?;
+    let in_abs = std::fs::canonicalize(&a.input)?;
+    let rel = relative(&in_abs, &out_abs);
+    let mut wall = bbm_contracts::scene::WallGroup { plate_friction: a.friction, ..Default::default() };
+    wall.normal_stiffness_n_per_m = a.plate_stiffness_n_per_m;
+    let opts = SceneOptions {
+        blocks_file: rel,
+        linear: bbm_contracts::scene::LinearGroup {
+            modulus_pa: a.linear_modulus_gpa * 1e9,
+            stiffness_ratio: 2.0,
+            friction: a.friction,
+        },
+        bond: (!a.unbonded).then_some(BondGroup {
+            modulus_pa: a.bond_modulus_gpa * 1e9,
+            stiffness_ratio: a.bond_kappa,
+            radius_multiplier: a.bond_radius_multiplier,
+            tensile_strength_pa: a.bond_strength_mpa * 1e6,
+            shear_strength_pa: a.bond_strength_mpa * 1e6,
+        }),
+        wall,
+        mold_radius_m: a.mold_radius_um.map(|r| r * 1e-6),
+        max_displacement_m: a.max_displacement_um * 1e-6,
+        stop_at_fraction_of_peak: a.stop_fraction,
+        plate_speed_m_per_s: a.plate_speed_m_per_s,
+        settle_steps: a.settle_steps,
+        max_load_steps: a.max_load_steps,
+        dt_factor: a.dt_factor,
+        density_scaling: a.density_scaling,
+        gravity: true,
+        history_every_steps: a.history_every,
+        frame_every_steps: a.frame_every,
+        ..SceneOptions::default()
+    };
+    let scene = make_scene(&blocks, &opts).with_context(|| format!("{}", a.input.display()))?;
+    let path = a.out.join("scene.json");
+    bbm_volume::atomic::write_json_atomic(&path, &scene).with_context(|| format!("cannot write {}", path.display()))?;
+    println!("scene: {}", path.display());
+    Ok(())
+}
+
+/// Path of `target` relative to folder `base` (both absolute).
+fn relative(target: &std::path::Path, base: &std::path::Path) -> String {
+    let t: Vec<_> = target.components().collect();
+    let b: Vec<_> = base.components().collect();
+    let common = t.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    let mut p = std::path::PathBuf::new();
+    for _ in common..b.len() {
+        p.push("..");
+    }
+    for c in &t[common..] {
+        p.push(c);
+    }
+    p.display().to_string()
+}
