@@ -8,6 +8,7 @@ pub mod field;
 pub mod io;
 
 pub mod mc;
+pub mod remesh;
 
 pub mod spatial;
 pub mod trimesh;
