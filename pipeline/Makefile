@@ -1,0 +1,52 @@
+# bbm pipeline: the reference paper's specimens as file-based make targets.
+#
+#   make demo            column3 phantom -> segment -> mesh -> simulate -> report (the README's command)
+#   make cube            1 mm calibration cube, ~6,600 bonded blocks, unconfined 1D compression
+#   make grain           one rough grain between plates
+#   make column3         three grains in the frictionless mold (real shapes)
+#   make column3-spheres the same with equal-volume spheres
+#   make convergence     peak load against block edge length (paper Fig. 5)
+#   make report          HTML pages of every run present under out/
+#
+# Outputs go to out/<target>/{phantom,segment,mesh,scene,sim}/ and out/<target>/report.html.
+# Every rule depends on its inputs and the binary that makes it, so only what changed reruns;
+# `make -j2` is safe (no two rules write the same file). Override any variable on the command line,
+# e.g. `make demo DEMO_EDGE_UM=120`.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DELETE_ON_ERROR:
+# Keep every stage output (pattern-rule intermediates are results here, not scratch).
+.SECONDARY:
+
+ROOT := $(abspath ..)
+BIN := $(ROOT)/target/release
+OUT := out
+CARGO ?= cargo
+THREADS ?= 2
+
+PHANTOM := $(BIN)/bbm-phantom
+SEGMENT := $(BIN)/bbm-segment
+MESH := $(BIN)/bbm-mesh
+SIMULATE := $(BIN)/bbm-simulate
+SCENE := $(BIN)/bbm-scene
+REPORT := $(BIN)/bbm-report
+TOOLS := $(PHANTOM) $(SEGMENT) $(MESH) $(SIMULATE) $(SCENE) $(REPORT)
+
+.PHONY: all demo cube grain column3 column3-spheres convergence report tools clean help
+all: demo
+
+help:
+	@sed -n '3,13p' Makefile
+
+# One cargo call builds every binary; cargo itself decides whether anything changed, and leaves
+# the files untouched when nothing did, so the stage rules below rerun only on real changes.
+tools:
+	@cd $(ROOT) && $(CARGO) build --release --quiet -p bbm-phantom -p bbm-segment -p bbm-mesh -p bbm-sim -p bbm-report
+$(TOOLS): tools ;
+
+include stages.mk
+include studies.mk
+
+clean:
+	rm -rf $(OUT)

@@ -1,0 +1,56 @@
+# The studies: each sets the parameters of its stage chain.
+
+# --- demo: column3, coarse blocks and density scaling so it finishes in minutes on 2 cores.
+DEMO_EDGE_UM ?= 150
+$(OUT)/demo/%: PHANTOM_ARGS = column3 --seed 1
+$(OUT)/demo/%: MESH_ARGS = --edge-um $(DEMO_EDGE_UM)
+$(OUT)/demo/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 80 --density-scaling 1e4
+demo: $(OUT)/demo/report.html
+
+# --- column3 / column3-spheres: the paper's three-grain columns at 60 um blocks (Fig. 6, Tables 3-4).
+$(OUT)/column3/%: PHANTOM_ARGS = column3 --seed 1
+$(OUT)/column3/%: MESH_ARGS = --edge-um 60
+$(OUT)/column3/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 120 --density-scaling 100
+column3: $(OUT)/column3/report.html
+
+$(OUT)/column3-spheres/%: PHANTOM_ARGS = column3 --seed 1
+$(OUT)/column3-spheres/%: MESH_ARGS = --edge-um 60 --shape sphere
+$(OUT)/column3-spheres/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 120 --density-scaling 100
+column3-spheres: $(OUT)/column3-spheres/report.html
+
+# --- grain: one rough grain between plates (Fig. 2b, Table 2).
+$(OUT)/grain/%: PHANTOM_ARGS = grain --seed 1
+$(OUT)/grain/%: MESH_ARGS = --edge-um 60
+$(OUT)/grain/%: SCENE_ARGS = --max-displacement-um 120 --density-scaling 100
+grain: $(OUT)/grain/report.html
+
+# --- cube: the calibration cube is filled from its exact surface, not a scan (Fig. 2a, Table 2).
+CUBE_BLOCKS ?= 6600
+$(OUT)/cube/phantom/cube.stl: $(PHANTOM)
+	@mkdir -p $(@D)
+	$(PHANTOM) cube --out $(@D) --quiet
+$(OUT)/cube/mesh/blocks.json: $(OUT)/cube/phantom/cube.stl $(MESH)
+	@mkdir -p $(@D)
+	$(MESH) $< --out $(@D) --blocks $(CUBE_BLOCKS) --threads $(THREADS) --quiet
+$(OUT)/cube/%: SCENE_ARGS = --max-displacement-um 40 --density-scaling 100
+$(OUT)/cube/report.html: $(OUT)/cube/sim/summary.json $(REPORT)
+	$(REPORT) $(OUT)/cube --out $(OUT)/cube
+cube: $(OUT)/cube/report.html
+
+# --- convergence: peak load against block edge for the rough grain (Fig. 5).
+CONV_EDGES_UM ?= 150 120 100 80 60
+conv_summaries := $(foreach e,$(CONV_EDGES_UM),$(OUT)/convergence/e$(e)/sim/summary.json)
+$(OUT)/convergence/e%/segment/labels.tif: $(OUT)/grain/segment/labels.tif
+	@mkdir -p $(@D)
+	cp $< $@
+$(OUT)/convergence/e%/mesh/blocks.json: $(OUT)/convergence/e%/segment/labels.tif $(MESH)
+	@mkdir -p $(@D)
+	$(MESH) $< --out $(@D) --edge-um $* --threads $(THREADS) --quiet
+$(OUT)/convergence/%: SCENE_ARGS = --max-displacement-um 120 --density-scaling 100
+$(OUT)/convergence/convergence.json: $(conv_summaries) $(REPORT)
+	$(BIN)/bbm-report $(OUT)/convergence --out $(OUT)/convergence --quiet
+	@echo "convergence: $(conv_summaries)"
+convergence: $(OUT)/convergence/convergence.json
+
+report:
+	@for d in $(OUT)/*/; do [ -d "$$d" ] && $(REPORT) "$$d" --out "$$d" --quiet && echo "report: $$d/report.html" || true; done
