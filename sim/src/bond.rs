@@ -549,7 +549,7 @@ impl BondingReport {
     }
 }
 
-/// A bond and the blocks it joins (A = `a`, B = `b`, normal A → B).
+/// A bond and the blocks it joins (A = `a` < B = `b`, normal A → B).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BondedPair {
     /// Index of the face in the blocks file's `shared_faces`.
@@ -563,7 +563,8 @@ pub struct BondedPair {
 /// in metres after `length_to_m`), and reports each face not bonded with its reason. Bonding does
 /// not look at gaps: it uses the face records only, so it never depends on tiny gaps or overlaps
 /// between the blocks. A normal pointing from b to a (checked against the centroids) is reversed
-/// and counted. The result is in face order (deterministic).
+/// and counted. Every pair comes out with `a < b` (the bond's A is the lower block id, its normal
+/// points from it), sorted by (a, b), as the contact list is keyed.
 pub fn bond_shared_faces(
     faces: &[bbm_contracts::blocks::SharedFace],
     length_to_m: f64,
@@ -618,14 +619,17 @@ pub fn bond_shared_faces(
             n = -n;
             report.normals_flipped += 1;
         }
+        // Contact records are keyed a < b: orient the bond that way.
+        let (a, b, ba, bb, n) = if f.a < f.b { (f.a, f.b, ba, bb, n) } else { (f.b, f.a, bb, ba, -n) };
         match Bond::try_new(c, n, area_m2, ba.enclosing_radius_m, bb.enclosing_radius_m, params) {
             Ok(bond) => {
                 seen.insert(pair);
-                bonds.push(BondedPair { face: i, a: f.a, b: f.b, bond: bond.attached(&ba.pose, &bb.pose) });
+                bonds.push(BondedPair { face: i, a, b, bond: bond.attached(&ba.pose, &bb.pose) });
             }
             Err(_) => skip(SkipReason::BadGeometry),
         }
     }
+    bonds.sort_unstable_by_key(|p| (p.a, p.b));
     report.bonds_created = bonds.len();
     (bonds, report)
 }
@@ -970,11 +974,21 @@ mod tests {
             ]
         );
         assert_eq!(report.bonds_created + report.skipped.len(), report.shared_faces);
-        // The flipped face's bond points from its a (block 2) to its b (block 1): −x.
+        // Face 1 was recorded as (2, 1) with a normal pointing 1 → 2: flipped, then stored as the
+        // pair (1, 2) with the normal from 1 to 2 (+x).
         let flipped = &bonds[1];
-        assert_eq!((flipped.a, flipped.b), (2, 1));
-        let g = flipped.bond.current_geometry(&blocks[2].pose, &blocks[1].pose);
-        assert!((g.normal + Vector3::x()).norm() < 1e-12 && g.gap_m.abs() < 1e-18);
+        assert_eq!((flipped.face, flipped.a, flipped.b), (1, 1, 2));
+        let g = flipped.bond.current_geometry(&blocks[1].pose, &blocks[2].pose);
+        assert!((g.normal - Vector3::x()).norm() < 1e-12 && g.gap_m.abs() < 1e-18);
+        // Stretching the pair (block 2 moved +x) opens the bond: tension.
+        let mut bond = flipped.bond.clone();
+        bond.update(&BondKinematics {
+            normal: g.normal,
+            displacement_increment_m: Vector3::x() * 1e-9,
+            rotation_increment_rad: Vector3::zeros(),
+            mean_spin_increment_rad: 0.0,
+        });
+        assert!(bond.normal_force_n() < 0.0);
         assert!((flipped.bond.area_m2() - 2.5e-9).abs() < 1e-21);
         assert_eq!(report.count(SkipReason::DuplicatePair), 1);
     }
