@@ -416,6 +416,155 @@ pub fn contacts_with_other_grains(n_grains: usize, contact_grains: impl IntoIter
     count
 }
 
+/// Collects breaks and energy samples during a run and turns them into the fracture part of
+/// the run summary. The contact loop calls [`FractureLog::record_break`] for each break (in
+/// contact order, so the log is deterministic) and [`FractureLog::record_sample`] at each
+/// history record.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FractureLog {
+    breaks: Vec<BondBreak>,
+    samples: Vec<EnergySample>,
+    new_area_m2: f64,
+    released_energy_j: f64,
+}
+
+impl FractureLog {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Records one break: adds twice its face area to the new surface and its energy to the
+    /// released total.
+    pub fn record_break(&mut self, b: BondBreak) {
+        self.new_area_m2 += 2.0 * b.area_m2;
+        self.released_energy_j += b.released_energy_j;
+        self.breaks.push(b);
+    }
+
+    /// Records one history sample (boundary work and slip dissipation so far, J).
+    pub fn record_sample(&mut self, time_s: f64, boundary_work_j: f64, slip_j: f64) {
+        self.samples.push(EnergySample { time_s, boundary_work_j, slip_j, new_area_m2: self.new_area_m2 });
+    }
+
+    pub fn breaks(&self) -> &[BondBreak] {
+        &self.breaks
+    }
+    pub fn samples(&self) -> &[EnergySample] {
+        &self.samples
+    }
+    /// Cumulative new surface, m².
+    pub fn new_area_m2(&self) -> f64 {
+        self.new_area_m2
+    }
+    /// Bond strain energy released by all breaks so far, J (the E_broken of the balance).
+    pub fn released_energy_j(&self) -> f64 {
+        self.released_energy_j
+    }
+
+    /// The fracture summary at the end of a run. `final_intact_bonds` are the pairs whose bond
+    /// is still intact; `min_fraction` the fragment size that counts for first fracture.
+    pub fn summary(
+        &self,
+        grain_of: &[u32],
+        volume_m3: &[f64],
+        final_intact_bonds: impl IntoIterator<Item = (u32, u32)> + Clone,
+        min_fraction: f64,
+    ) -> FractureSummary {
+        let first = first_fractured_grain(grain_of, volume_m3, final_intact_bonds.clone(), &self.breaks, min_fraction);
+        let (fracture_start_s, fracture_start_rule) = match (&first, self.breaks.first()) {
+            (Some(f), _) => (Some(f.time_s), "first_fractured_grain"),
+            (None, Some(b)) => (Some(b.time_s), "first_bond_break"),
+            (None, None) => (None, "none"),
+        };
+        let fit = fracture_start_s.and_then(|t| breakage_energy_fit(&self.samples, t));
+        let last = self.samples.last();
+        let frag = fragments(grain_of.len(), final_intact_bonds);
+        let grains = grain_fragments(&frag, grain_of, volume_m3)
+            .into_iter()
+            .map(|g| GrainFractureSummary {
+                grain: g.grain,
+                volume_m3: g.volume_m3,
+                fragments: g.fragments.len(),
+                fragments_at_least_min_fraction: g.count_at_least(min_fraction),
+                largest_fragment_fraction: g.largest_fraction(),
+                fragment_volumes_m3: g.fragments.iter().map(|f| f.volume_m3).collect(),
+            })
+            .collect();
+        FractureSummary {
+            bonds_broken: self.breaks.len(),
+            broken_in_tension: self.breaks.iter().filter(|b| b.mode == BreakMode::Tension).count(),
+            broken_in_shear: self.breaks.iter().filter(|b| b.mode == BreakMode::Shear).count(),
+            new_surface_area_m2: self.new_area_m2,
+            released_energy_j: self.released_energy_j,
+            min_fragment_fraction: min_fraction,
+            first_fractured_grain: first.as_ref().map(|f| FirstFractureSummary {
+                grain: f.grain,
+                time_s: f.time_s,
+                bonds_broken_by_then: f.break_index + 1,
+                fragment_volume_fractions: f
+                    .fragments
+                    .fragments
+                    .iter()
+                    .map(|x| if f.fragments.volume_m3 > 0.0 { x.volume_m3 / f.fragments.volume_m3 } else { 0.0 })
+                    .collect(),
+            }),
+            fracture_start_s,
+            fracture_start_rule,
+            breakage_energy_n_per_m: fit.map(|f| f.slope),
+            breakage_energy_fit_r_squared: fit.map(|f| f.r_squared),
+            breakage_energy_fit_samples: fit.map_or(0, |f| f.samples),
+            slip_fraction: last.and_then(|s| slip_fraction(s.slip_j, s.boundary_work_j)),
+            grains,
+        }
+    }
+}
+
+/// Fracture results of a run (`summary.json`, SI units in every key).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FractureSummary {
+    pub bonds_broken: usize,
+    pub broken_in_tension: usize,
+    pub broken_in_shear: usize,
+    /// 2 × Σ face area of broken bonds, m².
+    pub new_surface_area_m2: f64,
+    /// Σ bond strain energy released at breaks, J.
+    pub released_energy_j: f64,
+    /// Fragment size (fraction of the grain volume) that counts for first fracture.
+    pub min_fragment_fraction: f64,
+    pub first_fractured_grain: Option<FirstFractureSummary>,
+    /// Start of the breakage-energy fit, s, and which rule set it.
+    pub fracture_start_s: Option<f64>,
+    pub fracture_start_rule: &'static str,
+    /// Slope of net work (boundary − slip) against new surface after fracture starts, N/m.
+    pub breakage_energy_n_per_m: Option<f64>,
+    pub breakage_energy_fit_r_squared: Option<f64>,
+    pub breakage_energy_fit_samples: usize,
+    /// Slip dissipation / boundary work at the end of the run.
+    pub slip_fraction: Option<f64>,
+    pub grains: Vec<GrainFractureSummary>,
+}
+
+/// The first fracture, for the summary.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FirstFractureSummary {
+    pub grain: u32,
+    pub time_s: f64,
+    pub bonds_broken_by_then: usize,
+    /// The grain's fragments just after, as fractions of its volume (fragment-id order).
+    pub fragment_volume_fractions: Vec<f64>,
+}
+
+/// One grain at the end of a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GrainFractureSummary {
+    pub grain: u32,
+    pub volume_m3: f64,
+    pub fragments: usize,
+    pub fragments_at_least_min_fraction: usize,
+    pub largest_fragment_fraction: f64,
+    pub fragment_volumes_m3: Vec<f64>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -657,5 +806,55 @@ mod tests {
     fn contacts_with_other_grains_counts_both_sides() {
         let counts = contacts_with_other_grains(3, [(0, 1), (1, 1), (1, 2), (2, 0), (0, 9)]);
         assert_eq!(counts, vec![3, 2, 2]);
+    }
+
+    #[test]
+    fn fracture_log_summarises_a_run() {
+        // One grain: a bar of 10 blocks (volume 1 each) loaded until it snaps in the middle at
+        // t = 1 after chipping an end at t = 0.5; net work grows by 300 N/m of new area after.
+        let grain = vec![0; 10];
+        let vol = vec![1.0; 10];
+        let mut log = FractureLog::new();
+        let mut t = 0.0;
+        let mut work = 0.0;
+        let mut breaks_left = vec![brk(0.5, 0, 1), brk(1.0, 4, 5), brk(1.2, 6, 7), brk(1.4, 7, 8)];
+        breaks_left.reverse();
+        for _ in 0..200 {
+            t += 0.01;
+            while breaks_left.last().is_some_and(|b| b.time_s <= t + 1e-12) {
+                let area_before = log.new_area_m2();
+                let b = breaks_left.pop().unwrap();
+                log.record_break(b);
+                if b.time_s >= 1.0 {
+                    work += 300.0 * (log.new_area_m2() - area_before);
+                }
+            }
+            if t < 1.0 {
+                work += 1e-9; // elastic loading before the main fracture
+            }
+            log.record_sample(t, work / 0.75, 0.25 * work / 0.75);
+        }
+        let intact: Vec<(u32, u32)> = (0..9).map(|i| (i, i + 1)).filter(|&(a, _)| ![0, 4, 6, 7].contains(&a)).collect();
+        let s = log.summary(&grain, &vol, intact, DEFAULT_MIN_FRAGMENT_FRACTION);
+        assert_eq!((s.bonds_broken, s.broken_in_tension, s.broken_in_shear), (4, 4, 0));
+        assert!((s.new_surface_area_m2 - 8e-9).abs() < 1e-22);
+        let first = s.first_fractured_grain.as_ref().unwrap();
+        // The chip at t = 0.5 is 10 %: already two fragments ≥ 10 % (10 % and 90 %).
+        assert_eq!((first.grain, first.time_s, first.bonds_broken_by_then), (0, 0.5, 1));
+        assert_eq!(first.fragment_volume_fractions, vec![0.1, 0.9]);
+        assert_eq!(s.fracture_start_rule, "first_fractured_grain");
+        assert_eq!(s.grains[0].fragments, 5);
+        assert_eq!(s.grains[0].fragment_volumes_m3, vec![1.0, 4.0, 2.0, 1.0, 2.0]);
+        assert!((s.slip_fraction.unwrap() - 0.25).abs() < 1e-12);
+        // Fitted from t = 0.5: the chip adds area without the 300 N/m work, so use a strict
+        // threshold to fit from the big break instead.
+        let s2 =
+            log.summary(&grain, &vol, (0..9).map(|i| (i, i + 1)).filter(|&(a, _)| ![0, 4, 6, 7].contains(&a)), 0.3);
+        assert_eq!(s2.first_fractured_grain.as_ref().unwrap().time_s, 1.0);
+        let be = s2.breakage_energy_n_per_m.unwrap();
+        assert!((be - 300.0).abs() / 300.0 < 1e-9, "{be}");
+        assert!((s2.breakage_energy_fit_r_squared.unwrap() - 1.0).abs() < 1e-9);
+        let json = serde_json::to_string(&s2).unwrap();
+        assert!(json.contains("\"breakage_energy_n_per_m\""));
     }
 }
