@@ -384,6 +384,31 @@ pub fn read_volume(path: &Path) -> Result<AnyVolume, VolumeError> {
     }
 }
 
+/// A zeroed buffer for `n` voxels. Large buffers ask Linux for transparent huge pages
+/// (as numpy does): filling a 256 MiB volume then takes 128 page faults instead of 65 536,
+/// which is most of the cost of reading an uncompressed file from the page cache.
+pub(crate) fn alloc_voxels<T: Voxel>(n: usize) -> Vec<T> {
+    let v = vec![T::default(); n];
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let bytes = std::mem::size_of_val(v.as_slice());
+        if bytes >= 2 * HUGE {
+            let start = v.as_ptr() as usize;
+            let aligned = start.next_multiple_of(HUGE);
+            let len = (start + bytes - aligned) / HUGE * HUGE;
+            if len > 0 {
+                // SAFETY: madvise is advisory: it changes how the kernel backs pages of this
+                // allocation (which `v` owns and nobody else references), never their contents.
+                unsafe {
+                    libc::madvise(aligned as *mut libc::c_void, len, libc::MADV_HUGEPAGE);
+                }
+            }
+        }
+    }
+    v
+}
+
 /// Path with its extension replaced (keeps dotted stems such as `a.b.raw` -> `a.b.json`).
 pub(crate) fn with_ext(path: &Path, ext: &str) -> PathBuf {
     path.with_extension(ext)

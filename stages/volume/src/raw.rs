@@ -133,7 +133,7 @@ fn check_len(path: &Path, shape: [usize; 3], dtype: Dtype, len: u64) -> Result<u
 }
 
 fn fill<T: Voxel>(mut r: impl Read, n: usize, order: ByteOrder, path: &Path) -> Result<Vec<T>, VolumeError> {
-    let mut v = vec![T::default(); n];
+    let mut v = crate::alloc_voxels::<T>(n);
     r.read_exact(bytemuck::cast_slice_mut(&mut v)).map_err(|e| VolumeError::io(path, e))?;
     if order != ByteOrder::native() && T::DTYPE.size_bytes() > 1 {
         v.iter_mut().for_each(|x| *x = x.swap_bytes());

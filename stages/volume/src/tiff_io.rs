@@ -61,6 +61,10 @@ struct PageInfo {
     chunk_dims: (usize, usize),
     n_chunks: usize,
     compressed: bool,
+    /// Uncompressed strips of BlackIsZero samples without predictor: copied straight from the file.
+    plain: bool,
+    /// (file offset, byte count) of each strip/tile.
+    chunks: Vec<(u64, u64)>,
 }
 
 impl PageInfo {
@@ -222,7 +226,10 @@ fn scan_page<R: Read + Seek>(
         }
     }
     let compressed = compression != 1;
-    Ok(PageInfo { width, height, dtype, chunk_type, chunk_dims, n_chunks, compressed })
+    let predictor: u16 = dec.find_tag_unsigned(Tag::Predictor).map_err(te)?.unwrap_or(1);
+    let plain = !compressed && photometric == 1 && predictor == 1 && chunk_type == ChunkType::Strip;
+    let chunks = offsets.iter().zip(&counts).take(n_chunks).map(|(&o, &c)| (o, c)).collect();
+    Ok(PageInfo { width, height, dtype, chunk_type, chunk_dims, n_chunks, compressed, plain, chunks })
 }
 
 fn unsupported_type(path: &Path, page: usize, what: String) -> VolumeError {
@@ -285,7 +292,12 @@ fn check_total(path: &Path, nz: usize, p: &PageInfo, file_len: u64, uncompressed
 }
 
 /// Read a TIFF from any seekable source of `file_len` bytes; `path` names it in errors.
-fn read_tiff_from<R: Read + Seek>(r: R, file_len: u64, path: &Path) -> Result<AnyVolume, VolumeError> {
+fn read_tiff_from<R: Read + Seek, R2: Read + Seek>(
+    r: R,
+    reopen: impl FnOnce() -> std::io::Result<R2>,
+    file_len: u64,
+    path: &Path,
+) -> Result<AnyVolume, VolumeError> {
     if file_len < 8 {
         return Err(corrupt(path, format!("only {file_len} bytes, too short for a TIFF header")));
     }
@@ -305,16 +317,16 @@ fn read_tiff_from<R: Read + Seek>(r: R, file_len: u64, path: &Path) -> Result<An
             }
         }
     }
-    let first = scan_page(&mut dec, file_len, path, 0)?;
-    let mut nz = 1usize;
-    let mut all_uncompressed = !first.compressed;
+    let mut pages = vec![scan_page(&mut dec, file_len, path, 0)?];
     while dec.more_images() {
+        let nz = pages.len();
         // Every IFD takes at least 18 bytes: more pages than that is a loop or garbage.
         if nz as u64 > file_len / 18 {
             return Err(corrupt(path, "more pages than the file can hold (IFD chain is corrupt)"));
         }
         dec.next_image().map_err(|e| tiff_err(path, nz, e))?;
         let p = scan_page(&mut dec, file_len, path, nz)?;
+        let first = &pages[0];
         if p.width != first.width || p.height != first.height || p.dtype != first.dtype {
             return Err(VolumeError::InconsistentPages {
                 path: path.to_path_buf(),
@@ -323,15 +335,31 @@ fn read_tiff_from<R: Read + Seek>(r: R, file_len: u64, path: &Path) -> Result<An
                 expected: first.describe(),
             });
         }
-        all_uncompressed &= !p.compressed;
-        nz += 1;
+        pages.push(p);
     }
-    check_total(path, nz, &first, file_len, all_uncompressed)?;
+    let all_uncompressed = pages.iter().all(|p| !p.compressed);
+    check_total(path, pages.len(), &pages[0], file_len, all_uncompressed)?;
+    if pages.iter().all(|p| p.plain) {
+        drop(dec);
+        let mut r2 = reopen().map_err(|e| VolumeError::io(path, e))?;
+        let mut magic = [0u8; 2];
+        r2.seek(std::io::SeekFrom::Start(0))
+            .and_then(|_| r2.read_exact(&mut magic))
+            .map_err(|e| VolumeError::io(path, e))?;
+        let big_endian = &magic == b"MM";
+        return match pages[0].dtype {
+            Dtype::U8 => read_plain::<u8, R2>(r2, &pages, big_endian, spacing, path).map(AnyVolume::U8),
+            Dtype::U16 => read_plain::<u16, R2>(r2, &pages, big_endian, spacing, path).map(AnyVolume::U16),
+            Dtype::U32 => read_plain::<u32, R2>(r2, &pages, big_endian, spacing, path).map(AnyVolume::U32),
+            Dtype::F32 => read_plain::<f32, R2>(r2, &pages, big_endian, spacing, path).map(AnyVolume::F32),
+        };
+    }
+    let (first, nz) = (&pages[0], pages.len());
     match first.dtype {
-        Dtype::U8 => decode_all::<u8, R>(&mut dec, &first, nz, spacing, path, file_len).map(AnyVolume::U8),
-        Dtype::U16 => decode_all::<u16, R>(&mut dec, &first, nz, spacing, path, file_len).map(AnyVolume::U16),
-        Dtype::U32 => decode_all::<u32, R>(&mut dec, &first, nz, spacing, path, file_len).map(AnyVolume::U32),
-        Dtype::F32 => decode_all::<f32, R>(&mut dec, &first, nz, spacing, path, file_len).map(AnyVolume::F32),
+        Dtype::U8 => decode_all::<u8, R>(&mut dec, first, nz, spacing, path, file_len).map(AnyVolume::U8),
+        Dtype::U16 => decode_all::<u16, R>(&mut dec, first, nz, spacing, path, file_len).map(AnyVolume::U16),
+        Dtype::U32 => decode_all::<u32, R>(&mut dec, first, nz, spacing, path, file_len).map(AnyVolume::U32),
+        Dtype::F32 => decode_all::<f32, R>(&mut dec, first, nz, spacing, path, file_len).map(AnyVolume::F32),
     }
 }
 
@@ -344,7 +372,7 @@ fn decode_all<T: Voxel, R: Read + Seek>(
     file_len: u64,
 ) -> Result<Volume<T>, VolumeError> {
     let page_len = first.width * first.height;
-    let mut buf = vec![T::default(); nz * page_len];
+    let mut buf = crate::alloc_voxels::<T>(nz * page_len);
     for (z, out) in buf.chunks_exact_mut(page_len).enumerate() {
         // (`next_image` does not work after a seek in tiff 0.9: seek by index, offsets are cached.)
         dec.seek_to_image(z).map_err(|e| tiff_err(path, z, e))?;
@@ -356,16 +384,55 @@ fn decode_all<T: Voxel, R: Read + Seek>(
     Ok(Volume::new(data, spacing))
 }
 
+/// Fast path for uncompressed strips: read each strip's bytes straight into its place in the
+/// volume (one `read` per strip, no seek between contiguous strips), then fix the byte order.
+fn read_plain<T: Voxel, R: Read + Seek>(
+    r: R,
+    pages: &[PageInfo],
+    big_endian: bool,
+    spacing: Spacing,
+    path: &Path,
+) -> Result<Volume<T>, VolumeError> {
+    let (w, h) = (pages[0].width, pages[0].height);
+    let page_len = w * h;
+    let size = T::DTYPE.size_bytes();
+    let mut r = BufReader::with_capacity(1 << 16, r);
+    let mut pos = u64::MAX;
+    let mut buf = crate::alloc_voxels::<T>(pages.len() * page_len);
+    for (z, (out, p)) in buf.chunks_exact_mut(page_len).zip(pages).enumerate() {
+        let rps = p.chunk_dims.1;
+        for (i, &(off, _)) in p.chunks.iter().enumerate() {
+            let start = i * rps * w;
+            let end = ((i + 1) * rps * w).min(page_len);
+            let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out[start..end]);
+            if pos != off {
+                r.seek(std::io::SeekFrom::Start(off)).map_err(|e| VolumeError::io(path, e))?;
+            }
+            r.read_exact(bytes).map_err(|e| match e.kind() {
+                std::io::ErrorKind::UnexpectedEof => corrupt(path, format!("page {z}: file ends early (truncated)")),
+                _ => VolumeError::io(path, e),
+            })?;
+            pos = off + bytes.len() as u64;
+        }
+    }
+    if size > 1 && big_endian != cfg!(target_endian = "big") {
+        buf.iter_mut().for_each(|v| *v = v.swap_bytes());
+    }
+    let data = Array3::from_shape_vec((pages.len(), h, w), buf).expect("shape matches length");
+    Ok(Volume::new(data, spacing))
+}
+
 /// Read a multi-page grayscale TIFF (one page per z slice), with its voxel size.
 pub fn read_tiff(path: &Path) -> Result<AnyVolume, VolumeError> {
     let f = File::open(path).map_err(|e| VolumeError::io(path, e))?;
     let len = f.metadata().map_err(|e| VolumeError::io(path, e))?.len();
-    read_tiff_from(BufReader::with_capacity(1 << 16, f), len, path)
+    let f2 = f.try_clone().map_err(|e| VolumeError::io(path, e))?;
+    read_tiff_from(BufReader::with_capacity(1 << 16, f), || Ok(f2), len, path)
 }
 
 /// Read a TIFF held in memory (the fuzzing entry point); errors name the file `<memory>`.
 pub fn read_tiff_bytes(bytes: &[u8]) -> Result<AnyVolume, VolumeError> {
-    read_tiff_from(Cursor::new(bytes), bytes.len() as u64, Path::new("<memory>"))
+    read_tiff_from(Cursor::new(bytes), || Ok(Cursor::new(bytes)), bytes.len() as u64, Path::new("<memory>"))
 }
 
 /// Compare file names so that embedded numbers sort by value ("s2" < "s10").
@@ -460,7 +527,7 @@ pub fn read_tiff_folder(dir: &Path) -> Result<AnyVolume, VolumeError> {
     check_total(dir, files.len(), &p0, u64::MAX, false)?;
     fn all<T: Voxel>(files: &[PathBuf], p0: &PageInfo, sp: Spacing) -> Result<Volume<T>, VolumeError> {
         let page_len = p0.width * p0.height;
-        let mut buf = vec![T::default(); files.len() * page_len];
+        let mut buf = crate::alloc_voxels::<T>(files.len() * page_len);
         for (z, (out, f)) in buf.chunks_exact_mut(page_len).zip(files).enumerate() {
             let file = File::open(f).map_err(|e| VolumeError::io(f, e))?;
             let len = file.metadata().map_err(|e| VolumeError::io(f, e))?.len();

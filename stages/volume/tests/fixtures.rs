@@ -63,7 +63,7 @@ fn tifffile_fixtures_read_with_values_and_voxel_size() {
         }
         good += 1;
     }
-    assert!(good >= 7, "all readable fixtures were checked ({good})");
+    assert!(good >= 8, "all readable fixtures were checked ({good})");
 }
 
 #[test]
