@@ -16,39 +16,60 @@ pub fn gaussian_kernel(sigma_vox: f64) -> Vec<f32> {
 }
 
 /// Convolve `a` along `axis` with the odd-length kernel `k`, zero outside the array.
+/// Along z and y whole x-rows are combined (contiguous, vectorisable); along x each row is
+/// convolved directly. All-zero source rows are skipped (most of a padded box).
 fn convolve_axis(a: &Array3<f32>, k: &[f32], axis: usize) -> Array3<f32> {
-    let r = (k.len() / 2) as isize;
+    let r = k.len() / 2;
     let (nz, ny, nx) = a.dim();
     let src = a.as_slice().expect("standard layout");
     let mut out = Array3::<f32>::zeros((nz, ny, nx));
     let dst = out.as_slice_mut().expect("standard layout");
-    let dims = [nz, ny, nx];
-    let strides = [ny * nx, nx, 1];
-    let n = dims[axis] as isize;
-    let st = strides[axis];
-    // Walk every line along `axis`.
-    let mut starts = Vec::with_capacity(nz * ny * nx / dims[axis].max(1));
-    for z in 0..if axis == 0 { 1 } else { nz } {
-        for y in 0..if axis == 1 { 1 } else { ny } {
-            for x in 0..if axis == 2 { 1 } else { nx } {
-                starts.push(z * strides[0] + y * strides[1] + x);
-            }
-        }
-    }
-    for s0 in starts {
-        // Skip all-zero lines (most of a padded box).
-        if (0..n).all(|i| src[s0 + i as usize * st] == 0.0) {
-            continue;
-        }
-        for i in 0..n {
-            let mut acc = 0.0f32;
-            for (j, &w) in k.iter().enumerate() {
-                let p = i + j as isize - r;
-                if p >= 0 && p < n {
-                    acc += w * src[s0 + p as usize * st];
+    let row = |z: usize, y: usize| (z * ny + y) * nx;
+    let nonzero: Vec<bool> = (0..nz * ny).map(|i| src[i * nx..(i + 1) * nx].iter().any(|&v| v != 0.0)).collect();
+    match axis {
+        2 => {
+            for i in 0..nz * ny {
+                if !nonzero[i] {
+                    continue;
+                }
+                let s = &src[i * nx..(i + 1) * nx];
+                let d = &mut dst[i * nx..(i + 1) * nx];
+                for (x, &v) in s.iter().enumerate() {
+                    if v == 0.0 {
+                        continue;
+                    }
+                    let lo = x.saturating_sub(r);
+                    let hi = (x + r).min(nx - 1);
+                    for (xo, dv) in d.iter_mut().enumerate().take(hi + 1).skip(lo) {
+                        *dv += v * k[xo + r - x];
+                    }
                 }
             }
-            dst[s0 + i as usize * st] = acc;
+        }
+        _ => {
+            let n = if axis == 0 { nz } else { ny };
+            for z in 0..nz {
+                for y in 0..ny {
+                    let i = if axis == 0 { z } else { y };
+                    // Output row (z, y) gathers source rows at offset j - r along `axis`.
+                    let d0 = row(z, y);
+                    for (j, &w) in k.iter().enumerate() {
+                        let p = i as isize + j as isize - r as isize;
+                        if p < 0 || p >= n as isize {
+                            continue;
+                        }
+                        let (sz, sy) = if axis == 0 { (p as usize, y) } else { (z, p as usize) };
+                        if !nonzero[sz * ny + sy] {
+                            continue;
+                        }
+                        let s0 = row(sz, sy);
+                        let (s, d) = (&src[s0..s0 + nx], &mut dst[d0..d0 + nx]);
+                        for (dv, &sv) in d.iter_mut().zip(s) {
+                            *dv += w * sv;
+                        }
+                    }
+                }
+            }
         }
     }
     out
@@ -74,4 +95,46 @@ pub fn sign_preserving(smooth: &Array3<f32>, inside: &[bool], iso: f32, margin: 
         *v = if ins { v.max(iso + margin) } else { v.min(iso - margin) };
     }
     f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smoothing_matches_a_direct_3d_convolution_and_keeps_mass() {
+        let a = Array3::from_shape_fn((7, 8, 9), |(z, y, x)| f32::from(u8::from((x * 7 + y * 3 + z * 5) % 4 == 0)));
+        let k = gaussian_kernel(0.8);
+        let r = (k.len() / 2) as isize;
+        let s = smooth(a.clone(), &k);
+        let (nz, ny, nx) = a.dim();
+        for z in 0..nz as isize {
+            for y in 0..ny as isize {
+                for x in 0..nx as isize {
+                    let mut acc = 0.0f64;
+                    for dz in -r..=r {
+                        for dy in -r..=r {
+                            for dx in -r..=r {
+                                let (pz, py, px) = (z + dz, y + dy, x + dx);
+                                if pz < 0
+                                    || py < 0
+                                    || px < 0
+                                    || pz >= nz as isize
+                                    || py >= ny as isize
+                                    || px >= nx as isize
+                                {
+                                    continue;
+                                }
+                                let w = k[(dz + r) as usize] * k[(dy + r) as usize] * k[(dx + r) as usize];
+                                acc += (w * a[[pz as usize, py as usize, px as usize]]) as f64;
+                            }
+                        }
+                    }
+                    let got = s[[z as usize, y as usize, x as usize]] as f64;
+                    assert!((got - acc).abs() < 1e-5, "({z},{y},{x}): {got} vs {acc}");
+                }
+            }
+        }
+        assert!((k.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
 }

@@ -269,10 +269,14 @@ pub fn marching_cubes(field: ArrayView3<f32>, iso: f32, spacing_xyz: [f64; 3], o
                         }
                         vid[e] = *slot;
                     }
-                    let ids: Vec<u32> = l.edges.iter().map(|&e| vid[e as usize]).collect();
+                    let mut ids_buf = [0u32; 12];
+                    for (k, &e) in l.edges.iter().enumerate() {
+                        ids_buf[k] = vid[e as usize];
+                    }
+                    let ids = &ids_buf[..l.edges.len()];
                     if l.centre {
                         let mut c = [0.0; 3];
-                        for &i in &ids {
+                        for &i in ids {
                             let p = mesh.vertices[i as usize];
                             for k in 0..3 {
                                 c[k] += p[k] / ids.len() as f64;
