@@ -72,6 +72,7 @@ impl FillOptions {
 /// Counters of what the fill did.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct FillStats {
+    pub spacing_um: f64,
     pub surface_triangles_in: usize,
     pub surface_triangles: usize,
     pub surface_vertices: usize,
@@ -494,7 +495,8 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
     if !(o.spacing_um > 0.0 && o.surface_edge_um > 0.0) {
         return Err(BlocksError::BadSize { detail: "edge lengths must be positive".into() });
     }
-    let mut stats = FillStats { surface_triangles_in: surface.triangles.len(), ..Default::default() };
+    let mut stats =
+        FillStats { spacing_um: o.spacing_um, surface_triangles_in: surface.triangles.len(), ..Default::default() };
     let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
     let mut surf = surface.clone();
     // Bisection halves edges: allow 1.25x so the mean surface edge stays near the target.

@@ -342,6 +342,72 @@ impl PointGrid {
     }
 }
 
+/// Unit icosphere (radius 1, outward triangles), `subdiv` times 4-to-1 subdivided.
+pub fn icosphere(subdiv: usize) -> bbm_surface::TriMesh {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut v: Vec<P3> = vec![
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ];
+    let mut f: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for p in v.iter_mut() {
+        *p = scale(p, 1.0 / norm(p));
+    }
+    for _ in 0..subdiv {
+        let mut mid: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
+        let mut nf = Vec::with_capacity(f.len() * 4);
+        for tri in &f {
+            let mut m = [0u32; 3];
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                let key = (a.min(b), a.max(b));
+                m[k] = *mid.entry(key).or_insert_with(|| {
+                    let p = scale(&add(&v[a as usize], &v[b as usize]), 0.5);
+                    v.push(scale(&p, 1.0 / norm(&p)));
+                    (v.len() - 1) as u32
+                });
+            }
+            nf.push([tri[0], m[0], m[2]]);
+            nf.push([tri[1], m[1], m[0]]);
+            nf.push([tri[2], m[2], m[1]]);
+            nf.push(m);
+        }
+        f = nf;
+    }
+    bbm_surface::TriMesh { vertices: v, triangles: f }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

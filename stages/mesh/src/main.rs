@@ -1,0 +1,364 @@
+//! `bbm-mesh INPUT --out DIR`: grain surfaces and bonded convex blocks.
+//!
+//! INPUT is labels.tif (bbm-segment; surfaces by bbm-surface's marching cubes) or one or
+//! more closed .stl/.ply surfaces (each a grain, µm). Writes surfaces/grain-<label>.stl and
+//! .ply, blocks.json, blocks.vtu and mesh.json into DIR, all atomically and only after
+//! every grain succeeded.
+
+use anyhow::{bail, Context, Result};
+use bbm_blocks::output::{blocks_file, blocks_vtu, GrainBlocks};
+use bbm_blocks::{fill_sized, quality, FillOptions, Sizing, TetMesh};
+use bbm_contracts::mesh::{GrainMeshReport, MeshReport, MeshTotals, SurfaceStats};
+use bbm_contracts::ToolHeader;
+use bbm_surface::TriMesh;
+use clap::Parser;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "bbm-mesh",
+    version,
+    about = "Fill each grain with bonded convex blocks (tetrahedra) that tile it exactly"
+)]
+struct Args {
+    /// labels.tif from bbm-segment, or one or more closed .stl/.ply surfaces in µm (each a grain).
+    #[arg(required = true)]
+    input: Vec<PathBuf>,
+    /// Output folder (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Target maximum block edge, µm.
+    #[arg(long, default_value_t = 60.0)]
+    edge_um: f64,
+    /// Minimum block edge for the in-bounds report, µm (default: edge / 3).
+    #[arg(long)]
+    min_edge_um: Option<f64>,
+    /// Target block count per grain instead of --edge-um (sized by mean block volume).
+    #[arg(long)]
+    blocks: Option<usize>,
+    /// Longest surface edge after refinement, µm (default: the block edge).
+    #[arg(long)]
+    surface_edge_um: Option<f64>,
+    /// Grade: fine blocks within two edges of the surface, double-size lattice deeper inside.
+    #[arg(long)]
+    grade: bool,
+    /// Merge neighbouring tets into convex polyhedra (not implemented yet: refused).
+    #[arg(long)]
+    merge: bool,
+    /// Replace each grain by a shape of equal volume at its centroid: "sphere".
+    #[arg(long)]
+    shape: Option<String>,
+    /// Labels to mesh (labels input), comma-separated; default all.
+    #[arg(long, value_delimiter = ',')]
+    labels: Option<Vec<u32>>,
+    /// Close grains touching the volume border against it (labels input).
+    #[arg(long)]
+    close_border: bool,
+    /// Seed of the interior jitter and sliver perturbation.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (0 = all cores). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+struct Grain {
+    label: u32,
+    mesh: TriMesh,
+    voxel_volume_um3: Option<f64>,
+    voxel_um: Option<f64>,
+    warnings: Vec<String>,
+}
+
+fn surface_stats(m: &TriMesh, voxel_volume_um3: Option<f64>, warnings: Vec<String>) -> SurfaceStats {
+    let topo = m.topology();
+    let a = m.area();
+    let v = m.signed_volume();
+    SurfaceStats {
+        triangles: m.triangles.len(),
+        vertices: m.vertices.len(),
+        area_um2: a,
+        enclosed_volume_um3: v,
+        voxel_volume_um3,
+        watertight: topo.is_watertight(),
+        manifold: topo.is_manifold(),
+        euler_characteristic: topo.euler_characteristic,
+        sphericity: if a > 0.0 { std::f64::consts::PI.cbrt() * (6.0 * v.abs()).powf(2.0 / 3.0) / a } else { 0.0 },
+        warnings,
+    }
+}
+
+fn read_grains(args: &Args) -> Result<Vec<Grain>> {
+    let first = &args.input[0];
+    let ext = |p: &Path| p.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
+    if matches!(ext(first).as_str(), "tif" | "tiff") {
+        if args.input.len() > 1 {
+            bail!("give one labels.tif, or one or more .stl/.ply surfaces, not a mix");
+        }
+        let vol = bbm_volume::read_volume(first).with_context(|| format!("reading {}", first.display()))?;
+        let labels = vol.to_labels_u32().with_context(|| {
+            format!("{}: not an integer label volume (give labels.tif from bbm-segment)", first.display())
+        })?;
+        let vox = labels.spacing.voxel_volume_um3().cbrt();
+        let opts = bbm_surface::SurfaceOptions { close_border: args.close_border, ..Default::default() };
+        let res = bbm_surface::grain_surfaces(&labels, args.labels.as_deref(), &opts)
+            .with_context(|| format!("surfaces of {}", first.display()))?;
+        if res.is_empty() {
+            bail!("{}: holds no grains (no non-zero label)", first.display());
+        }
+        let mut out = Vec::new();
+        for (l, r) in res {
+            let s = r.with_context(|| format!("{}: grain {l}", first.display()))?;
+            if !s.watertight {
+                bail!("{}: grain {l} touches the volume border and its surface is cut open; pass --close-border to close it against the border", first.display());
+            }
+            out.push(Grain {
+                label: l,
+                mesh: s.mesh,
+                voxel_volume_um3: Some(s.voxel_volume_um3),
+                voxel_um: Some(vox),
+                warnings: s.warnings,
+            });
+        }
+        Ok(out)
+    } else {
+        let ro = bbm_surface::io::ReadOptions { validate: true };
+        args.input
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mesh = match ext(p).as_str() {
+                    "stl" => bbm_surface::io::read_stl(p, &ro),
+                    "ply" => bbm_surface::io::read_ply(p, &ro),
+                    _ => bail!("{}: unknown input type; give labels.tif or closed .stl/.ply surfaces", p.display()),
+                }
+                .with_context(|| format!("reading {}", p.display()))?;
+                bbm_blocks::fill::check_closed(&mesh).with_context(|| format!("{}", p.display()))?;
+                Ok(Grain { label: i as u32 + 1, mesh, voxel_volume_um3: None, voxel_um: None, warnings: Vec::new() })
+            })
+            .collect()
+    }
+}
+
+/// The sphere of the grain's volume at its centroid (icosphere, refined by the mesher).
+fn equal_volume_sphere(m: &TriMesh) -> TriMesh {
+    let v = m.signed_volume();
+    let c = m.centroid();
+    let r = (3.0 * v / (4.0 * std::f64::consts::PI)).cbrt();
+    let mut s = bbm_blocks::geom::icosphere(4);
+    // Scale so the polyhedron (not the ideal sphere) has the grain's volume.
+    let k = (v / s.signed_volume()).cbrt();
+    for p in s.vertices.iter_mut() {
+        *p = [c[0] + k * p[0], c[1] + k * p[1], c[2] + k * p[2]];
+    }
+    let _ = r;
+    s
+}
+
+fn run(args: Args) -> Result<()> {
+    let t0 = Instant::now();
+    if !(args.edge_um > 0.0 && args.edge_um.is_finite()) {
+        bail!("--edge-um {} must be a positive length in µm", args.edge_um);
+    }
+    let min_edge = args.min_edge_um.unwrap_or(args.edge_um / 3.0);
+    if min_edge.is_nan() || min_edge <= 0.0 || min_edge > args.edge_um {
+        bail!("--min-edge-um {min_edge} must be positive and not above --edge-um {}", args.edge_um);
+    }
+    if args.merge {
+        bail!("--merge is not implemented yet: blocks are tetrahedra; run without --merge");
+    }
+    if let Some(s) = &args.shape {
+        if s != "sphere" {
+            bail!("--shape {s}: only \"sphere\" is known");
+        }
+    }
+    if args.blocks == Some(0) {
+        bail!("--blocks must be at least 1");
+    }
+    let mut grains = read_grains(&args)?;
+    if args.shape.is_some() {
+        for g in grains.iter_mut() {
+            g.mesh = equal_volume_sphere(&g.mesh);
+        }
+    }
+    for g in &grains {
+        let v = g.mesh.signed_volume();
+        let d = (6.0 * v / std::f64::consts::PI).cbrt();
+        if args.blocks.is_none() && args.edge_um > d {
+            bail!(
+                "grain {}: --edge-um {} is larger than the grain (equivalent diameter {d:.1} µm); use a smaller edge",
+                g.label,
+                args.edge_um
+            );
+        }
+        if let Some(vx) = g.voxel_um {
+            if args.blocks.is_none() && args.edge_um < 2.0 * vx {
+                bail!(
+                    "--edge-um {} is smaller than two voxels ({:.2} µm): the surface cannot carry blocks that small",
+                    args.edge_um,
+                    2.0 * vx
+                );
+            }
+        }
+    }
+    let sizing = match args.blocks {
+        Some(n) => Sizing::Blocks(n),
+        None => Sizing::EdgeUm(args.edge_um),
+    };
+    let mut base = FillOptions::for_edge(args.edge_um);
+    base.seed = args.seed;
+    base.grade = args.grade;
+    if let Some(s) = args.surface_edge_um {
+        if s.is_nan() || s <= 0.0 {
+            bail!("--surface-edge-um {s} must be positive");
+        }
+        base.surface_edge_um = s;
+    }
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build().context("thread pool")?;
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(grains.len() as u64);
+        b.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} grains {elapsed}").unwrap());
+        b
+    };
+    let results: Vec<Result<(TetMesh, f64)>> = pool.install(|| {
+        grains
+            .par_iter()
+            .map(|g| {
+                let t = Instant::now();
+                let m = fill_sized(&g.mesh, sizing, &base).with_context(|| format!("grain {}", g.label))?;
+                bar.inc(1);
+                Ok((m, t.elapsed().as_secs_f64()))
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut meshes = Vec::new();
+    for r in results {
+        meshes.push(r?);
+    }
+
+    // Everything is built in memory before anything is written.
+    let gb: Vec<GrainBlocks> = grains
+        .iter()
+        .zip(&meshes)
+        .map(|(g, (m, _))| GrainBlocks {
+            label: g.label,
+            mesh: m,
+            surface_file: Some(format!("surfaces/grain-{}.stl", g.label)),
+        })
+        .collect();
+    let bf = blocks_file(&gb);
+    let vtu = blocks_vtu(&bf);
+    let mut reports = Vec::new();
+    let mut totals = MeshTotals {
+        grains: grains.len(),
+        blocks: bf.blocks.len(),
+        shared_faces: bf.shared_faces.len(),
+        union_volume_um3: 0.0,
+        surface_volume_um3: 0.0,
+        min_dihedral_deg: 180.0,
+        blocks_below_10deg: 0,
+    };
+    for (g, (m, time_s)) in grains.iter().zip(&meshes) {
+        let q = quality::measure(&m.points, &m.tets, (min_edge, args.edge_um));
+        totals.union_volume_um3 += m.stats.union_volume_um3;
+        totals.surface_volume_um3 += m.stats.surface_volume_um3;
+        totals.min_dihedral_deg = totals.min_dihedral_deg.min(q.min_dihedral_deg);
+        totals.blocks_below_10deg += q.blocks_below_10deg;
+        reports.push(GrainMeshReport {
+            label: g.label,
+            surface_file: format!("surfaces/grain-{}.stl", g.label),
+            surface: surface_stats(&g.mesh, g.voxel_volume_um3, g.warnings.clone()),
+            blocks: q.blocks,
+            spacing_um: m.stats.spacing_um,
+            edge_min_um: q.edge_min_um,
+            edge_mean_um: q.edge_mean_um,
+            edge_max_um: q.edge_max_um,
+            edges_in_bounds_fraction: q.edges_in_bounds_fraction,
+            union_volume_um3: m.stats.union_volume_um3,
+            surface_volume_um3: m.stats.surface_volume_um3,
+            min_dihedral_deg: q.min_dihedral_deg,
+            max_dihedral_deg: q.max_dihedral_deg,
+            blocks_below_10deg: q.blocks_below_10deg,
+            min_volume_edge_ratio: q.min_volume_edge_ratio,
+            mesher: serde_json::to_value(&m.stats)?,
+            histograms: serde_json::json!({
+                "min_dihedral_deg": q.min_dihedral_histogram,
+                "volume_edge_ratio": q.volume_edge_histogram,
+                "edge_over_edge_um": q.edge_histogram,
+            }),
+            time_s: *time_s,
+        });
+    }
+    let report = MeshReport {
+        header: ToolHeader { tool: "bbm-mesh".into(), version: env!("CARGO_PKG_VERSION").into() },
+        length_unit: "um".into(),
+        parameters: serde_json::json!({
+            "input": args.input.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            "edge_um": args.edge_um,
+            "min_edge_um": min_edge,
+            "blocks": args.blocks,
+            "surface_edge_um": base.surface_edge_um,
+            "grade": args.grade,
+            "merge": args.merge,
+            "shape": args.shape,
+            "labels": args.labels,
+            "close_border": args.close_border,
+            "seed": args.seed,
+            "threads": args.threads,
+            "min_dihedral_target_deg": base.min_dihedral_deg,
+            "interior_gap_spacings": base.gap,
+            "lattice_jitter": base.jitter,
+        }),
+        grains: reports,
+        totals,
+        time_s: t0.elapsed().as_secs_f64(),
+    };
+    let json = serde_json::to_string(&bf)?;
+
+    let out = &args.out;
+    std::fs::create_dir_all(out.join("surfaces")).with_context(|| format!("creating {}", out.display()))?;
+    for (g, (m, _)) in grains.iter().zip(&meshes) {
+        let stl = out.join(format!("surfaces/grain-{}.stl", g.label));
+        bbm_surface::io::write_stl(&m.surface, &stl).with_context(|| format!("writing {}", stl.display()))?;
+        let ply = out.join(format!("surfaces/grain-{}.ply", g.label));
+        bbm_surface::io::write_ply(&m.surface, &ply, bbm_surface::io::PlyFormat::BinaryLittleEndian)
+            .with_context(|| format!("writing {}", ply.display()))?;
+    }
+    let w = |name: &str, bytes: &[u8]| -> Result<()> {
+        let p = out.join(name);
+        bbm_volume::atomic::write_bytes_atomic(&p, bytes).with_context(|| format!("writing {}", p.display()))
+    };
+    w("blocks.json", json.as_bytes())?;
+    w("blocks.vtu", vtu.as_bytes())?;
+    let mj = serde_json::to_string_pretty(&report)? + "\n";
+    w("mesh.json", mj.as_bytes())?;
+    if !args.quiet {
+        eprintln!(
+            "bbm-mesh: {} grains, {} blocks, {} bonds, min dihedral {:.1}°, union/surface volume {:.12}, {:.2} s -> {}",
+            report.totals.grains,
+            report.totals.blocks,
+            report.totals.shared_faces,
+            report.totals.min_dihedral_deg,
+            report.totals.union_volume_um3 / report.totals.surface_volume_um3,
+            report.time_s,
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+fn main() {
+    let args = Args::parse();
+    if let Err(e) = run(args) {
+        eprintln!("bbm-mesh: error: {e:#}");
+        std::process::exit(1);
+    }
+}

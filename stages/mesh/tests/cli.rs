@@ -1,0 +1,134 @@
+//! bbm-mesh end to end: the calibration cube, determinism, and bad input.
+
+use bbm_contracts::blocks::BlocksFile;
+use bbm_contracts::mesh::MeshReport;
+use bbm_surface::TriMesh;
+use std::path::Path;
+use std::process::Command;
+
+fn cube(side: f64, at: [f64; 3]) -> TriMesh {
+    let v: Vec<[f64; 3]> = (0..8)
+        .map(|i| {
+            [at[0] + (i & 1) as f64 * side, at[1] + ((i >> 1) & 1) as f64 * side, at[2] + ((i >> 2) & 1) as f64 * side]
+        })
+        .collect();
+    let q = |a: u32, b: u32, c: u32, d: u32| [[a, b, c], [a, c, d]];
+    let mut t = Vec::new();
+    for f in [q(0, 2, 3, 1), q(4, 5, 7, 6), q(0, 1, 5, 4), q(2, 6, 7, 3), q(0, 4, 6, 2), q(1, 3, 7, 5)] {
+        t.extend(f);
+    }
+    TriMesh { vertices: v, triangles: t }
+}
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bbm-mesh"))
+}
+
+fn write_stl(m: &TriMesh, p: &Path) {
+    bbm_surface::io::write_stl(m, p).unwrap();
+}
+
+#[test]
+fn calibration_cube_6600_blocks() {
+    let d = tempfile::tempdir().unwrap();
+    let stl = d.path().join("cube.stl");
+    write_stl(&cube(1000.0, [0.0; 3]), &stl);
+    let out = d.path().join("out");
+    let r = bin().arg(&stl).arg("--out").arg(&out).args(["--blocks", "6600", "--quiet"]).output().unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let bf: BlocksFile = serde_json::from_slice(&std::fs::read(out.join("blocks.json")).unwrap()).unwrap();
+    assert_eq!(bf.length_unit, "um");
+    assert_eq!(bf.grains.len(), 1);
+    assert!((bf.grains[0].volume - 1e9).abs() <= 1e-9 * 1e9);
+    assert!((5940..=7260).contains(&bf.blocks.len()), "{}", bf.blocks.len());
+    let rep: MeshReport = serde_json::from_slice(&std::fs::read(out.join("mesh.json")).unwrap()).unwrap();
+    assert_eq!(rep.header.tool, "bbm-mesh");
+    assert!(rep.totals.min_dihedral_deg >= 10.0);
+    assert_eq!(rep.totals.blocks, bf.blocks.len());
+    for f in ["blocks.vtu", "surfaces/grain-1.stl", "surfaces/grain-1.ply"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let vtu = std::fs::read_to_string(out.join("blocks.vtu")).unwrap();
+    assert!(vtu.contains("version=\"1.0\"") && vtu.contains("Name=\"faceoffsets\""));
+}
+
+#[test]
+fn same_seed_same_bytes_any_thread_count() {
+    let d = tempfile::tempdir().unwrap();
+    let a = d.path().join("a.stl");
+    let b = d.path().join("b.stl");
+    write_stl(&cube(400.0, [0.0; 3]), &a);
+    write_stl(&cube(300.0, [500.0, 0.0, 0.0]), &b);
+    let run = |threads: &str, name: &str| {
+        let out = d.path().join(name);
+        let r = bin()
+            .arg(&a)
+            .arg(&b)
+            .arg("--out")
+            .arg(&out)
+            .args(["--edge-um", "80", "--quiet", "--threads", threads])
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        std::fs::read(out.join("blocks.json")).unwrap()
+    };
+    let x = run("1", "o1");
+    let y = run("2", "o2");
+    let z = run("2", "o3");
+    assert_eq!(x, y);
+    assert_eq!(y, z);
+    let bf: BlocksFile = serde_json::from_slice(&x).unwrap();
+    assert_eq!(bf.grains.len(), 2);
+    // Shared faces never join blocks of different grains.
+    for s in &bf.shared_faces {
+        assert_eq!(bf.blocks[s.a as usize].grain, bf.blocks[s.b as usize].grain);
+    }
+}
+
+fn assert_refused(args: &[&str], stl: &Path, out: &Path, what: &str) {
+    let r = bin().arg(stl).arg("--out").arg(out).args(args).arg("--quiet").output().unwrap();
+    assert!(!r.status.success(), "{what}: accepted");
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("error"), "{what}: {err}");
+    assert!(!out.exists(), "{what}: left outputs");
+}
+
+#[test]
+fn bad_input_is_refused_without_outputs() {
+    let d = tempfile::tempdir().unwrap();
+    let good = d.path().join("cube.stl");
+    write_stl(&cube(500.0, [0.0; 3]), &good);
+    let out = d.path().join("out");
+    assert_refused(&["--edge-um", "100", "--min-edge-um", "150"], &good, &out, "min edge above edge");
+    assert_refused(&["--edge-um", "2000"], &good, &out, "edge larger than the grain");
+    assert_refused(&["--edge-um", "-5"], &good, &out, "negative edge");
+    assert_refused(&["--merge"], &good, &out, "merge");
+    let mut open = cube(500.0, [0.0; 3]);
+    open.triangles.pop();
+    let hole = d.path().join("open.stl");
+    write_stl(&open, &hole);
+    assert_refused(&[], &hole, &out, "surface with a hole");
+    let txt = d.path().join("x.obj");
+    std::fs::write(&txt, "nope").unwrap();
+    assert_refused(&[], &txt, &out, "unknown format");
+}
+
+#[test]
+fn equal_volume_sphere_keeps_volume() {
+    let d = tempfile::tempdir().unwrap();
+    let stl = d.path().join("cube.stl");
+    write_stl(&cube(500.0, [0.0; 3]), &stl);
+    let out = d.path().join("out");
+    let r = bin()
+        .arg(&stl)
+        .arg("--out")
+        .arg(&out)
+        .args(["--edge-um", "80", "--shape", "sphere", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let rep: MeshReport = serde_json::from_slice(&std::fs::read(out.join("mesh.json")).unwrap()).unwrap();
+    let g = &rep.grains[0];
+    assert!((g.union_volume_um3 / 1.25e8 - 1.0).abs() < 0.01, "{}", g.union_volume_um3);
+    assert!(g.surface.sphericity > 0.99);
+}
