@@ -22,7 +22,8 @@ pub struct EdgeCheck {
 }
 
 /// Measure the iso-level shift between `raw` and `filtered` at level `mid_level`.
-pub fn edge_shift<T: Grey>(raw: &[T], filtered: &[f32], dims: Dims, mid_level: f32) -> EdgeCheck {
+/// Voxels where `skip` is non-zero (e.g. the mold zone of a three-phase scan) are ignored.
+pub fn edge_shift<T: Grey>(raw: &[T], filtered: &[f32], dims: Dims, mid_level: f32, skip: Option<&[u8]>) -> EdgeCheck {
     let (nz, ny, nx) = (dims.nz, dims.ny, dims.nx);
     let m = mid_level;
     if nz < 3 || ny < 3 || nx < 3 {
@@ -36,6 +37,9 @@ pub fn edge_shift<T: Grey>(raw: &[T], filtered: &[f32], dims: Dims, mid_level: f
             for y in 1..ny - 1 {
                 for x in 1..nx - 1 {
                     let i = dims.idx(z, y, x);
+                    if skip.is_some_and(|s| s[i] != 0) {
+                        continue;
+                    }
                     let v = filtered[i] - m;
                     let crosses = [sx, sy, sz]
                         .iter()
@@ -85,11 +89,11 @@ mod tests {
         let d = Dims::new(5, 5, 12);
         let f: Vec<f32> = (0..d.len()).map(|i| 10.0 * (i % 12) as f32).collect();
         let r: Vec<f32> = f.iter().map(|v| v + 5.0).collect();
-        let e = edge_shift(&r, &f, d, 55.0);
+        let e = edge_shift(&r, &f, d, 55.0, None);
         assert!(e.samples > 0);
         assert!((e.mean_shift_vox - 0.5).abs() < 1e-5, "{e:?}");
         assert!((e.p95_shift_vox - 0.5).abs() < 1e-5);
-        let same = edge_shift(&f, &f, d, 55.0);
+        let same = edge_shift(&f, &f, d, 55.0, None);
         assert_eq!(same.mean_shift_vox, 0.0);
     }
 }

@@ -201,8 +201,16 @@ pub fn segment<T: Grey>(
 
     obs.step(STEPS[1], 1, n_steps);
     let fslice = filtered.as_slice().expect("owned standard layout");
-    let thr = choose_threshold(fslice, params.threshold)?;
-    let mut mask = binarize(fslice, &thr)?;
+    let mut thr = choose_threshold(fslice, params.threshold)?;
+    let mut mold = None;
+    if thr.phases == 3 && thr.thresholds.len() == 2 {
+        let (zone, core) = crate::threshold::mold_zone(fslice, dims, thr.thresholds[0], thr.thresholds[1]);
+        if let Some(core) = core {
+            thr.mold_level = Some(0.5 * (core + thr.sand_mean));
+            mold = Some(zone);
+        }
+    }
+    let mut mask = binarize(fslice, &thr, mold.as_deref())?;
     let sand = mask.iter().map(|&b| b as u64).sum::<u64>();
     let sand_fraction = sand as f64 / dims.len() as f64;
     timer.lap(STEPS[1]);
@@ -210,12 +218,13 @@ pub fn segment<T: Grey>(
     obs.step(STEPS[2], 2, n_steps);
     let edge = {
         let raw = contiguous(&input);
-        edge_shift(&raw, fslice, dims, thr.mid_level)
+        edge_shift(&raw, fslice, dims, thr.mid_level, mold.as_deref())
     };
     if obs.wants_intermediates() {
         obs.filtered(filtered.view()).map_err(out_err)?;
     }
     drop(filtered);
+    drop(mold);
     timer.lap(STEPS[2]);
 
     obs.step(STEPS[3], 3, n_steps);

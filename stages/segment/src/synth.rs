@@ -201,7 +201,8 @@ pub fn pack(n: usize, count: usize, r_min: f64, r_max: f64, snr: f64, seed: u64)
     Scene { dims: Dims::new(n, n, n), spheres, mold: None, blur_sigma: 1.0, snr, seed }
 }
 
-/// Three grains stacked along z inside a cylindrical acrylic mold (the paper's sand column).
+/// Three grains stacked along z inside a thick-walled cylindrical acrylic mold (the paper's
+/// sand column; wall 0.4 × bore radius, as in bbm-phantom's column3).
 pub fn column3(n: usize, snr: f64, seed: u64) -> Scene {
     let c = (n as f64 - 1.0) / 2.0;
     let r = n as f64 * 0.16;
@@ -211,5 +212,5 @@ pub fn column3(n: usize, snr: f64, seed: u64) -> Scene {
         Sphere { centre_zyx: [c, c - 0.1 * r, c + 0.1 * r], radius: r * 0.95 },
         Sphere { centre_zyx: [c + 1.85 * r, c + 0.05 * r, c], radius: r },
     ];
-    Scene { dims: Dims::new(n, n, n), spheres, mold: Some((ri, ri + n as f64 * 0.06)), blur_sigma: 1.0, snr, seed }
+    Scene { dims: Dims::new(n, n, n), spheres, mold: Some((ri, 1.4 * ri)), blur_sigma: 1.0, snr, seed }
 }

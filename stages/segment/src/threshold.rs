@@ -159,8 +159,11 @@ pub fn otsu3(h: &Histogram) -> (f32, f32) {
     (h.upper_edge(bk.0), h.upper_edge(bk.1))
 }
 
-/// Number of phases seen in the histogram: peaks of the histogram smoothed by a Gaussian
-/// of 2 bins whose topographic prominence is at least 2 % of the highest bin. Returns 3 when
+/// Number of phases seen in the histogram: peaks of the log of the histogram smoothed by a
+/// Gaussian of 2 bins whose topographic prominence is at least ln 2 (the peak is twice as high
+/// as the higher of its two bounding valleys); 10⁻⁴ of the mean bin count (at least 1) is
+/// added before the log so that near-empty bins make no peaks. The log scale lets a small sand fraction count as a phase beside a dominant air
+/// peak. Returns 3 when
 /// three or more such peaks exist, else 2. (A blurred two-phase scan shows two peaks with a
 /// partial-volume valley between them; a mold adds a third.)
 pub fn count_phases(h: &Histogram) -> u8 {
@@ -181,7 +184,9 @@ pub fn count_phases(h: &Histogram) -> u8 {
             a / ws
         })
         .collect();
-    let top = sm.iter().cloned().fold(0.0, f64::max);
+    let total: f64 = h.counts.iter().map(|&c| c as f64).sum();
+    let floor = (1e-4 * total / n as f64).max(1.0);
+    let sm: Vec<f64> = sm.iter().map(|&v| (v + floor).ln()).collect();
     let mut peaks = 0;
     for k in 0..n {
         let left_ok = k == 0 || sm[k] > sm[k - 1];
@@ -196,15 +201,15 @@ pub fn count_phases(h: &Histogram) -> u8 {
             j -= 1;
             lmin = lmin.min(sm[j]);
         }
-        let lmin = if j == 0 { lmin.min(0.0) } else { lmin };
+        let lmin = if j == 0 { lmin.min(floor.ln()) } else { lmin };
         let mut rmin = sm[k];
         let mut j = k;
         while j + 1 < n && sm[j + 1] <= sm[k] {
             j += 1;
             rmin = rmin.min(sm[j]);
         }
-        let rmin = if j + 1 == n { rmin.min(0.0) } else { rmin };
-        if sm[k] - lmin.max(rmin) >= 0.02 * top {
+        let rmin = if j + 1 == n { rmin.min(floor.ln()) } else { rmin };
+        if sm[k] - lmin.max(rmin) >= std::f64::consts::LN_2 {
             peaks += 1;
         }
     }
@@ -230,6 +235,11 @@ pub struct ThresholdResult {
     /// Grey level of the sand/background boundary (midpoint of the two class means adjacent
     /// to the sand threshold), used by the edge check.
     pub mid_level: f32,
+    /// Three phases: the sand threshold used inside the mold zone (midpoint of the mold and
+    /// sand class means), so that grains touching the mold keep their true boundary.
+    pub mold_level: Option<f32>,
+    /// Mean grey of the sand class (NaN for a user range).
+    pub sand_mean: f32,
 }
 
 fn class_mean(h: &Histogram, lo: f32, hi: f32) -> Option<f32> {
@@ -257,6 +267,8 @@ pub fn choose_threshold(filtered: &[f32], mode: ThresholdMode) -> Result<Thresho
             sand_lo: lo,
             sand_hi: hi,
             mid_level: lo,
+            mold_level: None,
+            sand_mean: f32::NAN,
         });
     }
     let h = histogram(filtered, BINS)?;
@@ -265,30 +277,103 @@ pub fn choose_threshold(filtered: &[f32], mode: ThresholdMode) -> Result<Thresho
         ThresholdMode::Otsu2 => 2,
         _ => 3,
     };
-    let (method, thresholds, t) = if phases == 3 {
+    if phases == 3 {
         let (t1, t2) = otsu3(&h);
-        ("otsu3", vec![t1, t2], t2)
-    } else {
-        let t = otsu(&h);
-        ("otsu", vec![t], t)
-    };
-    let below_lo = if phases == 3 { thresholds[0] } else { h.lo };
-    let m_below = class_mean(&h, below_lo, t).unwrap_or(t);
+        // sand/air boundaries sit at the midpoint of the air and sand class means; the
+        // mold (whose grey lies near that midpoint) is excluded by [`mold_zone`] instead.
+        let m_air = class_mean(&h, h.lo, t1).unwrap_or(t1);
+        let m_sand = class_mean(&h, t2, h.hi).unwrap_or(t2);
+        let t = 0.5 * (m_air + m_sand);
+        return Ok(ThresholdResult {
+            method: "otsu3",
+            phases,
+            thresholds: vec![t1, t2],
+            sand_lo: t,
+            sand_hi: f32::INFINITY,
+            mid_level: t,
+            // set by the caller from the mold core's mean grey ([`mold_zone`])
+            mold_level: None,
+            sand_mean: m_sand,
+        });
+    }
+    let t = otsu(&h);
+    let m_below = class_mean(&h, h.lo, t).unwrap_or(t);
     let m_sand = class_mean(&h, t, h.hi).unwrap_or(t);
     Ok(ThresholdResult {
-        method,
+        method: "otsu",
         phases,
-        thresholds,
+        thresholds: vec![t],
         sand_lo: t,
         sand_hi: f32::INFINITY,
         mid_level: 0.5 * (m_below + m_sand),
+        mold_level: None,
+        sand_mean: m_sand,
     })
 }
 
-/// Sand mask (1 = sand) of `filtered` for the range [lo, hi]; refuses all-air or all-sand.
-pub fn binarize(filtered: &[f32], t: &ThresholdResult) -> Result<Vec<u8>> {
+/// Opening radius (voxels) that separates the mold wall from the thin partial-volume shells
+/// around grains, whose grey values also fall in the middle class.
+pub const MOLD_OPEN_VOX: f32 = 1.5;
+/// Margin (voxels) added around the opened mold to cover its blurred rim.
+pub const MOLD_MARGIN_VOX: f32 = 2.0;
+
+/// The mold zone of a three-phase scan: voxels of the middle class (t1 <= v < t2) that
+/// survive a morphological opening by a ball of [`MOLD_OPEN_VOX`] (thick walls, not the
+/// ~2-voxel partial-volume shells around grains), dilated by [`MOLD_MARGIN_VOX`]. Both are
+/// done with the exact EDT (opening = {dist to eroded set <= r}). Inside the zone sand must
+/// exceed [`ThresholdResult::mold_level`] (the sand/mold midpoint) instead of the sand/air one.
+/// Returns the zone and the mean grey of the eroded mold core (None when no mold survives).
+pub fn mold_zone(filtered: &[f32], dims: crate::grid::Dims, t1: f32, t2: f32) -> (Vec<u8>, Option<f32>) {
+    use crate::distance::distance_transform;
+    let iso = bbm_volume::Spacing::isotropic(1.0);
+    let mid: Vec<u8> = filtered.par_iter().with_min_len(1 << 16).map(|&v| (v >= t1 && v < t2) as u8).collect();
+    let d1 = distance_transform(&mid, dims, iso);
+    drop(mid);
+    let not_eroded: Vec<u8> = d1
+        .as_slice()
+        .expect("standard layout")
+        .par_iter()
+        .with_min_len(1 << 16)
+        .map(|&d| (d <= MOLD_OPEN_VOX) as u8)
+        .collect();
+    drop(d1);
+    let (n, s) = not_eroded
+        .par_chunks(1 << 16)
+        .zip(filtered.par_chunks(1 << 16))
+        .map(|(m, f)| {
+            m.iter().zip(f).filter(|(&b, _)| b == 0).fold((0u64, 0f64), |(n, s), (_, &v)| (n + 1, s + v as f64))
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .fold((0u64, 0f64), |(a, b), (c, d)| (a + c, b + d));
+    if n == 0 {
+        return (vec![0; filtered.len()], None);
+    }
+    let d2 = distance_transform(&not_eroded, dims, iso);
+    let zone = d2
+        .as_slice()
+        .expect("standard layout")
+        .par_iter()
+        .with_min_len(1 << 16)
+        .map(|&d| (d <= MOLD_OPEN_VOX + MOLD_MARGIN_VOX) as u8)
+        .collect();
+    (zone, Some((s / n as f64) as f32))
+}
+
+/// Sand mask (1 = sand) of `filtered` for the range [lo, hi]; inside `mold_zone` (if any)
+/// the lower bound is [`ThresholdResult::mold_level`]. Refuses all-air or all-sand.
+pub fn binarize(filtered: &[f32], t: &ThresholdResult, mold_zone: Option<&[u8]>) -> Result<Vec<u8>> {
     let (lo, hi) = (t.sand_lo, t.sand_hi);
-    let mask: Vec<u8> = filtered.par_iter().with_min_len(1 << 16).map(|&v| (v >= lo && v <= hi) as u8).collect();
+    let mut mask: Vec<u8> = filtered.par_iter().with_min_len(1 << 16).map(|&v| (v >= lo && v <= hi) as u8).collect();
+    if let (Some(zone), Some(ml)) = (mold_zone, t.mold_level) {
+        mask.par_iter_mut().zip(zone.par_iter().zip(filtered.par_iter())).with_min_len(1 << 16).for_each(
+            |(m, (&z, &v))| {
+                if z != 0 {
+                    *m = (v >= ml && v <= hi) as u8;
+                }
+            },
+        );
+    }
     let sand: usize = mask.par_chunks(1 << 16).map(|c| c.iter().map(|&b| b as usize).sum::<usize>()).sum();
     if sand == 0 {
         return Err(SegmentError::AllAir { lo, hi });
@@ -330,7 +415,7 @@ mod tests {
     }
 
     #[test]
-    fn three_phases_are_detected_and_mold_stays_background() {
+    fn three_phases_are_detected() {
         let v = gaussian_mix(&[(20.0, 5.0, 30000), (90.0, 5.0, 8000), (180.0, 5.0, 15000)]);
         let h = histogram(&v, BINS).unwrap();
         assert_eq!(count_phases(&h), 3);
@@ -338,10 +423,41 @@ mod tests {
         assert!(t1 > 35.0 && t1 < 75.0 && t2 > 105.0 && t2 < 165.0, "{t1} {t2}");
         let r = choose_threshold(&v, ThresholdMode::Auto).unwrap();
         assert_eq!(r.phases, 3);
-        let m = binarize(&v, &r).unwrap();
-        // no voxel of the middle (mold) class becomes sand
-        assert_eq!(m[30000..38000].iter().filter(|&&b| b == 1).count(), 0);
-        assert!(m[38000..].iter().all(|&b| b == 1));
+        // sand/air boundary at the midpoint of the air and sand means
+        assert!((r.sand_lo - 100.0).abs() < 3.0, "{r:?}");
+    }
+
+    #[test]
+    fn mold_wall_is_excluded_but_grain_rims_are_not() {
+        use crate::grid::Dims;
+        // a wall of mold grey 6 voxels thick at x in 2..8, a sand block at x >= 14 with a
+        // 2-voxel partial-volume rim of the same middle grey at x = 12, 13
+        let d = Dims::new(8, 8, 24);
+        let f: Vec<f32> = (0..d.len())
+            .map(|i| match i % 24 {
+                2..=7 => 90.0,
+                12 | 13 => 90.0,
+                14.. => 180.0,
+                _ => 20.0,
+            })
+            .collect();
+        let (zone, core) = mold_zone(&f, d, 50.0, 130.0);
+        assert_eq!(core, Some(90.0));
+        assert!((0..d.len()).filter(|i| (2..8).contains(&(i % 24))).all(|i| zone[i] == 1));
+        assert!((0..d.len()).filter(|i| i % 24 >= 13).all(|i| zone[i] == 0));
+        let t = ThresholdResult {
+            method: "otsu3",
+            phases: 3,
+            thresholds: vec![50.0, 130.0],
+            sand_lo: 85.0,
+            sand_hi: f32::INFINITY,
+            mid_level: 85.0,
+            mold_level: Some(135.0),
+            sand_mean: 180.0,
+        };
+        let m = binarize(&f, &t, Some(&zone)).unwrap();
+        assert!((0..d.len()).all(|i| (m[i] == 1) == (i % 24 >= 13) || i % 24 == 12));
+        assert!((0..d.len()).filter(|i| (2..8).contains(&(i % 24))).all(|i| m[i] == 0));
     }
 
     #[test]
@@ -349,9 +465,9 @@ mod tests {
         let v = vec![1.0f32, 2.0, 3.0];
         assert!(choose_threshold(&v, ThresholdMode::Range { lo: 3.0, hi: 1.0 }).is_err());
         let r = choose_threshold(&v, ThresholdMode::Range { lo: 10.0, hi: 11.0 }).unwrap();
-        assert!(matches!(binarize(&v, &r), Err(SegmentError::AllAir { .. })));
+        assert!(matches!(binarize(&v, &r, None), Err(SegmentError::AllAir { .. })));
         let r = choose_threshold(&v, ThresholdMode::Range { lo: 0.0, hi: 11.0 }).unwrap();
-        assert!(matches!(binarize(&v, &r), Err(SegmentError::AllSand { .. })));
+        assert!(matches!(binarize(&v, &r, None), Err(SegmentError::AllSand { .. })));
     }
 
     #[test]
