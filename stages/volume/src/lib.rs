@@ -18,11 +18,10 @@ mod error;
 mod imagej;
 mod raw;
 mod tiff_io;
+mod tiff_write;
 
 pub use error::VolumeError;
 pub use raw::{read_raw, read_raw_bytes, read_raw_with, write_raw, ByteOrder, RawSidecar};
-#[doc(hidden)]
-pub use tiff_io::PageMeta;
 pub use tiff_io::{
     check_tiff_size, read_tiff, read_tiff_bytes, read_tiff_folder, tiff_kind_for_bytes, write_tiff, write_tiff_with,
     TiffKindChoice, TiffWriteOptions, CLASSIC_TIFF_LIMIT_BYTES,
@@ -188,34 +187,10 @@ pub trait Voxel:
     fn swap_bytes(self) -> Self;
     #[doc(hidden)]
     fn decoding_buffer(buf: &mut [Self]) -> tiff::decoder::DecodingBuffer<'_>;
-    #[doc(hidden)]
-    fn encode_page<W: std::io::Write + std::io::Seek, K: tiff::encoder::TiffKind>(
-        enc: &mut tiff::encoder::TiffEncoder<W, K>,
-        nx: u32,
-        ny: u32,
-        data: &[Self],
-        meta: &PageMeta<'_>,
-        first: bool,
-    ) -> tiff::TiffResult<()>;
-}
-
-macro_rules! encode_fn {
-    ($c:ty) => {
-        fn encode_page<W: std::io::Write + std::io::Seek, K: tiff::encoder::TiffKind>(
-            enc: &mut tiff::encoder::TiffEncoder<W, K>,
-            nx: u32,
-            ny: u32,
-            data: &[Self],
-            meta: &PageMeta<'_>,
-            first: bool,
-        ) -> tiff::TiffResult<()> {
-            tiff_io::encode_page_as::<$c, W, K>(enc, nx, ny, data, meta, first)
-        }
-    };
 }
 
 macro_rules! int_voxel {
-    ($t:ty, $d:ident, $v:ident, $c:ty) => {
+    ($t:ty, $d:ident, $v:ident) => {
         impl Voxel for $t {
             const DTYPE: Dtype = Dtype::$d;
             fn to_f32(self) -> f32 {
@@ -236,13 +211,12 @@ macro_rules! int_voxel {
             fn decoding_buffer(buf: &mut [Self]) -> tiff::decoder::DecodingBuffer<'_> {
                 tiff::decoder::DecodingBuffer::$v(buf)
             }
-            encode_fn!($c);
         }
     };
 }
-int_voxel!(u8, U8, U8, tiff::encoder::colortype::Gray8);
-int_voxel!(u16, U16, U16, tiff::encoder::colortype::Gray16);
-int_voxel!(u32, U32, U32, tiff::encoder::colortype::Gray32);
+int_voxel!(u8, U8, U8);
+int_voxel!(u16, U16, U16);
+int_voxel!(u32, U32, U32);
 
 impl Voxel for f32 {
     const DTYPE: Dtype = Dtype::F32;
@@ -264,7 +238,6 @@ impl Voxel for f32 {
     fn decoding_buffer(buf: &mut [Self]) -> tiff::decoder::DecodingBuffer<'_> {
         tiff::decoder::DecodingBuffer::F32(buf)
     }
-    encode_fn!(tiff::encoder::colortype::Gray32Float);
 }
 
 /// A volume of any supported sample type, as read from a file whose type is known only at run time.

@@ -5,20 +5,18 @@
 //! file length *before* allocating the volume; then each strip or tile is decoded straight into
 //! its place in the (z, y, x) array (no per-page or per-pixel copies).
 //!
-//! Writing is uncompressed, one strip per page (pages over 64 MiB get several strips), ImageJ
-//! metadata on page 0 (see `imagej`), classic TIFF below 4 GiB and BigTIFF above.
+//! Writing (see `tiff_write`) is uncompressed and contiguous as ImageJ expects, ImageJ metadata on
+//! page 0 (see `imagej`), classic TIFF below 4 GiB and BigTIFF above.
 
 use crate::atomic::AtomicFile;
 use crate::imagej;
 use crate::{AnyVolume, Dtype, Spacing, Volume, VolumeError, Voxel};
 use ndarray::Array3;
 use std::fs::File;
-use std::io::{BufReader, Cursor, Read, Seek, Write};
+use std::io::{BufReader, Cursor, Read, Seek};
 use std::path::{Path, PathBuf};
 use tiff::decoder::{ChunkType, Decoder, Limits};
-use tiff::encoder::colortype::ColorType;
-use tiff::encoder::{Rational, TiffEncoder, TiffKind, TiffValue};
-use tiff::tags::{ResolutionUnit, Tag};
+use tiff::tags::Tag;
 use tiff::TiffError;
 
 /// Largest decoded/compressed size ratio accepted for a compressed page (deflate's limit is ~1032:1).
@@ -26,9 +24,6 @@ const MAX_COMPRESSION_RATIO: u128 = 1100;
 
 /// Largest file that is written as classic TIFF (offsets are 32-bit); larger ones are BigTIFF.
 pub const CLASSIC_TIFF_LIMIT_BYTES: u64 = u32::MAX as u64;
-
-/// Bytes per strip when writing; one strip per page unless a page is larger than this.
-const MAX_STRIP_BYTES: usize = 64 << 20;
 
 fn corrupt(path: &Path, e: impl std::fmt::Display) -> VolumeError {
     VolumeError::CorruptTiff { path: path.to_path_buf(), detail: e.to_string() }
@@ -575,7 +570,10 @@ pub struct TiffWriteOptions {
 
 /// Upper bound of the file size of a volume written by bbm: voxels plus IFD/tag overhead per page.
 fn estimated_file_bytes(voxel_bytes: u128, nz: usize) -> u128 {
-    voxel_bytes + nz as u128 * 512 + 4096
+    let nz = nz.max(1) as u128;
+    // Strips hold >= 32 MiB each unless a page is one strip (see tiff_write::strips).
+    let strips_per_page = (voxel_bytes / nz / (32 << 20) + 1) as usize;
+    voxel_bytes + nz * crate::tiff_write::ifd_overhead_bytes(strips_per_page, 0) + 4096
 }
 
 /// Whether a volume of `voxel_bytes` in `nz` pages needs BigTIFF (true) or fits classic TIFF.
@@ -619,80 +617,6 @@ pub fn write_tiff_with<T: Voxel>(vol: &Volume<T>, path: &Path, opts: &TiffWriteO
     let bytes = vol.len() as u128 * T::DTYPE.size_bytes() as u128;
     let big = check_tiff_size(path, bytes, nz, opts.kind)?;
     let mut af = AtomicFile::create(path)?;
-    let w = af.writer();
-    let res = if big {
-        let mut enc = TiffEncoder::new_big(w).map_err(|e| write_err(path, e))?;
-        write_pages(&mut enc, vol, path)
-    } else {
-        let mut enc = TiffEncoder::new(w).map_err(|e| write_err(path, e))?;
-        write_pages(&mut enc, vol, path)
-    };
-    res?;
+    crate::tiff_write::write_stack(af.writer(), vol, big, path)?;
     af.commit()
-}
-
-fn write_err(path: &Path, e: TiffError) -> VolumeError {
-    match e {
-        TiffError::IoError(io) => VolumeError::io(path, io),
-        other => VolumeError::Write { path: path.to_path_buf(), detail: other.to_string() },
-    }
-}
-
-fn write_pages<T: Voxel, W: Write + Seek, K: TiffKind>(
-    enc: &mut TiffEncoder<W, K>,
-    vol: &Volume<T>,
-    path: &Path,
-) -> Result<(), VolumeError> {
-    let [nz, ny, nx] = vol.shape_zyx();
-    let desc = imagej::description(nz, &vol.spacing);
-    let xr = imagej::resolution_for(vol.spacing.x_um);
-    let yr = imagej::resolution_for(vol.spacing.y_um);
-    let row_bytes = nx * T::DTYPE.size_bytes();
-    let rps = (MAX_STRIP_BYTES / row_bytes).clamp(1, ny) as u32;
-    let std_layout;
-    let data: &[T] = match vol.data.as_slice() {
-        Some(s) => s,
-        None => {
-            std_layout = vol.data.as_standard_layout().to_owned();
-            std_layout.as_slice().expect("standard layout")
-        }
-    };
-    let meta = PageMeta { desc: &desc, xr, yr, rps };
-    for (z, page) in data.chunks_exact(nx * ny).enumerate() {
-        T::encode_page(enc, nx as u32, ny as u32, page, &meta, z == 0).map_err(|e| write_err(path, e))?;
-    }
-    Ok(())
-}
-
-#[doc(hidden)]
-/// Per-page tags bbm writes.
-pub struct PageMeta<'a> {
-    pub desc: &'a str,
-    pub xr: (u32, u32),
-    pub yr: (u32, u32),
-    pub rps: u32,
-}
-
-/// Encode one uncompressed grayscale page with bbm's tags (the generic body of `Voxel::encode_page`).
-#[doc(hidden)]
-pub fn encode_page_as<C: ColorType, W: Write + Seek, K: TiffKind>(
-    enc: &mut TiffEncoder<W, K>,
-    nx: u32,
-    ny: u32,
-    data: &[C::Inner],
-    meta: &PageMeta<'_>,
-    first: bool,
-) -> tiff::TiffResult<()>
-where
-    [C::Inner]: TiffValue,
-{
-    let mut img = enc.new_image::<C>(nx, ny)?;
-    img.rows_per_strip(meta.rps)?;
-    img.resolution_unit(ResolutionUnit::None);
-    img.x_resolution(Rational { n: meta.xr.0, d: meta.xr.1 });
-    img.y_resolution(Rational { n: meta.yr.0, d: meta.yr.1 });
-    if first {
-        img.encoder().write_tag(Tag::ImageDescription, meta.desc)?;
-    }
-    img.write_data(data)
 }

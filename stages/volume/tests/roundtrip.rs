@@ -131,3 +131,35 @@ fn atomic_writer_leaves_nothing_when_the_closure_fails() {
     let back: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
     assert_eq!(back["ok"], true);
 }
+
+/// ImageJ/Fiji read an ImageJ stack from its first IFD and assume the pages are contiguous:
+/// a writer that puts IFDs between pages makes Fiji show garbage from slice 2 on.
+#[test]
+fn imagej_stack_pages_are_contiguous_so_fiji_reads_them() {
+    use tiff::decoder::Decoder;
+    use tiff::tags::Tag;
+    let dir = tempfile::tempdir().unwrap();
+    for (name, big) in [("c.tif", TiffKindChoice::Classic), ("b.tif", TiffKindChoice::Big)] {
+        let p = dir.path().join(name);
+        // 5 x 7 u8 pages: odd page size, so padding mistakes would show.
+        let v = vol_of((3, 5, 7), |i| i as u8, Spacing { x_um: 1.98, y_um: 1.98, z_um: 4.95 });
+        write_tiff_with(&v, &p, &TiffWriteOptions { kind: big }).unwrap();
+        let mut dec = Decoder::new(std::fs::File::open(&p).unwrap()).unwrap();
+        let desc = dec.get_tag_ascii_string(Tag::ImageDescription).unwrap();
+        assert!(desc.starts_with("ImageJ=") && desc.contains("images=3\n") && desc.contains("spacing=4.95\n"), "{desc}");
+        assert!(desc.contains("unit=micron\n"), "{desc}");
+        let mut starts = vec![];
+        loop {
+            starts.push(dec.get_tag_u64_vec(Tag::StripOffsets).unwrap()[0]);
+            assert_eq!(dec.get_tag_u32(Tag::ResolutionUnit).unwrap(), 1);
+            if !dec.more_images() {
+                break;
+            }
+            dec.next_image().unwrap();
+        }
+        assert_eq!(starts.len(), 3);
+        for (z, s) in starts.iter().enumerate() {
+            assert_eq!(*s, starts[0] + z as u64 * 35, "{name}: page {z} not contiguous");
+        }
+    }
+}
