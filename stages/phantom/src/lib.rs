@@ -7,8 +7,11 @@
 //! into a grey volume the way a scanner would (partial volume, point spread, noise) plus
 //! a truth label volume. docs/phantom.md describes the scenes and grey levels.
 
+pub mod contact;
 pub mod geom;
+pub mod output;
 pub mod render;
+pub mod scene;
 pub mod shape;
 
 pub use geom::{Aabb, Rotation, V3};

@@ -482,6 +482,18 @@ pub fn render(
     params: &ScanParams,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Rendered, PhantomError> {
+    validate(params)?;
+    let (mut clean, labels) = render_clean(input, params, progress)?;
+    gaussian_blur(&mut clean, params.blur_sigma_vox);
+    let grey = add_noise_u16(&clean, params, progress);
+    drop(clean);
+    let spacing = input.grid.spacing();
+    let origin = input.grid.origin();
+    Ok(Rendered { grey: Volume { data: grey, spacing, origin }, truth: Volume { data: labels, spacing, origin } })
+}
+
+/// Reject scan parameters out of range.
+pub fn validate(params: &ScanParams) -> Result<(), PhantomError> {
     if params.snr.is_nan() || params.snr <= 0.0 {
         return Err(PhantomError::InvalidParameter {
             name: "snr",
@@ -496,13 +508,14 @@ pub fn render(
             why: "the point-spread sigma must be between 0 and 20 voxels".into(),
         });
     }
-    let (mut clean, labels) = render_clean(input, params, progress)?;
-    gaussian_blur(&mut clean, params.blur_sigma_vox);
-    let grey = add_noise_u16(&clean, params, progress);
-    drop(clean);
-    let spacing = input.grid.spacing();
-    let origin = input.grid.origin();
-    Ok(Rendered { grey: Volume { data: grey, spacing, origin }, truth: Volume { data: labels, spacing, origin } })
+    if params.supersample == 0 || params.supersample > 16 {
+        return Err(PhantomError::InvalidParameter {
+            name: "supersample",
+            value: params.supersample.to_string(),
+            why: "must be between 1 and 16 sub-samples per axis".into(),
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]
