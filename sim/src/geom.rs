@@ -15,7 +15,7 @@ use nalgebra::{Point3, Vector3};
 use std::cell::RefCell;
 
 /// A convex polyhedron posed in world coordinates (borrowed from the per-body cache).
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy)]
 pub struct Posed<'a> {
     pub verts: &'a [Point3<f64>],
     pub faces: &'a [Vec<u32>],
@@ -153,8 +153,9 @@ fn fan(s: &Scratch, r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
     }
 }
 
-/// Volume and centroid of A∩B (both convex). `reference` should lie near the overlap.
-pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, s: &mut Scratch) -> OverlapVolume {
+/// Volume and centroid of A∩B (both convex). `reference` should lie near the overlap;
+/// `tol_m` is the distance under which two planes count as coplanar.
+pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64, s: &mut Scratch) -> OverlapVolume {
     let r = *reference;
     let mut vol = 0.0;
     let mut mom = Vector3::zeros();
@@ -163,7 +164,7 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, s: &mut Scr
             if skip_coplanar {
                 let (nf, df) = (x.normals[fi], x.offsets[fi]);
                 for (n, d) in y.normals.iter().zip(y.offsets) {
-                    if nf.dot(n) > 1.0 - 1e-9 && (df - d).abs() <= 1e-9 * (df.abs() + d.abs() + 1e-30) {
+                    if nf.dot(n) > 1.0 - 1e-9 && (df - d).abs() <= tol_m {
                         continue 'faces;
                     }
                 }
@@ -313,7 +314,7 @@ mod tests {
         let b = posed(&c, Isometry3::translation(0.9, 0.2, 0.1));
         let pen = penetration(&a.posed(), &b.posed()).unwrap();
         assert!((pen.depth - 0.1).abs() < 1e-12 && (pen.normal - Vector3::x()).norm() < 1e-12);
-        let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), s));
+        let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), 1e-12, s));
         assert!((ov.volume - 0.1 * 0.8 * 0.9).abs() < 1e-12, "{}", ov.volume);
         // overlap box [0.4,0.5]x[-0.3,0.5]x[-0.4,0.5] in body coords (cube centred at origin)
         assert!((ov.centroid - Point3::new(0.45, 0.1, 0.05)).norm() < 1e-12, "{:?}", ov.centroid);
@@ -326,9 +327,9 @@ mod tests {
         let c = cube(1.0);
         let a = posed(&c, Isometry3::identity());
         let b = posed(&c, Isometry3::translation(0.0, 0.0, 0.75));
-        let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), s));
+        let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), 1e-12, s));
         assert!((ov.volume - 0.25).abs() < 1e-12, "{}", ov.volume);
-        let same = with_scratch(|s| overlap_volume(&a.posed(), &a.posed(), &Point3::origin(), s));
+        let same = with_scratch(|s| overlap_volume(&a.posed(), &a.posed(), &Point3::origin(), 1e-12, s));
         assert!((same.volume - 1.0).abs() < 1e-12, "{}", same.volume);
     }
 
@@ -361,7 +362,7 @@ mod tests {
             match (penetration(&a.posed(), &b.posed()), c) {
                 (Some(p), Some(c)) if c.dist < -1e-9 => {
                     prop_assert!((p.depth + c.dist).abs() < 1e-6 * (1.0 + p.depth), "sat {} parry {}", p.depth, -c.dist);
-                    let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), s));
+                    let ov = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), 1e-12, s));
                     prop_assert!(ov.volume > 0.0);
                     // a volume cannot exceed either block's volume
                     prop_assert!(ov.volume <= t.0.volume_m3 * (1.0 + 1e-9));
@@ -379,8 +380,8 @@ mod tests {
             let a = posed(&t, Isometry3::identity());
             let rot = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.5, 0.8).normalize() * ang);
             let b = posed(&t, Isometry3::from_parts(Translation3::new(dx, dy, dz), rot));
-            let ab = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), s));
-            let ba = with_scratch(|s| overlap_volume(&b.posed(), &a.posed(), &Point3::new(0.3, 0.1, 0.0), s));
+            let ab = with_scratch(|s| overlap_volume(&a.posed(), &b.posed(), &Point3::origin(), 1e-12, s));
+            let ba = with_scratch(|s| overlap_volume(&b.posed(), &a.posed(), &Point3::new(0.3, 0.1, 0.0), 1e-12, s));
             prop_assert!((ab.volume - ba.volume).abs() < 1e-12);
             if ab.volume > 1e-9 {
                 for p in [&a, &b] {

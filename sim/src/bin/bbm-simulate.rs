@@ -1,0 +1,93 @@
+//! `bbm-simulate SCENE.json --out DIR`: run a bonded-block DEM scene (docs/sim.md).
+
+use anyhow::Context;
+use clap::Parser;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Run a DEM scene of rigid convex blocks (bbm-mesh's blocks.json) between loading plates.
+///
+/// Writes to DIR: history.csv, summary.json, frames/NNNNN.vtu + run.pvd (ParaView) and
+/// force_displacement.svg. Outputs appear only when the run succeeds. Exit codes: 0 ok,
+/// 1 failed (bad input, unstable run, I/O), 2 bad usage.
+#[derive(Parser, Debug)]
+#[command(name = "bbm-simulate", version)]
+struct Args {
+    /// Scene file (JSON, "bbm-scene"; docs/contracts.d/sim.md). Its blocks_file is read
+    /// relative to the scene file's folder.
+    scene: PathBuf,
+    /// Output folder (created if missing; files of the same names are replaced).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Time step safety factor: dt = F × min over blocks of √(m/k) and √(I/k_rot)
+    /// (dimensionless; default: the scene's timestep.dt_factor, itself 0.8 by default).
+    /// Above about 1.4 the explicit scheme is unstable and the run stops with a message.
+    #[arg(long, value_name = "F")]
+    dt_factor: Option<f64>,
+    /// Worker threads (default: the scene's `threads`, else all cores). Results are
+    /// bit-identical for any thread count.
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// No progress bar and no summary line (for scripts).
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() -> ExitCode {
+    let args = match Args::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("bbm-simulate: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    let opts = bbm_sim::run::RunOptions { dt_factor: args.dt_factor, threads: args.threads };
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(1);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} steps")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let mut cb = |p: &bbm_sim::run::Progress| {
+        bar.set_length(p.stage_max_steps);
+        bar.set_position(p.stage_step);
+        bar.set_message(format!(
+            "{} | t = {:.3e} s | {:.0} steps/s | load {:.3} N",
+            p.stage, p.time_s, p.steps_per_s, p.top_plate_force_n
+        ));
+    };
+    let res = bbm_sim::run::run_file(&args.scene, &args.out, &opts, &mut cb)
+        .with_context(|| format!("running scene {}", args.scene.display()))?;
+    bar.finish_and_clear();
+    if !args.quiet {
+        let s = &res.summary;
+        println!(
+            "bbm-simulate: {} blocks, {} steps (dt {:.3e} s, {}), peak load {:.4e} N at {:.4e} m, energy balance error {:.2e}, {:.1} s -> {}",
+            s.n_blocks,
+            s.steps,
+            s.dt_s,
+            s.dt_limit,
+            s.peak_load_n,
+            s.displacement_at_peak_m,
+            s.energy_balance_error,
+            s.wall_time_s,
+            args.out.display()
+        );
+    }
+    Ok(())
+}

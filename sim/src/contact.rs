@@ -1,0 +1,421 @@
+//! Contacts: the per-pair record shared by bonded and unbonded pairs, the PFC linear law,
+//! and the broad phase.
+//!
+//! One record per block pair ([`Contact`]) with an `Option<Bond>` slot. While the bond is
+//! intact the pair is never intersected geometrically: its point and normal come from the
+//! bond's body-frame geometry and the linear part in parallel is held inactive (the two
+//! blocks share a face with zero overlap, so the linear part would carry nothing but noise;
+//! dem-notes §1.5). Once the bond breaks, the pair goes through the same narrow phase as an
+//! unbonded pair and the linear law carries compression and friction.
+
+use crate::bond::{Bond, BondKinematics, BondOutcome, BreakMode, RigidMotion};
+use crate::geom::{overlap_volume, penetration, Posed, Scratch};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rayon::prelude::*;
+
+/// State of the linear (frictional, no-tension) part of a contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearState {
+    pub active: bool,
+    /// Unit normal A → B (for walls: wall → block).
+    pub normal: Vector3<f64>,
+    /// Contact point (overlap centroid), m.
+    pub point: Point3<f64>,
+    /// Contact area = overlap volume / penetration depth, m².
+    pub area_m2: f64,
+    /// Penetration depth, m.
+    pub overlap_m: f64,
+    pub kn_n_per_m: f64,
+    pub ks_n_per_m: f64,
+    /// Normal force N, compression positive, N.
+    pub normal_force_n: f64,
+    /// Shear force S acting on B, N (in the contact plane).
+    pub shear_force_n: Vector3<f64>,
+    pub slipping: bool,
+}
+
+impl Default for LinearState {
+    fn default() -> Self {
+        LinearState {
+            active: false,
+            normal: Vector3::z(),
+            point: Point3::origin(),
+            area_m2: 0.0,
+            overlap_m: 0.0,
+            kn_n_per_m: 0.0,
+            ks_n_per_m: 0.0,
+            normal_force_n: 0.0,
+            shear_force_n: Vector3::zeros(),
+            slipping: false,
+        }
+    }
+}
+
+impl LinearState {
+    /// Strain energy ½(N²/kn + |S|²/ks), J.
+    pub fn strain_energy_j(&self) -> f64 {
+        if !self.active || self.kn_n_per_m <= 0.0 {
+            return 0.0;
+        }
+        0.5 * (self.normal_force_n * self.normal_force_n / self.kn_n_per_m
+            + if self.ks_n_per_m > 0.0 { self.shear_force_n.norm_squared() / self.ks_n_per_m } else { 0.0 })
+    }
+
+    fn deactivate(&mut self) {
+        *self = LinearState { normal: self.normal, ..LinearState::default() };
+    }
+}
+
+/// Exact minimal rotation of `v` taking unit `from` to unit `to` (Rodrigues without trig).
+#[inline]
+pub fn rotate_minimal(v: &Vector3<f64>, from: &Vector3<f64>, to: &Vector3<f64>) -> Vector3<f64> {
+    let k = from.cross(to);
+    let c = from.dot(to);
+    if c <= -1.0 + 1e-12 {
+        return -v; // normal flipped: reverse (degenerate, rare)
+    }
+    v * c + k.cross(v) + k * (k.dot(v) / (1.0 + c))
+}
+
+/// Rotate `v` about unit `axis` by `angle` (rad).
+#[inline]
+fn rotate_about(v: &Vector3<f64>, axis: &Vector3<f64>, angle: f64) -> Vector3<f64> {
+    if angle == 0.0 {
+        return *v;
+    }
+    let (s, c) = angle.sin_cos();
+    v * c + axis.cross(v) * s + axis * (axis.dot(v) * (1.0 - c))
+}
+
+/// Linear law, one step (dem-notes §1.2, absolute normal mode): given the new geometry
+/// (normal, depth, area-based stiffness), the relative displacement increment Δu at the
+/// contact point and the mean spin about the normal, update N and S; returns the slip
+/// dissipation of this step, J (≥ 0).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn linear_update(
+    st: &mut LinearState,
+    normal: Vector3<f64>,
+    point: Point3<f64>,
+    depth_m: f64,
+    area_m2: f64,
+    kn: f64,
+    ks: f64,
+    friction: f64,
+    du: Vector3<f64>,
+    spin_rad: f64,
+) -> f64 {
+    let was_active = st.active;
+    let s_rot = if was_active {
+        let s = rotate_minimal(&st.shear_force_n, &st.normal, &normal);
+        let s = rotate_about(&s, &normal, spin_rad);
+        s - normal * normal.dot(&s)
+    } else {
+        Vector3::zeros()
+    };
+    let n_force = (kn * depth_m).max(0.0);
+    let dus = du - normal * normal.dot(&du);
+    let trial = s_rot - dus * ks;
+    let limit = friction * n_force;
+    let tn = trial.norm();
+    let (s_new, slipping) =
+        if tn > limit { (if tn > 0.0 { trial * (limit / tn) } else { trial }, true) } else { (trial, false) };
+    let mut slip_j = 0.0;
+    if slipping && ks > 0.0 {
+        let du_slip = dus + (s_new - s_rot) / ks;
+        slip_j = (-0.5 * (s_rot + s_new).dot(&du_slip)).max(0.0);
+    }
+    *st = LinearState {
+        active: true,
+        normal,
+        point,
+        area_m2,
+        overlap_m: depth_m,
+        kn_n_per_m: kn,
+        ks_n_per_m: ks,
+        normal_force_n: n_force,
+        shear_force_n: s_new,
+        slipping,
+    };
+    slip_j
+}
+
+/// A bond broke this step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BreakEvent {
+    pub mode: BreakMode,
+    pub released_energy_j: f64,
+    pub point: Point3<f64>,
+}
+
+/// What one contact contributes in one step (scattered serially, in contact order, so the
+/// sums are independent of the thread count).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ContactOut {
+    pub force_on_b: Vector3<f64>,
+    pub torque_on_a: Vector3<f64>,
+    pub torque_on_b: Vector3<f64>,
+    pub slip_j: f64,
+    /// Translational stiffness (normal, shear) and rotational stiffness of the contact for the
+    /// timestep estimate, N/m and N m/rad.
+    pub k_normal: f64,
+    pub k_shear: f64,
+    pub k_rot: f64,
+    /// Narrow phase or bond update was run (a "contact-step").
+    pub evaluated: bool,
+    pub broke: Option<BreakEvent>,
+}
+
+/// One block pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact {
+    pub a: u32,
+    pub b: u32,
+    /// Linear-parallel bond, if the pair shares a bonded face (intact or broken).
+    pub bond: Option<Bond>,
+    pub linear: LinearState,
+    pub out: ContactOut,
+}
+
+impl Contact {
+    pub fn new(a: u32, b: u32) -> Self {
+        Contact { a, b, bond: None, linear: LinearState::default(), out: ContactOut::default() }
+    }
+
+    pub fn has_intact_bond(&self) -> bool {
+        self.bond.as_ref().is_some_and(|b| b.is_intact())
+    }
+}
+
+/// Linear-group parameters for block–block contacts.
+#[derive(Debug, Clone, Copy)]
+pub struct LinearParams {
+    pub modulus_pa: f64,
+    pub stiffness_ratio: f64,
+    pub friction: f64,
+}
+
+/// Body data a contact evaluation reads.
+#[derive(Debug, Clone, Copy)]
+pub struct BodyView<'a> {
+    pub pose: Isometry3<f64>,
+    pub velocity: Vector3<f64>,
+    pub omega: Vector3<f64>,
+    pub enclosing_radius_m: f64,
+    pub posed: Posed<'a>,
+}
+
+impl BodyView<'_> {
+    fn motion(&self) -> RigidMotion {
+        RigidMotion {
+            centroid: Point3::from(self.pose.translation.vector),
+            velocity: self.velocity,
+            angular_velocity: self.omega,
+        }
+    }
+}
+
+/// Evaluate one contact at the current poses: bond path or narrow phase + linear law.
+/// `dt` is the step whose relative motion the mid-step velocities describe.
+pub fn evaluate(c: &mut Contact, a: &BodyView, b: &BodyView, lp: &LinearParams, dt: f64, s: &mut Scratch) {
+    let xa = Point3::from(a.pose.translation.vector);
+    let xb = Point3::from(b.pose.translation.vector);
+    c.out = ContactOut::default();
+    if let Some(bond) = c.bond.as_mut().filter(|b| b.is_intact()) {
+        // ---- BONDED PATH: the one place the contact loop calls the bond API (bond.rs) ----
+        let g = bond.current_geometry(&a.pose, &b.pose);
+        let kin = BondKinematics::from_motion(&g.point, &g.normal, &a.motion(), &b.motion(), dt);
+        let outcome = bond.update(&kin);
+        let f = bond.force_on_b();
+        let m = bond.moment_on_b();
+        let (kn, ks) = bond.translational_stiffness_n_per_m();
+        let (kt, kb) = bond.rotational_stiffness_nm_per_rad();
+        c.out.force_on_b = f;
+        c.out.torque_on_b = (g.point - xb).cross(&f) + m;
+        c.out.torque_on_a = -(g.point - xa).cross(&f) - m;
+        c.out.k_normal = kn;
+        c.out.k_shear = ks;
+        c.out.k_rot = kt.max(kb);
+        c.out.evaluated = true;
+        if let BondOutcome::Broken { mode, released_energy_j } = outcome {
+            c.out.broke = Some(BreakEvent { mode, released_energy_j, point: g.point });
+        }
+        // linear part in parallel: inactive while the bond is intact (module docs)
+        c.linear.deactivate();
+        c.linear.normal = g.normal;
+        c.linear.point = g.point;
+        return;
+    }
+    // ---- UNBONDED (or broken-bond) PATH: narrow phase ----
+    c.out.evaluated = true;
+    let Some(pen) = penetration(&a.posed, &b.posed) else {
+        c.linear.deactivate();
+        return;
+    };
+    let scale = a.enclosing_radius_m.min(b.enclosing_radius_m);
+    if pen.depth <= 1e-12 * scale {
+        c.linear.deactivate();
+        return;
+    }
+    let reference = nalgebra::center(&xa, &xb);
+    let ov = overlap_volume(&a.posed, &b.posed, &reference, 1e-9 * scale, s);
+    if ov.volume <= 0.0 {
+        c.linear.deactivate();
+        return;
+    }
+    let area = ov.volume / pen.depth;
+    let kn = area * lp.modulus_pa / (a.enclosing_radius_m + b.enclosing_radius_m);
+    let ks = kn / lp.stiffness_ratio;
+    let p = ov.centroid;
+    let va = a.velocity + a.omega.cross(&(p - xa));
+    let vb = b.velocity + b.omega.cross(&(p - xb));
+    let du = (vb - va) * dt;
+    let spin = 0.5 * (a.omega + b.omega).dot(&pen.normal) * dt;
+    c.out.slip_j = linear_update(&mut c.linear, pen.normal, p, pen.depth, area, kn, ks, lp.friction, du, spin);
+    let f = pen.normal * c.linear.normal_force_n + c.linear.shear_force_n;
+    c.out.force_on_b = f;
+    c.out.torque_on_b = (p - xb).cross(&f);
+    c.out.torque_on_a = -(p - xa).cross(&f);
+    c.out.k_normal = kn;
+    c.out.k_shear = ks;
+}
+
+/// Axis-aligned box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aabb {
+    pub min: Point3<f64>,
+    pub max: Point3<f64>,
+}
+
+impl Aabb {
+    pub fn of(points: &[Point3<f64>]) -> Aabb {
+        let mut min = Point3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY);
+        let mut max = Point3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for p in points {
+            min = min.inf(p);
+            max = max.sup(p);
+        }
+        Aabb { min, max }
+    }
+    pub fn inflate(&self, m: f64) -> Aabb {
+        let d = Vector3::repeat(m);
+        Aabb { min: self.min - d, max: self.max + d }
+    }
+    pub fn contains(&self, o: &Aabb) -> bool {
+        (0..3).all(|k| o.min[k] >= self.min[k] && o.max[k] <= self.max[k])
+    }
+    pub fn overlaps(&self, o: &Aabb) -> bool {
+        (0..3).all(|k| o.min[k] <= self.max[k] && o.max[k] >= self.min[k])
+    }
+}
+
+/// Candidate pairs (i < j) whose boxes overlap, by sort-and-sweep along x; parallel over the
+/// sweep, output sorted (deterministic whatever the thread count). `skip(i, j)` drops pairs.
+pub fn candidate_pairs(boxes: &[Aabb], skip: impl Fn(u32, u32) -> bool + Sync) -> Vec<(u32, u32)> {
+    let mut order: Vec<u32> = (0..boxes.len() as u32).collect();
+    order.sort_unstable_by(|&i, &j| boxes[i as usize].min.x.total_cmp(&boxes[j as usize].min.x).then(i.cmp(&j)));
+    let mut pairs: Vec<(u32, u32)> = order
+        .par_iter()
+        .enumerate()
+        .with_min_len(256)
+        .flat_map_iter(|(k, &i)| {
+            let bi = boxes[i as usize];
+            let order = &order;
+            let skip = &skip;
+            order[k + 1..]
+                .iter()
+                .take_while(move |&&j| boxes[j as usize].min.x <= bi.max.x)
+                .filter(move |&&j| bi.overlaps(&boxes[j as usize]))
+                .map(move |&j| (i.min(j), i.max(j)))
+                .filter(move |&(x, y)| !skip(x, y))
+        })
+        .collect();
+    pairs.par_sort_unstable();
+    pairs
+}
+
+/// Merge the new candidate pairs into the contact list, keeping the state of pairs that
+/// persist and every bonded pair. Both lists are sorted by (a, b); so is the result.
+pub fn merge_contacts(old: Vec<Contact>, pairs: &[(u32, u32)]) -> Vec<Contact> {
+    let mut out = Vec::with_capacity(pairs.len() + 16);
+    let mut it = old.into_iter().peekable();
+    for &(a, b) in pairs {
+        while let Some(c) = it.next_if(|c| (c.a, c.b) < (a, b)) {
+            if c.bond.is_some() || c.linear.active {
+                out.push(c);
+            }
+        }
+        match it.next_if(|c| (c.a, c.b) == (a, b)) {
+            Some(c) => out.push(c),
+            None => out.push(Contact::new(a, b)),
+        }
+    }
+    out.extend(it.filter(|c| c.bond.is_some() || c.linear.active));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn minimal_rotation_keeps_length_and_plane() {
+        let from = Vector3::z();
+        let to = Vector3::new(0.1, 0.2, 1.0).normalize();
+        let v = Vector3::new(1.0, 0.5, 0.0);
+        let r = rotate_minimal(&v, &from, &to);
+        assert!((r.norm() - v.norm()).abs() < 1e-12);
+        assert!(r.dot(&to).abs() < 1e-12);
+    }
+
+    #[test]
+    fn coulomb_limit_and_slip_energy() {
+        let mut st = LinearState::default();
+        let n = Vector3::z();
+        // load normally
+        linear_update(&mut st, n, Point3::origin(), 1e-3, 1.0, 1000.0, 500.0, 0.5, Vector3::zeros(), 0.0);
+        assert!((st.normal_force_n - 1.0).abs() < 1e-12);
+        // shear by 0.5 mm: elastic trial 0.25 N < 0.5 N
+        let e = linear_update(&mut st, n, Point3::origin(), 1e-3, 1.0, 1000.0, 500.0, 0.5, Vector3::x() * 5e-4, 0.0);
+        assert_eq!(e, 0.0);
+        assert!((st.shear_force_n.x + 0.25).abs() < 1e-12);
+        // another 1 mm: trial −0.75 N -> capped at −0.5 N; slip = 1 mm − 0.25 N/500 N/m = 0.5 mm
+        let e = linear_update(&mut st, n, Point3::origin(), 1e-3, 1.0, 1000.0, 500.0, 0.5, Vector3::x() * 1e-3, 0.0);
+        assert!(st.slipping && (st.shear_force_n.x + 0.5).abs() < 1e-12);
+        assert!((e - 0.5 * (0.25 + 0.5) * 5e-4).abs() < 1e-15, "{e}");
+        // no tension: a negative depth gives zero normal force
+        linear_update(&mut st, n, Point3::origin(), -1e-3, 1.0, 1000.0, 500.0, 0.5, Vector3::zeros(), 0.0);
+        assert_eq!(st.normal_force_n, 0.0);
+        assert!(st.shear_force_n.norm() == 0.0);
+    }
+
+    #[test]
+    fn sweep_matches_brute_force_and_merge_keeps_state() {
+        let boxes: Vec<Aabb> = (0..60)
+            .map(|i| {
+                let x = ((i * 37) % 17) as f64 * 0.3;
+                let y = ((i * 11) % 7) as f64 * 0.4;
+                let z = ((i * 5) % 3) as f64 * 0.5;
+                Aabb { min: Point3::new(x, y, z), max: Point3::new(x + 0.5, y + 0.5, z + 0.6) }
+            })
+            .collect();
+        let got = candidate_pairs(&boxes, |_, _| false);
+        let mut want = vec![];
+        for i in 0..60u32 {
+            for j in i + 1..60 {
+                if boxes[i as usize].overlaps(&boxes[j as usize]) {
+                    want.push((i, j));
+                }
+            }
+        }
+        assert_eq!(got, want);
+        let mut old: Vec<Contact> = want.iter().map(|&(a, b)| Contact::new(a, b)).collect();
+        old[3].linear.active = true;
+        old[3].linear.normal_force_n = 7.0;
+        let kept = (old[3].a, old[3].b);
+        let merged = merge_contacts(old, &want[4..]);
+        assert_eq!(merged[0].linear.normal_force_n, 7.0);
+        assert_eq!((merged[0].a, merged[0].b), kept);
+        assert_eq!(merged.len(), want.len() - 3);
+    }
+}

@@ -1,0 +1,726 @@
+//! The simulation state and one explicit cycle (dem-notes §1.10):
+//! forces at x^t (contacts, bonds, walls; scattered serially in a fixed order) → timestep →
+//! local damping, kick and drift of every body (translation leapfrog, rotation DLM splitting)
+//! → walls advance → pose caches and broad phase → stability watchdog.
+//!
+//! Determinism: every contact is evaluated independently in parallel and every sum is taken
+//! serially in contact/body order, so the history is bit-identical whatever the thread count.
+
+use crate::body::Shape;
+use crate::bond::{BondParams, BreakMode};
+use crate::contact::{candidate_pairs, evaluate, merge_contacts, Aabb, BodyView, Contact, LinearParams, LinearState};
+use crate::error::SimError;
+use crate::geom::{with_scratch, PosedBuf};
+use crate::integrate::{free_rotation, local_damping};
+use crate::wall::{evaluate_wall, Wall, WallBody, WallOut, WallRole};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+
+/// Kinematic constraint on a body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Fix {
+    Free,
+    Fixed,
+    /// Prescribed translational velocity, m/s (no rotation).
+    Velocity(Vector3<f64>),
+}
+
+/// One rigid block's dynamic state (SI units, world frame unless stated).
+#[derive(Debug, Clone)]
+pub struct Body {
+    pub block_id: u32,
+    pub grain: u32,
+    /// Real (gravitational) mass, kg.
+    pub mass_kg: f64,
+    /// Inertial mass (density-scaled), kg.
+    pub inertial_mass_kg: f64,
+    /// Principal moments (density-scaled), kg m².
+    pub inertia: Vector3<f64>,
+    pub inv_inertia: Vector3<f64>,
+    /// Body → world: translation = centroid, rotation = principal frame orientation.
+    pub pose: Isometry3<f64>,
+    /// Mid-step centroid velocity v^{t−½}, m/s.
+    pub velocity: Vector3<f64>,
+    /// Mid-step body-frame angular momentum π, kg m²/s.
+    pub ang_mom_body: Vector3<f64>,
+    /// Angular velocity R(q^t) I⁻¹ π, rad/s (derived each step).
+    pub omega: Vector3<f64>,
+    pub fix: Fix,
+    /// Force and torque about the centroid from contacts this step, N and N m.
+    pub force: Vector3<f64>,
+    pub torque: Vector3<f64>,
+    /// Gershgorin stiffness sums for the timestep (per world axis).
+    k_tr: Vector3<f64>,
+    k_rot: Vector3<f64>,
+}
+
+impl Body {
+    pub fn position(&self) -> Point3<f64> {
+        Point3::from(self.pose.translation.vector)
+    }
+    /// Kinetic energy ½m|v|² + ½π·I⁻¹π with the mid-step velocities, J.
+    pub fn kinetic_energy_j(&self) -> f64 {
+        0.5 * self.inertial_mass_kg * self.velocity.norm_squared()
+            + 0.5 * self.ang_mom_body.component_mul(&self.inv_inertia).dot(&self.ang_mom_body)
+    }
+    /// World angular momentum R π, kg m²/s.
+    pub fn angular_momentum(&self) -> Vector3<f64> {
+        self.pose.rotation * self.ang_mom_body
+    }
+    pub fn is_free(&self) -> bool {
+        self.fix == Fix::Free
+    }
+}
+
+/// Model parameters (SI).
+#[derive(Debug, Clone)]
+pub struct Params {
+    pub linear: LinearParams,
+    /// Local damping coefficient α (0 = none).
+    pub damping: f64,
+    pub gravity: Vector3<f64>,
+    pub dt_factor: f64,
+    pub fixed_dt_s: Option<f64>,
+    pub density_scaling: f64,
+    pub bond: Option<BondParams>,
+}
+
+/// Energy partitions, J (dem-notes §1.9; dissipations ≥ 0, work on the assembly > 0).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Energy {
+    pub boundary_work_j: f64,
+    pub body_work_j: f64,
+    pub kinetic_j: f64,
+    pub strain_j: f64,
+    pub bond_strain_j: f64,
+    pub slip_j: f64,
+    pub damping_j: f64,
+    pub broken_bond_j: f64,
+    pub initial_j: f64,
+}
+
+impl Energy {
+    /// Energy put in: boundary + body work + initial energy.
+    pub fn input_j(&self) -> f64 {
+        self.boundary_work_j + self.body_work_j + self.initial_j
+    }
+    /// Stored + dissipated.
+    pub fn accounted_j(&self) -> f64 {
+        self.kinetic_j + self.strain_j + self.bond_strain_j + self.slip_j + self.damping_j + self.broken_bond_j
+    }
+    /// |in − accounted| / (|boundary| + |body| + initial).
+    pub fn balance_error(&self) -> f64 {
+        let den = self.boundary_work_j.abs() + self.body_work_j.abs() + self.initial_j.abs();
+        if den > 0.0 {
+            (self.input_j() - self.accounted_j()).abs() / den
+        } else {
+            0.0
+        }
+    }
+}
+
+/// A bond break, as recorded by the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BreakRecord {
+    pub step: u64,
+    pub time_s: f64,
+    pub a: u32,
+    pub b: u32,
+    pub grain: u32,
+    pub mode: BreakMode,
+    pub area_m2: f64,
+    pub point: Point3<f64>,
+    pub released_energy_j: f64,
+}
+
+/// The whole simulated system.
+pub struct Model {
+    pub shapes: Vec<Shape>,
+    pub bodies: Vec<Body>,
+    pub posed: Vec<PosedBuf>,
+    /// Tight boxes of the current poses, and the inflated ones of the last broad phase.
+    tight: Vec<Aabb>,
+    inflated: Vec<Aabb>,
+    pub margin_m: f64,
+    pub contacts: Vec<Contact>,
+    pub walls: Vec<Wall>,
+    /// Block–wall linear states, body-major (`body * walls.len() + wall`).
+    pub wall_states: Vec<LinearState>,
+    wall_out: Vec<WallOut>,
+    /// Force exerted by each wall on the blocks this step, N.
+    pub wall_force: Vec<Vector3<f64>>,
+    pub params: Params,
+    pub time_s: f64,
+    pub step: u64,
+    /// Step used for the next/last advance, s.
+    pub dt_s: f64,
+    dt_prev_s: f64,
+    /// Critical estimate min √(m/k), √(I/k_rot) and what set it.
+    pub dt_critical_s: f64,
+    pub dt_limit: String,
+    /// A-priori stiffness floor per body (translational N/m, rotational N m/rad).
+    k_floor: Vec<(f64, f64)>,
+    pub energy: Energy,
+    pub breaks: Vec<BreakRecord>,
+    /// Block–block contact evaluations so far (narrow phase or bond update).
+    pub contact_steps: u64,
+    pub broadphase_rebuilds: u64,
+    needs_rebuild: bool,
+    initial_recorded: bool,
+    /// Largest energy input seen so far (watchdog reference), J.
+    input_peak_j: f64,
+    pool: rayon::ThreadPool,
+    pub threads: usize,
+}
+
+/// Counts of contacts by kind at the current step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ContactCounts {
+    pub active_linear: usize,
+    pub intact_bonds: usize,
+    pub broken_bonds: usize,
+    pub wall_active: usize,
+}
+
+impl Model {
+    /// Assemble a model. `shapes[i]`/`poses[i]` come from [`crate::body::build_shape`]; the
+    /// contact list starts with the bonded pairs given (already attached).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        shapes: Vec<Shape>,
+        poses: Vec<(Point3<f64>, UnitQuaternion<f64>)>,
+        block_ids: Vec<u32>,
+        grains: Vec<u32>,
+        density_kg_per_m3: f64,
+        fixes: Vec<Fix>,
+        walls: Vec<Wall>,
+        bonded: Vec<Contact>,
+        params: Params,
+        threads: usize,
+    ) -> Result<Model, SimError> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .build()
+            .map_err(|e| SimError::param("threads", threads, &e.to_string()))?;
+        let n = shapes.len();
+        let mut bodies = Vec::with_capacity(n);
+        for i in 0..n {
+            let s = &shapes[i];
+            let mass = density_kg_per_m3 * s.volume_m3;
+            let inertia = s.principal_inertia_per_density * density_kg_per_m3 * params.density_scaling;
+            let (c, q) = poses[i];
+            let v0 = match fixes[i] {
+                Fix::Velocity(v) => v,
+                _ => Vector3::zeros(),
+            };
+            bodies.push(Body {
+                block_id: block_ids[i],
+                grain: grains[i],
+                mass_kg: mass,
+                inertial_mass_kg: mass * params.density_scaling,
+                inertia,
+                inv_inertia: inertia.map(|x| if x > 0.0 { 1.0 / x } else { 0.0 }),
+                pose: Isometry3::from_parts(Translation3::from(c.coords), q),
+                velocity: v0,
+                ang_mom_body: Vector3::zeros(),
+                omega: Vector3::zeros(),
+                fix: fixes[i],
+                force: Vector3::zeros(),
+                torque: Vector3::zeros(),
+                k_tr: Vector3::zeros(),
+                k_rot: Vector3::zeros(),
+            });
+        }
+        let posed: Vec<PosedBuf> = shapes.iter().map(PosedBuf::from_shape).collect();
+        let mut radii: Vec<f64> = shapes.iter().map(|s| s.enclosing_radius_m).collect();
+        radii.sort_by(f64::total_cmp);
+        let margin_m = 0.05 * radii.get(n / 2).copied().unwrap_or(0.0);
+        let wall_k_floor = |s: &Shape| -> f64 {
+            walls
+                .iter()
+                .map(|w| match w.stiffness {
+                    crate::wall::WallStiffness::Constant(k) => k,
+                    crate::wall::WallStiffness::Modulus(e) => e * s.max_face_area_m2 / s.enclosing_radius_m,
+                })
+                .fold(0.0, f64::max)
+        };
+        let k_floor = shapes
+            .iter()
+            .map(|s| {
+                let k =
+                    (params.linear.modulus_pa * s.max_face_area_m2 / (2.0 * s.enclosing_radius_m)).max(wall_k_floor(s));
+                (k, k * s.bounding_radius_m * s.bounding_radius_m)
+            })
+            .collect();
+        let nw = walls.len();
+        let mut bonded = bonded;
+        bonded.sort_by_key(|c| (c.a, c.b));
+        let mut m = Model {
+            shapes,
+            bodies,
+            posed,
+            tight: vec![Aabb { min: Point3::origin(), max: Point3::origin() }; n],
+            inflated: vec![Aabb { min: Point3::origin(), max: Point3::origin() }; n],
+            margin_m,
+            contacts: bonded,
+            wall_force: vec![Vector3::zeros(); nw],
+            walls,
+            wall_states: vec![LinearState::default(); n * nw],
+            wall_out: vec![WallOut::default(); n * nw],
+            params,
+            time_s: 0.0,
+            step: 0,
+            dt_s: 0.0,
+            dt_prev_s: 0.0,
+            dt_critical_s: 0.0,
+            dt_limit: String::new(),
+            k_floor,
+            energy: Energy::default(),
+            breaks: Vec::new(),
+            contact_steps: 0,
+            broadphase_rebuilds: 0,
+            needs_rebuild: true,
+            initial_recorded: false,
+            input_peak_j: 0.0,
+            pool,
+            threads: threads.max(1),
+        };
+        m.update_caches();
+        m.compute_forces();
+        m.choose_dt();
+        Ok(m)
+    }
+
+    /// Pose caches, world angular velocities, tight boxes, broad-phase trigger.
+    fn update_caches(&mut self) {
+        let shapes = &self.shapes;
+        let inflated = &self.inflated;
+        let any_out = self.pool.install(|| {
+            self.bodies
+                .par_iter_mut()
+                .zip(self.posed.par_iter_mut())
+                .zip(self.tight.par_iter_mut())
+                .enumerate()
+                .with_min_len(64)
+                .map(|(i, ((b, p), t))| {
+                    p.update(&shapes[i], &b.pose);
+                    b.omega = b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia);
+                    *t = Aabb::of(&p.verts);
+                    !inflated[i].contains(t)
+                })
+                .reduce(|| false, |x, y| x || y)
+        });
+        if any_out || self.needs_rebuild {
+            self.rebuild_broadphase();
+        }
+    }
+
+    fn rebuild_broadphase(&mut self) {
+        let margin = self.margin_m;
+        for (inf, t) in self.inflated.iter_mut().zip(&self.tight) {
+            *inf = t.inflate(margin);
+        }
+        let bodies = &self.bodies;
+        let inflated = &self.inflated;
+        let pairs = self.pool.install(|| {
+            candidate_pairs(inflated, |i, j| {
+                bodies[i as usize].fix == Fix::Fixed && bodies[j as usize].fix == Fix::Fixed
+            })
+        });
+        let old = std::mem::take(&mut self.contacts);
+        self.contacts = merge_contacts(old, &pairs);
+        self.needs_rebuild = false;
+        self.broadphase_rebuilds += 1;
+    }
+
+    /// Evaluate every contact and wall contact at the current poses and gather forces,
+    /// stiffnesses and energies (serially, in order).
+    pub fn compute_forces(&mut self) {
+        let dt = self.dt_prev_s;
+        let bodies = &self.bodies;
+        let posed = &self.posed;
+        let shapes = &self.shapes;
+        let tight = &self.tight;
+        let lp = self.params.linear;
+        let view = |i: usize| BodyView {
+            pose: bodies[i].pose,
+            velocity: bodies[i].velocity,
+            omega: bodies[i].omega,
+            enclosing_radius_m: shapes[i].enclosing_radius_m,
+            posed: posed[i].posed(),
+        };
+        self.pool.install(|| {
+            self.contacts.par_iter_mut().with_min_len(64).for_each(|c| {
+                let (a, b) = (c.a as usize, c.b as usize);
+                if c.bond.as_ref().is_none_or(|b| !b.is_intact()) && !tight[a].overlaps(&tight[b]) {
+                    c.linear = LinearState { normal: c.linear.normal, ..LinearState::default() };
+                    c.out = Default::default();
+                    return;
+                }
+                with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, dt, s));
+            });
+        });
+        let nw = self.walls.len();
+        if nw > 0 {
+            let walls = &self.walls;
+            self.pool.install(|| {
+                self.wall_states
+                    .par_chunks_mut(nw)
+                    .zip(self.wall_out.par_chunks_mut(nw))
+                    .enumerate()
+                    .with_min_len(64)
+                    .for_each(|(i, (st, out))| {
+                        let wb = WallBody {
+                            pose: bodies[i].pose,
+                            velocity: bodies[i].velocity,
+                            omega: bodies[i].omega,
+                            enclosing_radius_m: shapes[i].enclosing_radius_m,
+                            bounding_radius_m: shapes[i].bounding_radius_m,
+                            posed: posed[i].posed(),
+                        };
+                        for (k, w) in walls.iter().enumerate() {
+                            out[k] = with_scratch(|s| evaluate_wall(&mut st[k], w, &wb, dt, s));
+                        }
+                    });
+            });
+        }
+        // ---- serial scatter, fixed order ----
+        for b in &mut self.bodies {
+            b.force = Vector3::zeros();
+            b.torque = Vector3::zeros();
+            b.k_tr = Vector3::zeros();
+            b.k_rot = Vector3::zeros();
+        }
+        let mut strain = 0.0;
+        let mut bond_strain = 0.0;
+        let mut slip = 0.0;
+        let mut evaluated = 0u64;
+        let gersh = |n: &Vector3<f64>, kn: f64, ks: f64| n.map(|x| kn * x * x + ks * (1.0 - x * x));
+        let rot_k = |r: &Vector3<f64>, k: f64| {
+            Vector3::new(r.y * r.y + r.z * r.z, r.x * r.x + r.z * r.z, r.x * r.x + r.y * r.y) * k
+        };
+        for c in &self.contacts {
+            let o = &c.out;
+            evaluated += o.evaluated as u64;
+            slip += o.slip_j;
+            strain += c.linear.strain_energy_j();
+            if let Some(bd) = &c.bond {
+                bond_strain += bd.strain_energy_j();
+            }
+            if o.k_normal == 0.0 && o.force_on_b == Vector3::zeros() {
+                continue;
+            }
+            let (a, b) = (c.a as usize, c.b as usize);
+            let kt = gersh(&c.linear.normal, o.k_normal, o.k_shear);
+            let kmax = o.k_normal.max(o.k_shear);
+            let point = c.linear.point;
+            let ra = point - self.bodies[a].position();
+            let rb = point - self.bodies[b].position();
+            let ba = &mut self.bodies[a];
+            ba.force -= o.force_on_b;
+            ba.torque += o.torque_on_a;
+            ba.k_tr += kt;
+            ba.k_rot += rot_k(&ra, kmax) + Vector3::repeat(o.k_rot);
+            let bb = &mut self.bodies[b];
+            bb.force += o.force_on_b;
+            bb.torque += o.torque_on_b;
+            bb.k_tr += kt;
+            bb.k_rot += rot_k(&rb, kmax) + Vector3::repeat(o.k_rot);
+        }
+        for w in self.wall_force.iter_mut() {
+            *w = Vector3::zeros();
+        }
+        if nw > 0 {
+            for (i, (st, out)) in self.wall_states.chunks(nw).zip(self.wall_out.chunks(nw)).enumerate() {
+                for k in 0..nw {
+                    let o = &out[k];
+                    if o.k_normal == 0.0 {
+                        continue;
+                    }
+                    strain += st[k].strain_energy_j();
+                    slip += o.slip_j;
+                    self.wall_force[k] += o.force_on_block;
+                    let b = &mut self.bodies[i];
+                    b.force += o.force_on_block;
+                    b.torque += o.torque_on_block;
+                    b.k_tr += gersh(&st[k].normal, o.k_normal, o.k_shear);
+                    let r = st[k].point - b.pose.translation.vector;
+                    b.k_rot += rot_k(&r.coords, o.k_normal.max(o.k_shear));
+                }
+            }
+        }
+        // bond breaks, in contact order
+        for c in &self.contacts {
+            if let Some(ev) = c.out.broke {
+                let area = c.bond.as_ref().map(|b| b.area_m2()).unwrap_or(0.0);
+                self.energy.broken_bond_j += ev.released_energy_j;
+                self.breaks.push(BreakRecord {
+                    step: self.step,
+                    time_s: self.time_s,
+                    a: self.bodies[c.a as usize].block_id,
+                    b: self.bodies[c.b as usize].block_id,
+                    grain: self.bodies[c.a as usize].grain,
+                    mode: ev.mode,
+                    area_m2: area,
+                    point: ev.point,
+                    released_energy_j: ev.released_energy_j,
+                });
+            }
+        }
+        self.contact_steps += evaluated;
+        self.energy.strain_j = strain;
+        self.energy.bond_strain_j = bond_strain;
+        self.energy.slip_j += slip;
+        if !self.initial_recorded {
+            self.energy.kinetic_j = self.bodies.iter().map(|b| b.kinetic_energy_j()).sum();
+            self.energy.initial_j = self.energy.kinetic_j + strain + bond_strain;
+            self.initial_recorded = true;
+        }
+    }
+
+    /// Critical time step from the current contact stiffnesses (with the a-priori floor), and
+    /// the step for the next advance.
+    fn choose_dt(&mut self) {
+        let mut best = (f64::INFINITY, String::from("no free block"));
+        let any_free = self.bodies.iter().any(|b| b.is_free());
+        for (i, b) in self.bodies.iter().enumerate() {
+            if any_free && !b.is_free() {
+                continue;
+            }
+            let (kf, kfr) = self.k_floor[i];
+            let ktr = b.k_tr.max().max(kf);
+            let krot = b.k_rot.max().max(kfr);
+            let dtt = (b.inertial_mass_kg / ktr).sqrt();
+            let dtr = (b.inertia.min() / krot).sqrt();
+            if dtt < best.0 {
+                best = (dtt, format!("translation of block {}", b.block_id));
+            }
+            if dtr < best.0 {
+                best = (dtr, format!("rotation of block {}", b.block_id));
+            }
+        }
+        self.dt_critical_s = best.0;
+        self.dt_limit = best.1;
+        let auto = self.params.dt_factor * best.0;
+        self.dt_s = match self.params.fixed_dt_s {
+            Some(dt) => dt,
+            None if self.dt_s > 0.0 => auto.min(self.dt_s * 1.05),
+            None => auto,
+        };
+    }
+
+    /// Kick, damp, drift every body; move the walls; account energies. The very first kick
+    /// is a half kick, turning the initial velocities v⁰ into v^{½} (velocity Verlet start).
+    fn integrate(&mut self) {
+        let dt = self.dt_s;
+        let h = if self.step == 0 { 0.5 * dt } else { dt };
+        let alpha = self.params.damping;
+        let g = self.params.gravity;
+        // per-body (damping, body work, boundary work of prescribed bodies, kinetic)
+        let mut per: Vec<[f64; 4]> = vec![[0.0; 4]; self.bodies.len()];
+        self.pool.install(|| {
+            self.bodies.par_iter_mut().zip(per.par_iter_mut()).with_min_len(64).for_each(|(b, e)| {
+                match b.fix {
+                    Fix::Fixed => {
+                        b.velocity = Vector3::zeros();
+                        b.ang_mom_body = Vector3::zeros();
+                        return;
+                    }
+                    Fix::Velocity(v) => {
+                        b.velocity = v;
+                        b.ang_mom_body = Vector3::zeros();
+                        e[2] = -b.force.dot(&v) * dt;
+                        b.pose.translation.vector += v * dt;
+                        return;
+                    }
+                    Fix::Free => {}
+                }
+                let fg = g * b.mass_kg;
+                let f = b.force + fg;
+                let inv_m = 1.0 / b.inertial_mass_kg;
+                let v_est = b.velocity + f * (0.5 * h * inv_m);
+                let fd = local_damping(f, v_est, alpha);
+                let v_new = b.velocity + fd * (h * inv_m);
+                let v_mid = (b.velocity + v_new) * 0.5;
+                e[0] = -(fd - f).dot(&v_mid) * h;
+                e[1] = fg.dot(&v_mid) * h;
+                b.velocity = v_new;
+                b.pose.translation.vector += v_new * dt;
+                // rotation
+                let rot = b.pose.rotation;
+                let td = local_damping(b.torque, b.omega, alpha);
+                let pi_new = b.ang_mom_body + rot.inverse() * td * h;
+                let w_mid = rot * (b.ang_mom_body + pi_new).component_mul(&b.inv_inertia) * 0.5;
+                e[0] -= (td - b.torque).dot(&w_mid) * h;
+                b.ang_mom_body = pi_new;
+                let mut q = b.pose.rotation;
+                free_rotation(&mut q, &mut b.ang_mom_body, &b.inv_inertia, dt);
+                b.pose.rotation = q;
+                e[3] = b.kinetic_energy_j();
+            });
+        });
+        let mut damp = 0.0;
+        let mut body_w = 0.0;
+        let mut bound = 0.0;
+        let mut ke = 0.0;
+        for e in &per {
+            damp += e[0];
+            body_w += e[1];
+            bound += e[2];
+            ke += e[3];
+        }
+        for (w, f) in self.walls.iter_mut().zip(&self.wall_force) {
+            bound += f.dot(&w.velocity) * dt;
+            w.advance(dt);
+        }
+        self.energy.damping_j += damp;
+        self.energy.body_work_j += body_w;
+        self.energy.boundary_work_j += bound;
+        self.energy.kinetic_j = ke;
+    }
+
+    /// One explicit cycle. Fails with [`SimError::Unstable`] when the motion blows up.
+    pub fn step(&mut self) -> Result<(), SimError> {
+        self.compute_forces();
+        self.choose_dt();
+        self.integrate();
+        self.dt_prev_s = self.dt_s;
+        self.time_s += self.dt_s;
+        self.step += 1;
+        self.update_caches();
+        self.watchdog()
+    }
+
+    fn watchdog(&mut self) -> Result<(), SimError> {
+        self.input_peak_j = self.input_peak_j.max(self.energy.input_j());
+        let unstable = |reason: String| SimError::Unstable {
+            step: self.step,
+            time_s: self.time_s,
+            dt_s: self.dt_s,
+            dt_factor: if self.dt_critical_s > 0.0 { self.dt_s / self.dt_critical_s } else { f64::NAN },
+            reason,
+        };
+        let e = &self.energy;
+        if !e.kinetic_j.is_finite() || !e.strain_j.is_finite() || !e.bond_strain_j.is_finite() {
+            return Err(unstable("the energy is not finite".into()));
+        }
+        for (i, b) in self.bodies.iter().enumerate() {
+            let travel = b.velocity.norm() * self.dt_s;
+            if b.is_free() && travel > 0.2 * self.shapes[i].bounding_radius_m {
+                return Err(unstable(format!(
+                    "block {} moved {:.2} of its radius in one step (speed {:.3e} m/s)",
+                    b.block_id,
+                    travel / self.shapes[i].bounding_radius_m,
+                    b.velocity.norm()
+                )));
+            }
+        }
+        let stored = e.kinetic_j + e.strain_j + e.bond_strain_j;
+        let input = self.input_peak_j;
+        if self.step > 2 && input > 0.0 && stored > 1.5 * input {
+            return Err(unstable(format!(
+                "the stored energy {stored:.3e} J exceeds the energy put in {input:.3e} J (energy blow-up)"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Contact counts at the current step.
+    pub fn counts(&self) -> ContactCounts {
+        let mut c = ContactCounts::default();
+        for k in &self.contacts {
+            c.active_linear += k.linear.active as usize;
+            if let Some(b) = &k.bond {
+                if b.is_intact() {
+                    c.intact_bonds += 1;
+                } else {
+                    c.broken_bonds += 1;
+                }
+            }
+        }
+        c.wall_active = self.wall_states.iter().filter(|s| s.active).count();
+        c
+    }
+
+    /// Index of the first wall with this role.
+    pub fn wall_index(&self, role: WallRole) -> Option<usize> {
+        self.walls.iter().position(|w| w.role == role)
+    }
+
+    /// Compressive force the blocks exert on a wall along its normal, N (> 0 = pushed).
+    pub fn wall_normal_force_n(&self, k: usize) -> f64 {
+        match self.walls[k].shape {
+            crate::wall::WallShape::Plane { normal, .. } => normal.dot(&self.wall_force[k]),
+            crate::wall::WallShape::Cylinder { .. } => self.wall_force[k].norm(),
+        }
+    }
+
+    /// Translate a wall by `d` (e.g. to bring a plate into contact), keeping the energy books.
+    pub fn translate_wall(&mut self, k: usize, d: Vector3<f64>) {
+        let w = &mut self.walls[k];
+        let v = w.velocity;
+        w.velocity = d;
+        w.advance(1.0);
+        w.velocity = v;
+        for i in 0..self.bodies.len() {
+            self.wall_states[i * self.walls.len() + k] = LinearState::default();
+        }
+    }
+
+    /// Smallest signed distance of any block vertex to wall `k` (< 0 = penetration), and the block.
+    pub fn wall_clearance(&self, k: usize) -> (f64, Option<u32>) {
+        let mut best = (f64::INFINITY, None);
+        for (i, p) in self.posed.iter().enumerate() {
+            if !self.bodies[i].is_free() {
+                continue;
+            }
+            let (_, _, d) = self.walls[k].local_plane(&p.verts);
+            if d < best.0 {
+                best = (d, Some(self.bodies[i].block_id));
+            }
+        }
+        best
+    }
+
+    /// Mean unbalanced force over mean contact force magnitude (PFC's average ratio).
+    pub fn unbalanced_force_ratio(&self) -> f64 {
+        let g = self.params.gravity;
+        let mut unbal = 0.0;
+        let mut nfree = 0usize;
+        for b in self.bodies.iter().filter(|b| b.is_free()) {
+            unbal += (b.force + g * b.mass_kg).norm();
+            nfree += 1;
+        }
+        let mut cf = 0.0;
+        let mut nc = 0usize;
+        for c in &self.contacts {
+            let f = c.out.force_on_b.norm();
+            if f > 0.0 {
+                cf += f;
+                nc += 1;
+            }
+        }
+        for (w, o) in self.wall_states.iter().zip(&self.wall_out) {
+            if w.active {
+                cf += o.force_on_block.norm();
+                nc += 1;
+            }
+        }
+        if nfree == 0 {
+            return 0.0;
+        }
+        if nc == 0 || cf == 0.0 {
+            return f64::INFINITY;
+        }
+        (unbal / nfree as f64) / (cf / nc as f64)
+    }
+
+    /// Largest initial penetration between blocks of different grains: (depth, a, b).
+    pub fn deepest_intergrain_overlap(&self) -> Option<(f64, usize, usize)> {
+        self.contacts
+            .iter()
+            .filter(|c| c.linear.active && self.bodies[c.a as usize].grain != self.bodies[c.b as usize].grain)
+            .map(|c| (c.linear.overlap_m, c.a as usize, c.b as usize))
+            .max_by(|x, y| x.0.total_cmp(&y.0))
+    }
+}

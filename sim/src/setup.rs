@@ -1,0 +1,370 @@
+//! Build a [`Model`] from a scene file and its blocks file, validating every input with a
+//! message that names the offending item.
+
+use crate::body::{build_shape, Shape};
+use crate::bond::{Bond, BondParams};
+use crate::contact::{Contact, LinearParams};
+use crate::error::SimError;
+use crate::model::{Fix, Model, Params};
+use crate::wall::{Wall, WallRole, WallShape, WallStiffness};
+use bbm_contracts::blocks::{length_unit_to_m, BlocksFile};
+use bbm_contracts::scene::{Damping, Region, SceneFile, Stage};
+use bbm_contracts::summary::{BondSummary, NotBonded};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+type ShapeAndPose = (Shape, Point3<f64>, UnitQuaternion<f64>);
+/// Shared face being accumulated: (a, b, area m², area-weighted centroid m, area-weighted normal).
+type FaceAcc = (u32, u32, f64, Vector3<f64>, Vector3<f64>);
+
+/// Read and parse a scene file.
+pub fn read_scene(path: &Path) -> Result<SceneFile, SimError> {
+    let text =
+        std::fs::read_to_string(path).map_err(|source| SimError::Io { path: path.display().to_string(), source })?;
+    let scene: SceneFile = serde_json::from_str(&text).map_err(|source| SimError::Json {
+        path: path.display().to_string(),
+        what: "a scene (bbm-scene)",
+        source,
+    })?;
+    if scene.format != "bbm-scene" {
+        return Err(SimError::param("format", &scene.format, "must be \"bbm-scene\""));
+    }
+    Ok(scene)
+}
+
+/// Read and parse a blocks file.
+pub fn read_blocks(path: &Path) -> Result<BlocksFile, SimError> {
+    let text =
+        std::fs::read_to_string(path).map_err(|source| SimError::Io { path: path.display().to_string(), source })?;
+    let b: BlocksFile = serde_json::from_str(&text).map_err(|source| SimError::Json {
+        path: path.display().to_string(),
+        what: "a blocks file (bbm-blocks)",
+        source,
+    })?;
+    Ok(b)
+}
+
+fn positive(key: &str, v: f64) -> Result<(), SimError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::param(key, v, "must be a positive finite number"))
+    }
+}
+
+fn unit(key: &str, v: [f64; 3]) -> Result<Vector3<f64>, SimError> {
+    let n = Vector3::from(v);
+    let len = n.norm();
+    if len.is_finite() && len > 0.0 {
+        Ok(n / len)
+    } else {
+        Err(SimError::param(key, format!("{v:?}"), "must be a non-zero direction"))
+    }
+}
+
+/// Check every scene parameter (not the blocks).
+pub fn validate_scene(s: &SceneFile) -> Result<(), SimError> {
+    let m = &s.materials;
+    positive("materials.density_kg_per_m3", m.density_kg_per_m3)?;
+    positive("materials.linear.modulus_pa", m.linear.modulus_pa)?;
+    positive("materials.linear.stiffness_ratio", m.linear.stiffness_ratio)?;
+    if !(m.linear.friction >= 0.0 && m.linear.friction.is_finite()) {
+        return Err(SimError::param("materials.linear.friction", m.linear.friction, "must be >= 0"));
+    }
+    match (m.wall.normal_stiffness_n_per_m, m.wall.modulus_pa) {
+        (Some(_), Some(_)) => {
+            return Err(SimError::param(
+                "materials.wall",
+                "both normal_stiffness_n_per_m and modulus_pa",
+                "give only one of them",
+            ))
+        }
+        (Some(k), None) => positive("materials.wall.normal_stiffness_n_per_m", k)?,
+        (None, Some(e)) => positive("materials.wall.modulus_pa", e)?,
+        (None, None) => {}
+    }
+    positive("materials.wall.stiffness_ratio", m.wall.stiffness_ratio)?;
+    if !(m.wall.plate_friction >= 0.0 && m.wall.plate_friction.is_finite()) {
+        return Err(SimError::param("materials.wall.plate_friction", m.wall.plate_friction, "must be >= 0"));
+    }
+    if let Some(b) = &m.bond {
+        bond_params(b).validate().map_err(|e| SimError::param("materials.bond", "", &e.to_string()))?;
+    }
+    if let Damping::Local { coefficient } = s.damping {
+        if !(0.0..1.0).contains(&coefficient) {
+            return Err(SimError::param("damping.coefficient", coefficient, "must be in [0, 1)"));
+        }
+    }
+    if s.gravity_m_per_s2.iter().any(|g| !g.is_finite()) {
+        return Err(SimError::param("gravity_m_per_s2", format!("{:?}", s.gravity_m_per_s2), "must be finite"));
+    }
+    positive("timestep.dt_factor", s.timestep.dt_factor)?;
+    if let Some(dt) = s.timestep.fixed_dt_s {
+        positive("timestep.fixed_dt_s", dt)?;
+    }
+    if !(s.density_scaling.is_finite() && s.density_scaling >= 1.0) {
+        return Err(SimError::param("density_scaling", s.density_scaling, "must be >= 1 (1 = no scaling)"));
+    }
+    if let Some(t) = s.initial_overlap_tolerance_m {
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(SimError::param("initial_overlap_tolerance_m", t, "must be >= 0"));
+        }
+    }
+    if let Some(p) = &s.walls.bottom_plate {
+        unit("walls.bottom_plate.normal", p.normal)?;
+    }
+    if let Some(p) = &s.walls.top_plate {
+        unit("walls.top_plate.normal", p.normal)?;
+    }
+    if let Some(mo) = &s.walls.mold {
+        unit("walls.mold.axis_direction", mo.axis_direction)?;
+        positive("walls.mold.radius_m", mo.radius_m)?;
+    }
+    if s.stages.is_empty() {
+        return Err(SimError::param("stages", "[]", "give at least one stage (settle or load)"));
+    }
+    for (i, st) in s.stages.iter().enumerate() {
+        if let Stage::Load { plate_speed_m_per_s, .. } = st {
+            positive(&format!("stages[{i}].plate_speed_m_per_s"), *plate_speed_m_per_s)?;
+            if s.walls.top_plate.is_none() {
+                return Err(SimError::param(&format!("stages[{i}]"), "load", "a load stage needs walls.top_plate"));
+            }
+        }
+    }
+    if s.output.history_every_steps == 0 {
+        return Err(SimError::param("output.history_every_steps", 0, "must be >= 1"));
+    }
+    Ok(())
+}
+
+/// Bond parameters from the scene's bond group.
+pub fn bond_params(b: &bbm_contracts::scene::BondGroup) -> BondParams {
+    BondParams {
+        modulus_pa: b.modulus_pa,
+        stiffness_ratio: b.stiffness_ratio,
+        radius_multiplier: b.radius_multiplier,
+        tensile_strength_pa: b.tensile_strength_pa,
+        shear_strength_pa: b.shear_strength_pa,
+    }
+}
+
+/// A built model with what the report needs about its construction.
+pub struct Built {
+    pub model: Model,
+    pub blocks_path: PathBuf,
+    pub n_grains: usize,
+    pub bonds: Option<BondSummary>,
+    /// Faces of every block (for frames), and the block → row map.
+    pub faces: Vec<Vec<Vec<u32>>>,
+}
+
+fn in_region(r: &Region, p: &Point3<f64>) -> bool {
+    match r {
+        Region::Box { min_m, max_m } => (0..3).all(|k| p[k] >= min_m[k] && p[k] <= max_m[k]),
+        Region::HalfSpace { point_m, normal } => Vector3::from(*normal).dot(&(p - Point3::from(*point_m))) >= 0.0,
+    }
+}
+
+/// Build the model of `scene` (whose file lies in `scene_dir`). `dt_factor` and `threads`
+/// override the scene's values.
+pub fn build(scene: &SceneFile, scene_dir: &Path, dt_factor: f64, threads: usize) -> Result<Built, SimError> {
+    validate_scene(scene)?;
+    let blocks_path = scene_dir.join(&scene.blocks_file);
+    let bf = read_blocks(&blocks_path)?;
+    if bf.format != "bbm-blocks" {
+        return Err(SimError::param("blocks file format", &bf.format, "must be \"bbm-blocks\""));
+    }
+    let to_m = length_unit_to_m(&bf.length_unit).ok_or_else(|| SimError::LengthUnit(bf.length_unit.clone()))?;
+    if bf.blocks.is_empty() {
+        return Err(SimError::param("blocks", 0, "the blocks file has no block"));
+    }
+    let n_grains = bf.grains.len();
+    for (i, b) in bf.blocks.iter().enumerate() {
+        if b.id as usize != i {
+            return Err(SimError::BadBlock {
+                block: b.id,
+                reason: format!("is at position {i}; ids must be 0, 1, 2, ... in order"),
+            });
+        }
+        if b.grain as usize >= n_grains.max(1) && n_grains > 0 {
+            return Err(SimError::BadBlock {
+                block: b.id,
+                reason: format!("names grain {} but there are {n_grains} grains", b.grain),
+            });
+        }
+    }
+    let built: Vec<Result<ShapeAndPose, SimError>> = bf
+        .blocks
+        .par_iter()
+        .map(|b| {
+            let v: Vec<Point3<f64>> = b.vertices.iter().map(|p| Point3::new(p[0], p[1], p[2]) * to_m).collect();
+            build_shape(b.id, &v, &b.faces)
+        })
+        .collect();
+    let mut shapes = Vec::with_capacity(built.len());
+    let mut poses = Vec::with_capacity(built.len());
+    for r in built {
+        let (s, c, q) = r?;
+        shapes.push(s);
+        poses.push((c, q));
+    }
+    let m = &scene.materials;
+    let fixes: Vec<Fix> = poses
+        .iter()
+        .map(|(c, _)| {
+            scene
+                .fixity
+                .iter()
+                .find(|f| in_region(&f.region, c))
+                .map(|f| match f.velocity_m_per_s {
+                    Some(v) => Fix::Velocity(Vector3::from(v)),
+                    None => Fix::Fixed,
+                })
+                .unwrap_or(Fix::Free)
+        })
+        .collect();
+    let wall_stiffness = match (m.wall.normal_stiffness_n_per_m, m.wall.modulus_pa) {
+        (Some(k), _) => WallStiffness::Constant(k),
+        (None, Some(e)) => WallStiffness::Modulus(e),
+        (None, None) => WallStiffness::Modulus(70e9),
+    };
+    let mut walls = Vec::new();
+    let plate = |name: &str, role, p: &bbm_contracts::scene::Plate| Wall {
+        name: name.into(),
+        role,
+        shape: WallShape::Plane { point: Point3::from(p.point_m), normal: Vector3::from(p.normal).normalize() },
+        velocity: Vector3::zeros(),
+        friction: m.wall.plate_friction,
+        stiffness: wall_stiffness,
+        stiffness_ratio: m.wall.stiffness_ratio,
+    };
+    if let Some(p) = &scene.walls.bottom_plate {
+        walls.push(plate("bottom_plate", WallRole::BottomPlate, p));
+    }
+    if let Some(p) = &scene.walls.top_plate {
+        walls.push(plate("top_plate", WallRole::TopPlate, p));
+    }
+    if let Some(mo) = &scene.walls.mold {
+        walls.push(Wall {
+            name: "mold".into(),
+            role: WallRole::Mold,
+            shape: WallShape::Cylinder {
+                axis_point: Point3::from(mo.axis_point_m),
+                axis: Vector3::from(mo.axis_direction).normalize(),
+                radius: mo.radius_m,
+            },
+            velocity: Vector3::zeros(),
+            friction: 0.0,
+            stiffness: wall_stiffness,
+            stiffness_ratio: m.wall.stiffness_ratio,
+        });
+    }
+    // bonds on shared faces
+    let mut bonds_summary = None;
+    let mut bonded: Vec<Contact> = Vec::new();
+    if let Some(bg) = &m.bond {
+        let bp = bond_params(bg);
+        let mut summary = BondSummary { shared_faces: bf.shared_faces.len(), ..Default::default() };
+        // merge duplicate records of one pair (a polygon face split into triangles)
+        let mut faces: Vec<FaceAcc> = Vec::new();
+        let nb = bf.blocks.len() as u32;
+        for f in &bf.shared_faces {
+            let reason = if f.a >= nb || f.b >= nb {
+                Some(format!("names block {} but there are {nb} blocks", f.a.max(f.b)))
+            } else if f.a == f.b {
+                Some("a block cannot be bonded to itself".to_string())
+            } else if bf.blocks[f.a as usize].grain != bf.blocks[f.b as usize].grain {
+                Some("blocks of different grains are never bonded".to_string())
+            } else if !(f.area.is_finite() && f.area > 0.0) {
+                Some(format!("face area {} is not positive", f.area))
+            } else {
+                None
+            };
+            if let Some(reason) = reason {
+                summary.not_bonded.push(NotBonded { a: f.a, b: f.b, reason });
+                continue;
+            }
+            let (a, b, sign) = if f.a < f.b { (f.a, f.b, 1.0) } else { (f.b, f.a, -1.0) };
+            let area = f.area * to_m * to_m;
+            let c = Vector3::from(f.centroid) * to_m;
+            let n = Vector3::from(f.normal) * sign;
+            match faces.iter_mut().find(|x| x.0 == a && x.1 == b) {
+                Some(x) => {
+                    x.3 = (x.3 * x.2 + c * area) / (x.2 + area);
+                    x.4 += n * area;
+                    x.2 += area;
+                }
+                None => faces.push((a, b, area, c, n * area)),
+            }
+        }
+        faces.sort_by_key(|x| (x.0, x.1));
+        for (a, b, area, c, n) in faces {
+            let (ra, rb) = (shapes[a as usize].enclosing_radius_m, shapes[b as usize].enclosing_radius_m);
+            match Bond::try_new(Point3::from(c), n, area, ra, rb, &bp) {
+                Ok(bond) => {
+                    let pa = nalgebra::Isometry3::from_parts(
+                        nalgebra::Translation3::from(poses[a as usize].0.coords),
+                        poses[a as usize].1,
+                    );
+                    let pb = nalgebra::Isometry3::from_parts(
+                        nalgebra::Translation3::from(poses[b as usize].0.coords),
+                        poses[b as usize].1,
+                    );
+                    let mut ct = Contact::new(a, b);
+                    ct.bond = Some(bond.attached(&pa, &pb));
+                    bonded.push(ct);
+                    summary.bonds_created += 1;
+                }
+                Err(e) => summary.not_bonded.push(NotBonded { a, b, reason: e.to_string() }),
+            }
+        }
+        bonds_summary = Some(summary);
+    }
+    let params = Params {
+        linear: LinearParams {
+            modulus_pa: m.linear.modulus_pa,
+            stiffness_ratio: m.linear.stiffness_ratio,
+            friction: m.linear.friction,
+        },
+        damping: match scene.damping {
+            Damping::Local { coefficient } => coefficient,
+            Damping::None => 0.0,
+        },
+        gravity: Vector3::from(scene.gravity_m_per_s2),
+        dt_factor,
+        fixed_dt_s: scene.timestep.fixed_dt_s,
+        density_scaling: scene.density_scaling,
+        bond: m.bond.as_ref().map(bond_params),
+    };
+    let faces: Vec<Vec<Vec<u32>>> = bf.blocks.iter().map(|b| b.faces.clone()).collect();
+    let ids: Vec<u32> = bf.blocks.iter().map(|b| b.id).collect();
+    let grains: Vec<u32> = bf.blocks.iter().map(|b| b.grain).collect();
+    let min_r = shapes.iter().map(|s| s.enclosing_radius_m).fold(f64::INFINITY, f64::min);
+    let model = Model::new(shapes, poses, ids, grains, m.density_kg_per_m3, fixes, walls, bonded, params, threads)?;
+    let tol = scene.initial_overlap_tolerance_m.unwrap_or(0.01 * min_r);
+    if let Some((d, a, b)) = model.deepest_intergrain_overlap() {
+        if d > tol {
+            return Err(SimError::InitialOverlap {
+                a: model.bodies[a].block_id,
+                b: model.bodies[b].block_id,
+                grain_a: model.bodies[a].grain,
+                grain_b: model.bodies[b].grain,
+                depth_m: d,
+                tolerance_m: tol,
+            });
+        }
+    }
+    for k in 0..model.walls.len() {
+        let (d, blk) = model.wall_clearance(k);
+        if d < -tol {
+            return Err(SimError::WallInsideBlock {
+                wall: model.walls[k].name.clone(),
+                block: blk.unwrap_or(0),
+                depth_m: -d,
+                tolerance_m: tol,
+            });
+        }
+    }
+    Ok(Built { model, blocks_path, n_grains, bonds: bonds_summary, faces })
+}

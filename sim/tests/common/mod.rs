@@ -1,0 +1,96 @@
+//! Shared helpers for the bbm-sim integration tests: blocks files and scenes built in code.
+#![allow(dead_code)]
+
+use bbm_contracts::blocks::{BlockRecord, BlocksFile, GrainRecord, SharedFace};
+use std::path::Path;
+
+/// Faces of the 8-vertex box below (CCW seen from outside).
+pub const BOX_FACES: [[u32; 4]; 6] =
+    [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+
+/// A box block [min, max] (in the file's length unit), vertices rotated by `rot` about `pivot`.
+pub fn box_block(id: u32, grain: u32, min: [f64; 3], max: [f64; 3]) -> BlockRecord {
+    let vertices = (0..8)
+        .map(|i| {
+            [
+                if i & 1 == 1 { max[0] } else { min[0] },
+                if i & 2 == 2 { max[1] } else { min[1] },
+                if i & 4 == 4 { max[2] } else { min[2] },
+            ]
+        })
+        .collect();
+    BlockRecord { id, grain, vertices, faces: BOX_FACES.iter().map(|f| f.to_vec()).collect() }
+}
+
+/// Rotate a block's vertices about the y axis by `theta` (rad) around `pivot`.
+pub fn rotate_y(b: &mut BlockRecord, theta: f64, pivot: [f64; 3]) {
+    let (s, c) = theta.sin_cos();
+    for v in &mut b.vertices {
+        let x = v[0] - pivot[0];
+        let z = v[2] - pivot[2];
+        v[0] = pivot[0] + c * x + s * z;
+        v[2] = pivot[2] - s * x + c * z;
+    }
+}
+
+/// The six tetrahedra of the Kuhn split of a cube [o, o + h]^3 (all sharing the main diagonal).
+pub fn cube_tets(first_id: u32, grain: u32, o: [f64; 3], h: f64) -> Vec<BlockRecord> {
+    let p = |i: u32| [o[0] + h * (i & 1) as f64, o[1] + h * ((i >> 1) & 1) as f64, o[2] + h * ((i >> 2) & 1) as f64];
+    // paths 0 -> 7 through the cube corners
+    let paths = [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]];
+    paths
+        .iter()
+        .enumerate()
+        .map(|(k, t)| tet_record(first_id + k as u32, grain, [p(t[0]), p(t[1]), p(t[2]), p(t[3])]))
+        .collect()
+}
+
+/// A tetrahedron block with outward faces whatever the vertex order.
+pub fn tet_record(id: u32, grain: u32, v: [[f64; 3]; 4]) -> BlockRecord {
+    let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let (e1, e2, e3) = (sub(v[1], v[0]), sub(v[2], v[0]), sub(v[3], v[0]));
+    let det = e1[0] * (e2[1] * e3[2] - e2[2] * e3[1]) - e1[1] * (e2[0] * e3[2] - e2[2] * e3[0])
+        + e1[2] * (e2[0] * e3[1] - e2[1] * e3[0]);
+    let faces = if det > 0.0 {
+        vec![vec![0, 2, 1], vec![0, 1, 3], vec![1, 2, 3], vec![0, 3, 2]]
+    } else {
+        vec![vec![0, 1, 2], vec![0, 3, 1], vec![1, 3, 2], vec![0, 2, 3]]
+    };
+    BlockRecord { id, grain, vertices: v.to_vec(), faces }
+}
+
+/// A blocks file (unit "um" unless given) with one grain record per distinct grain id.
+pub fn blocks_file(blocks: Vec<BlockRecord>, unit: &str, shared_faces: Vec<SharedFace>) -> BlocksFile {
+    let ng = blocks.iter().map(|b| b.grain + 1).max().unwrap_or(0);
+    BlocksFile {
+        format: "bbm-blocks".into(),
+        format_version: 1,
+        length_unit: unit.into(),
+        grains: (0..ng)
+            .map(|g| GrainRecord { id: g, label: g + 1, volume: 0.0, centroid: [0.0; 3], surface_file: None })
+            .collect(),
+        blocks,
+        shared_faces,
+    }
+}
+
+/// Write blocks.json and scene.json (the scene JSON with "blocks_file": "blocks.json" added).
+pub fn write_case(dir: &Path, blocks: &BlocksFile, scene: serde_json::Value) -> std::path::PathBuf {
+    std::fs::write(dir.join("blocks.json"), serde_json::to_string(blocks).unwrap()).unwrap();
+    let mut scene = scene;
+    let obj = scene.as_object_mut().unwrap();
+    obj.entry("format").or_insert("bbm-scene".into());
+    obj.entry("format_version").or_insert(1.into());
+    obj.entry("blocks_file").or_insert("blocks.json".into());
+    let p = dir.join("scene.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&scene).unwrap()).unwrap();
+    p
+}
+
+/// Build the model of a case (no run).
+pub fn build_model(dir: &Path, blocks: &BlocksFile, scene: serde_json::Value, threads: usize) -> bbm_sim::model::Model {
+    let p = write_case(dir, blocks, scene);
+    let sc = bbm_sim::setup::read_scene(&p).unwrap();
+    let f = sc.timestep.dt_factor;
+    bbm_sim::setup::build(&sc, dir, f, threads).unwrap().model
+}
