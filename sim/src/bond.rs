@@ -93,7 +93,7 @@ pub enum BreakMode {
 /// Relative motion of B with respect to A at the bond point over one step, in world frame.
 #[derive(Debug, Clone, Copy)]
 pub struct BondKinematics {
-    /// Current unit normal (A → B) in world frame (the bond normal carried by A's rotation).
+    /// Current unit normal (A → B) in world frame ([`BondGeometry::normal`] from the poses).
     pub normal: Vector3<f64>,
     /// Relative displacement increment v_rel·Δt at the bond point, m.
     pub displacement_increment_m: Vector3<f64>,
