@@ -91,6 +91,8 @@ pub struct ThresholdRecord {
     /// Sand is sand_lo <= value (<= sand_hi when present).
     pub sand_lo: f32,
     pub sand_hi: Option<f32>,
+    /// Three phases: the lower sand bound used inside the mold zone (sand/mold midpoint).
+    pub mold_sand_lo: Option<f32>,
     /// Sand fraction of the volume after binarisation.
     pub sand_fraction: f64,
 }
@@ -234,6 +236,7 @@ mod tests {
                 thresholds: vec![1.0],
                 sand_lo: 1.0,
                 sand_hi: None,
+                mold_sand_lo: None,
                 sand_fraction: 0.3,
             },
             edge_check: EdgeCheckRecord { mid_level: 1.0, samples: 3, mean_shift_vox: 0.1, p95_shift_vox: 0.2 },
