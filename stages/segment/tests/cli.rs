@@ -79,7 +79,7 @@ fn assert_fails_clean(args: &[&str], input: &Path, want_code: i32, want_msg: &st
             std::fs::create_dir_all(&out).unwrap();
         }
         let mut a: Vec<&std::ffi::OsStr> = vec![input.as_os_str(), "--out".as_ref(), out.as_os_str()];
-        a.extend(args.iter().map(|s| std::ffi::OsStr::new(s)));
+        a.extend(args.iter().map(std::ffi::OsStr::new));
         let (code, err) = run(&a);
         assert_eq!(code, want_code, "{args:?}: {err}");
         assert!(err.contains(want_msg), "{args:?}: message '{err}' lacks '{want_msg}'");
