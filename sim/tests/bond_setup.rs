@@ -1,0 +1,158 @@
+//! Bonds installed from a blocks file (`setup::build`): bonding follows the shared-face records,
+//! never the tiny gaps or overlaps between the blocks (a known trap of gap-based bonding), every
+//! face not bonded is reported with its reason, and a bonded cluster of tetrahedra (principal
+//! frames not aligned with the world) moves as one rigid body.
+
+mod common;
+
+use bbm_contracts::blocks::{BlockRecord, SharedFace};
+use bbm_sim::setup::{build, read_scene};
+use common::{blocks_file, box_block, cube_tets, write_case};
+use nalgebra::{UnitQuaternion, Vector3};
+use serde_json::json;
+
+const H_UM: f64 = 50.0;
+
+/// Shared-face records between blocks that share three vertices (the Kuhn tets of one cube):
+/// area, centroid, and unit normal from the first block's centroid side to the second's.
+fn shared_faces(blocks: &[BlockRecord]) -> Vec<SharedFace> {
+    let centroid = |b: &BlockRecord| {
+        let n = b.vertices.len() as f64;
+        (0..3).map(|k| b.vertices.iter().map(|v| v[k]).sum::<f64>() / n).collect::<Vec<f64>>()
+    };
+    let mut out = Vec::new();
+    for i in 0..blocks.len() {
+        for j in i + 1..blocks.len() {
+            let common: Vec<[f64; 3]> =
+                blocks[i].vertices.iter().filter(|v| blocks[j].vertices.contains(v)).copied().collect();
+            if common.len() != 3 {
+                continue;
+            }
+            let p = |k: usize| Vector3::from(common[k]);
+            let cross = (p(1) - p(0)).cross(&(p(2) - p(0)));
+            let mut n = cross.normalize();
+            let (ci, cj) = (centroid(&blocks[i]), centroid(&blocks[j]));
+            if n.dot(&Vector3::new(cj[0] - ci[0], cj[1] - ci[1], cj[2] - ci[2])) < 0.0 {
+                n = -n;
+            }
+            let c = (p(0) + p(1) + p(2)) / 3.0;
+            out.push(SharedFace {
+                a: blocks[i].id,
+                b: blocks[j].id,
+                area: 0.5 * cross.norm(),
+                centroid: [c.x, c.y, c.z],
+                normal: [n.x, n.y, n.z],
+            });
+        }
+    }
+    out
+}
+
+/// Scales every block about its own centroid by `1 + eps` (eps < 0 opens gaps between the
+/// faces, eps > 0 makes them overlap), leaving the face records as they were.
+fn scale_blocks(blocks: &mut [BlockRecord], eps: f64) {
+    for b in blocks {
+        let n = b.vertices.len() as f64;
+        let c: Vec<f64> = (0..3).map(|k| b.vertices.iter().map(|v| v[k]).sum::<f64>() / n).collect();
+        for v in &mut b.vertices {
+            for k in 0..3 {
+                v[k] = c[k] + (v[k] - c[k]) * (1.0 + eps);
+            }
+        }
+    }
+}
+
+fn scene() -> serde_json::Value {
+    json!({"materials": {"density_kg_per_m3": 2650.0, "bond": {}}, "damping": {"kind": "none"},
+           "gravity_m_per_s2": [0.0, 0.0, 0.0], "stages": [{"kind": "settle", "max_steps": 1}]})
+}
+
+#[test]
+fn bonding_follows_face_records_not_gaps_and_reports_every_face_not_bonded() {
+    for eps in [0.0, -1e-7, 1e-7, -1e-3] {
+        let mut blocks = cube_tets(0, 0, [0.0; 3], H_UM);
+        let mut faces = shared_faces(&blocks);
+        assert_eq!(faces.len(), 6, "the six Kuhn tets share six faces");
+        scale_blocks(&mut blocks, eps);
+        // A block of another grain beside the cube, with two bad records.
+        blocks.push(box_block(6, 1, [1.5 * H_UM, 0.0, 0.0], [2.5 * H_UM, H_UM, H_UM]));
+        faces.push(SharedFace {
+            a: 0,
+            b: 6,
+            area: 10.0,
+            centroid: [H_UM, 0.5 * H_UM, 0.5 * H_UM],
+            normal: [1.0, 0.0, 0.0],
+        });
+        faces.push(SharedFace { a: 2, b: 2, area: 10.0, centroid: [0.0; 3], normal: [1.0, 0.0, 0.0] });
+        let dir = tempfile::tempdir().unwrap();
+        let p = write_case(dir.path(), &blocks_file(blocks, "um", faces), scene());
+        let sc = read_scene(&p).unwrap();
+        let built = build(&sc, dir.path(), sc.timestep.dt_factor, 1).unwrap();
+        let bonds = built.bonds.expect("bond group given");
+        assert_eq!(bonds.shared_faces, 8, "eps {eps}");
+        assert_eq!(bonds.bonds_created, 6, "eps {eps}: bonding must not depend on gaps");
+        assert_eq!(bonds.not_bonded.len(), 2, "eps {eps}");
+        assert_eq!(bonds.bonds_created + bonds.not_bonded.len(), bonds.shared_faces);
+        let reasons: Vec<&str> = bonds.not_bonded.iter().map(|n| n.reason.as_str()).collect();
+        assert!(reasons.iter().any(|r| r.contains("different grains")), "{reasons:?}");
+        assert!(reasons.iter().any(|r| r.contains("itself")), "{reasons:?}");
+        // Each bond starts unloaded at its face, whatever the gap.
+        let m = &built.model;
+        for c in m.contacts.iter().filter(|c| c.has_intact_bond()) {
+            let bond = c.bond.as_ref().unwrap();
+            assert_eq!(bond.strain_energy_j(), 0.0);
+            let g = bond.current_geometry(&m.bodies[c.a as usize].pose, &m.bodies[c.b as usize].pose);
+            assert!(g.gap_m.abs() < 1e-12 * H_UM * 1e-6, "initial bond gap {:e} m", g.gap_m);
+        }
+    }
+}
+
+#[test]
+fn bonded_tet_cluster_spins_as_one_rigid_body() {
+    let blocks = cube_tets(0, 0, [0.0; 3], H_UM);
+    let faces = shared_faces(&blocks);
+    let dir = tempfile::tempdir().unwrap();
+    let p = write_case(dir.path(), &blocks_file(blocks, "um", faces), scene());
+    let sc = read_scene(&p).unwrap();
+    let mut m = build(&sc, dir.path(), sc.timestep.dt_factor, 1).unwrap().model;
+    assert_eq!(m.counts().intact_bonds, 6);
+    let total: f64 = m.bodies.iter().map(|b| b.mass_kg).sum();
+    let xc = m.bodies.iter().fold(Vector3::zeros(), |s, b| s + b.position().coords * b.mass_kg) / total;
+    let dt = m.dt_s;
+    let steps = 20_000;
+    // A quarter turn about an oblique axis over `steps` steps.
+    let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+    let omega = axis * (std::f64::consts::FRAC_PI_2 / (steps as f64 * dt));
+    let start: Vec<_> = m.bodies.iter().map(|b| b.pose).collect();
+    for b in &mut m.bodies {
+        b.velocity = omega.cross(&(b.position().coords - xc));
+        b.ang_mom_body = b.inertia.component_mul(&(b.pose.rotation.inverse() * omega));
+    }
+    let momentum = |m: &bbm_sim::model::Model| {
+        m.bodies.iter().fold(Vector3::zeros(), |s, b| {
+            s + b.angular_momentum() + (b.position().coords - xc).cross(&(b.velocity * b.inertial_mass_kg))
+        })
+    };
+    let l0 = momentum(&m);
+    let mut t = 0.0;
+    for _ in 0..steps {
+        m.step().expect("stable");
+        t += m.dt_s;
+    }
+    assert!(m.breaks.is_empty());
+    let rot = UnitQuaternion::from_scaled_axis(omega * t);
+    let h_m = H_UM * 1e-6;
+    for (b, p0) in m.bodies.iter().zip(&start) {
+        let want = xc + rot * (p0.translation.vector - xc);
+        let err = (b.position().coords - want).norm();
+        assert!(err < 2e-4 * h_m, "block {} off the rigid motion by {err:e} m", b.block_id);
+        let dq = (rot * p0.rotation).angle_to(&b.pose.rotation);
+        assert!(dq < 3e-4, "block {} turned {dq:e} rad away from the rigid rotation", b.block_id);
+    }
+    let l1 = momentum(&m);
+    assert!((l1 - l0).norm() < 1e-10 * l0.norm(), "angular momentum drift {:e}", (l1 - l0).norm() / l0.norm());
+    // The bonds carry only the centripetal load: far below strength.
+    for c in m.contacts.iter().filter_map(|c| c.bond.as_ref()) {
+        assert!(c.normal_stress_pa().abs() < 1e-3 * 290e6 && c.shear_stress_pa() < 1e-3 * 290e6);
+    }
+}
