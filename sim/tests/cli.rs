@@ -1,0 +1,204 @@
+//! The `bbm-simulate` binary: outputs, determinism across thread counts, bad input and an
+//! unstable time step (clear message, exit code 1, no partial outputs).
+
+mod common;
+use common::*;
+use serde_json::json;
+use std::path::Path;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bbm-simulate"))
+}
+
+/// Run the binary on a case; returns (exit code, stderr).
+fn run(scene: &Path, out: &Path, extra: &[&str]) -> (i32, String) {
+    let o = bin().arg(scene).arg("--out").arg(out).arg("--quiet").args(extra).output().unwrap();
+    (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+fn assert_no_outputs(out: &Path) {
+    if !out.exists() {
+        return;
+    }
+    let names: Vec<String> =
+        std::fs::read_dir(out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(names.is_empty(), "partial outputs left: {names:?}");
+}
+
+/// Two cubes of six tetrahedra each (two grains), stacked with a small gap, between plates.
+fn pack_case() -> (bbm_contracts::blocks::BlocksFile, serde_json::Value) {
+    let mut blocks = cube_tets(0, 0, [0.0, 0.0, 1.0], 100.0);
+    blocks.extend(cube_tets(6, 1, [10.0, 5.0, 103.0], 100.0));
+    let bf = blocks_file(blocks, "um", vec![]);
+    let scene = json!({
+        "materials": {"density_kg_per_m3": 2650.0, "linear": {"modulus_pa": 1e9}, "wall": {"normal_stiffness_n_per_m": 1e5}},
+        "walls": {"bottom_plate": {"point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
+                  "top_plate": {"point_m": [0.0, 0.0, 250e-6], "normal": [0.0, 0.0, -1.0]}},
+        "stages": [{"kind": "settle", "max_steps": 300},
+                   {"kind": "load", "plate_speed_m_per_s": 0.05, "max_steps": 300, "max_displacement_m": 1e-6}],
+        "output": {"history_every_steps": 10, "frame_every_steps": 200}
+    });
+    (bf, scene)
+}
+
+#[test]
+fn run_writes_every_output_and_same_bits_on_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let (bf, scene) = pack_case();
+    let p = write_case(dir.path(), &bf, scene);
+    let (out1, out2) = (dir.path().join("out1"), dir.path().join("out2"));
+    let (c1, e1) = run(&p, &out1, &["--threads", "1"]);
+    assert_eq!(c1, 0, "{e1}");
+    let (c2, e2) = run(&p, &out2, &["--threads", "2"]);
+    assert_eq!(c2, 0, "{e2}");
+    let h1 = std::fs::read(out1.join("history.csv")).unwrap();
+    let h2 = std::fs::read(out2.join("history.csv")).unwrap();
+    assert_eq!(h1, h2, "history differs between 1 and 2 threads");
+    let text = String::from_utf8(h1).unwrap();
+    let header = text.lines().next().unwrap();
+    for col in ["step", "time_s", "plate_displacement_m", "top_plate_force_n", "kinetic_j", "slip_j", "contacts_active"]
+    {
+        assert!(header.split(',').any(|c| c == col), "missing column {col}");
+    }
+    assert!(text.lines().count() > 10);
+    let s: bbm_contracts::summary::SummaryFile =
+        serde_json::from_str(&std::fs::read_to_string(out1.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s.n_blocks, 12);
+    assert_eq!(s.steps, 600);
+    assert!(s.dt_s > 0.0 && s.dt_s <= 0.8 * s.dt_critical_s * 1.0000001, "{} vs {}", s.dt_s, s.dt_critical_s);
+    assert!(s.peak_load_n > 0.0, "the top plate never touched the pack");
+    assert!(s.contact_steps > 0);
+    assert_eq!(s.stages.len(), 2);
+    for f in ["run.pvd", "force_displacement.svg", "frames/00000.vtu"] {
+        assert!(out1.join(f).exists(), "{f} missing");
+    }
+    let vtu = std::fs::read_to_string(out1.join("frames/00000.vtu")).unwrap();
+    assert!(vtu.contains("Name=\"faceoffsets\"") && vtu.contains("Name=\"grain_id\"") && vtu.contains(" 42 "));
+    assert!(!std::fs::read_dir(&out1).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().starts_with(".bbm")));
+}
+
+#[test]
+fn help_documents_every_option() {
+    let o = bin().arg("--help").output().unwrap();
+    assert!(o.status.success());
+    let h = String::from_utf8_lossy(&o.stdout);
+    for opt in ["--out", "--dt-factor", "--threads", "--quiet", "default", "0.8"] {
+        assert!(h.contains(opt), "--help lacks {opt}");
+    }
+    let o = bin().output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "missing arguments are a usage error");
+}
+
+#[test]
+fn timestep_above_the_stability_limit_stops_with_advice() {
+    let dir = tempfile::tempdir().unwrap();
+    let bf = blocks_file(vec![box_block(0, 0, [0.0, 0.0, 0.01], [1.0, 1.0, 1.01])], "mm", vec![]);
+    let scene = json!({"materials": {"density_kg_per_m3": 2650.0, "linear": {"modulus_pa": 1e3},
+                                     "wall": {"normal_stiffness_n_per_m": 1e4, "plate_friction": 0.0}},
+                       "damping": {"kind": "none"},
+                       "walls": {"bottom_plate": {"point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}},
+                       "stages": [{"kind": "settle", "max_steps": 2000}]});
+    let p = write_case(dir.path(), &bf, scene);
+    let out = dir.path().join("out");
+    let (code, err) = run(&p, &out, &["--dt-factor", "3"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("unstable") && err.contains("--dt-factor"), "{err}");
+    assert_no_outputs(&out);
+    // the same scene at the default factor runs
+    let (code, err) = run(&p, &out, &[]);
+    assert_eq!(code, 0, "{err}");
+}
+
+fn bad_case(blocks: bbm_contracts::blocks::BlocksFile, scene: serde_json::Value, expect: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write_case(dir.path(), &blocks, scene);
+    let out = dir.path().join("out");
+    let (code, err) = run(&p, &out, &[]);
+    assert_eq!(code, 1, "{err}");
+    for e in expect {
+        assert!(err.contains(e), "message lacks '{e}': {err}");
+    }
+    assert_no_outputs(&out);
+}
+
+fn one_cube_scene() -> serde_json::Value {
+    json!({"materials": {"density_kg_per_m3": 2650.0}, "stages": [{"kind": "settle", "max_steps": 5}]})
+}
+
+#[test]
+fn missing_blocks_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("scene.json");
+    let mut s = one_cube_scene();
+    s["format"] = "bbm-scene".into();
+    s["format_version"] = 1.into();
+    s["blocks_file"] = "nowhere/blocks.json".into();
+    std::fs::write(&p, s.to_string()).unwrap();
+    let out = dir.path().join("out");
+    let (code, err) = run(&p, &out, &[]);
+    assert_eq!(code, 1);
+    assert!(err.contains("nowhere/blocks.json"), "{err}");
+    assert_no_outputs(&out);
+}
+
+#[test]
+fn inverted_block_is_named() {
+    let mut b = box_block(3, 0, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]);
+    b.id = 0;
+    let mut bad = box_block(1, 0, [2.0, 0.0, 0.0], [3.0, 1.0, 1.0]);
+    for f in &mut bad.faces {
+        f.reverse();
+    }
+    bad_case(blocks_file(vec![b, bad], "mm", vec![]), one_cube_scene(), &["block 1", "inverted"]);
+}
+
+#[test]
+fn nonconvex_block_is_named() {
+    let mut b = box_block(0, 0, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]);
+    b.vertices[7] = [0.6, 0.6, 0.6];
+    b.faces = vec![
+        vec![0, 2, 3, 1],
+        vec![4, 5, 7],
+        vec![4, 7, 6],
+        vec![0, 1, 5, 4],
+        vec![2, 6, 7],
+        vec![2, 7, 3],
+        vec![0, 4, 6, 2],
+        vec![1, 3, 7],
+        vec![1, 7, 5],
+    ];
+    bad_case(blocks_file(vec![b], "mm", vec![]), one_cube_scene(), &["block 0", "not convex"]);
+}
+
+#[test]
+fn zero_density_and_negative_stiffness_are_named() {
+    let bf = blocks_file(vec![box_block(0, 0, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0])], "mm", vec![]);
+    let mut s = one_cube_scene();
+    s["materials"]["density_kg_per_m3"] = 0.0.into();
+    bad_case(bf.clone(), s, &["density_kg_per_m3"]);
+    let mut s = one_cube_scene();
+    s["materials"]["wall"] = json!({"normal_stiffness_n_per_m": -5.0});
+    bad_case(bf.clone(), s, &["normal_stiffness_n_per_m"]);
+    let mut s = one_cube_scene();
+    s["materials"]["linear"] = json!({"modulus_pa": 0.0});
+    bad_case(bf, s, &["linear.modulus_pa"]);
+}
+
+#[test]
+fn overlapping_grains_are_named() {
+    let bf = blocks_file(
+        vec![box_block(0, 0, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]), box_block(1, 1, [0.8, 0.0, 0.0], [1.8, 1.0, 1.0])],
+        "mm",
+        vec![],
+    );
+    bad_case(bf, one_cube_scene(), &["blocks 0 (grain 0) and 1 (grain 1)", "overlap"]);
+}
+
+#[test]
+fn plate_inside_blocks_is_named() {
+    let bf = blocks_file(vec![box_block(0, 0, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0])], "mm", vec![]);
+    let mut s = one_cube_scene();
+    s["walls"] = json!({"top_plate": {"point_m": [0.0, 0.0, 0.5e-3], "normal": [0.0, 0.0, -1.0]}});
+    bad_case(bf, s, &["top_plate", "block 0"]);
+}
