@@ -17,6 +17,7 @@ pub mod atomic;
 mod error;
 mod imagej;
 mod raw;
+mod tiff_check;
 mod tiff_io;
 mod tiff_write;
 

@@ -68,6 +68,13 @@ impl PageInfo {
     }
 }
 
+/// Check the IFD chain (see `tiff_check`), then open the `tiff` decoder on it.
+fn open_decoder<R: Read + Seek>(mut r: R, file_len: u64, path: &Path) -> Result<Decoder<R>, VolumeError> {
+    crate::tiff_check::check_structure(&mut r, file_len, path)?;
+    r.seek(std::io::SeekFrom::Start(0)).map_err(|e| VolumeError::io(path, e))?;
+    Ok(Decoder::new(r).map_err(|e| tiff_err(path, 0, e))?.with_limits(decoder_limits()))
+}
+
 fn decoder_limits() -> Limits {
     let mut l = Limits::default();
     // Chunk sizes are checked against the file length ourselves before any decoding.
@@ -296,7 +303,7 @@ fn read_tiff_from<R: Read + Seek, R2: Read + Seek>(
     if file_len < 8 {
         return Err(corrupt(path, format!("only {file_len} bytes, too short for a TIFF header")));
     }
-    let mut dec = Decoder::new(r).map_err(|e| tiff_err(path, 0, e))?.with_limits(decoder_limits());
+    let mut dec = open_decoder(r, file_len, path)?;
     let spacing = read_spacing(&mut dec);
     if let Some(info) = match dec.find_tag(Tag::ImageDescription) {
         Ok(Some(v)) => v.into_string().ok().and_then(|d| imagej::parse_description(&d)),
@@ -495,7 +502,7 @@ pub fn read_tiff_folder(dir: &Path) -> Result<AnyVolume, VolumeError> {
         if len < 8 {
             return Err(corrupt(f, format!("only {len} bytes, too short for a TIFF header")));
         }
-        let mut dec = Decoder::new(BufReader::new(file)).map_err(|e| tiff_err(f, 0, e))?.with_limits(decoder_limits());
+        let mut dec = open_decoder(BufReader::new(file), len, f)?;
         let p = scan_page(&mut dec, len, f, 0)?;
         if dec.more_images() {
             return Err(VolumeError::Unsupported {
@@ -526,8 +533,7 @@ pub fn read_tiff_folder(dir: &Path) -> Result<AnyVolume, VolumeError> {
         for (z, (out, f)) in buf.chunks_exact_mut(page_len).zip(files).enumerate() {
             let file = File::open(f).map_err(|e| VolumeError::io(f, e))?;
             let len = file.metadata().map_err(|e| VolumeError::io(f, e))?.len();
-            let mut dec =
-                Decoder::new(BufReader::new(file)).map_err(|e| tiff_err(f, 0, e))?.with_limits(decoder_limits());
+            let mut dec = open_decoder(BufReader::new(file), len, f)?;
             let info = scan_page(&mut dec, len, f, 0)?;
             if info.width != p0.width || info.height != p0.height || info.dtype != p0.dtype {
                 return Err(VolumeError::InconsistentPages {

@@ -248,3 +248,23 @@ fn over_4_gib_is_bigtiff_or_a_clear_error_for_classic() {
     assert!(check_tiff_size(p, five_gib, 1000, TiffKindChoice::Auto).unwrap(), "auto picks BigTIFF");
     assert!(!check_tiff_size(p, 1000, 10, TiffKindChoice::Auto).unwrap());
 }
+
+/// Found by `cargo fuzz run tiff_reader`: a BigTIFF entry claiming 2^48 values made tiff 0.9
+/// request a 256 TiB buffer. The IFD chain is now checked against the file length first.
+#[test]
+fn fuzz_crash_tag_claiming_2pow48_values_is_refused() {
+    let bytes = std::fs::read(fixtures().join("fuzz/tag_count_2pow48.tif")).unwrap();
+    let e = read_tiff_bytes(&bytes).unwrap_err();
+    assert!(matches!(e, VolumeError::CorruptTiff { .. }), "{e:?}");
+    assert!(e.to_string().contains("beyond the end"), "{e}");
+}
+
+#[test]
+fn ifd_chain_that_loops_is_corrupt() {
+    // One IFD whose next-IFD pointer points to itself.
+    let mut b = handmade_tiff(&gray8_page(2, 2, 1, 8, 4), &[0; 8]);
+    let next_at = 8 + 2 + 12 * 9;
+    b[next_at..next_at + 4].copy_from_slice(&8u32.to_le_bytes());
+    let e = read_tiff_bytes(&b).unwrap_err();
+    assert!(matches!(e, VolumeError::CorruptTiff { .. }) && e.to_string().contains("loops"), "{e}");
+}

@@ -146,7 +146,10 @@ fn imagej_stack_pages_are_contiguous_so_fiji_reads_them() {
         write_tiff_with(&v, &p, &TiffWriteOptions { kind: big }).unwrap();
         let mut dec = Decoder::new(std::fs::File::open(&p).unwrap()).unwrap();
         let desc = dec.get_tag_ascii_string(Tag::ImageDescription).unwrap();
-        assert!(desc.starts_with("ImageJ=") && desc.contains("images=3\n") && desc.contains("spacing=4.95\n"), "{desc}");
+        assert!(
+            desc.starts_with("ImageJ=") && desc.contains("images=3\n") && desc.contains("spacing=4.95\n"),
+            "{desc}"
+        );
         assert!(desc.contains("unit=micron\n"), "{desc}");
         let mut starts = vec![];
         loop {
