@@ -32,6 +32,22 @@ pub struct BondBreak {
     pub released_energy_j: f64,
 }
 
+impl From<&crate::model::BreakRecord> for BondBreak {
+    /// The engine's break record. Its `area_m2` is taken as the new-surface area of the break.
+    fn from(r: &crate::model::BreakRecord) -> Self {
+        BondBreak {
+            time_s: r.time_s,
+            block_a: r.a,
+            block_b: r.b,
+            grain: r.grain,
+            mode: r.mode,
+            area_m2: r.area_m2,
+            position: r.point,
+            released_energy_j: r.released_energy_j,
+        }
+    }
+}
+
 /// Disjoint-set forest over block ids (union by size, path halving).
 #[derive(Debug, Clone)]
 struct UnionFind {

@@ -8,6 +8,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use bbm_sim::body::build_shape;
 use bbm_sim::bond::{Bond, BondParams, BreakMode};
 use bbm_sim::contact::{Contact, LinearParams};
+use bbm_sim::fracture::{fragments, FractureLog, DEFAULT_MIN_FRAGMENT_FRACTION};
 use bbm_sim::model::{Fix, Model, Params};
 use bbm_sim::wall::{Wall, WallRole, WallShape, WallStiffness};
 
@@ -399,4 +400,55 @@ fn same_input_and_threads_give_identical_history() {
     let a = history(2);
     assert_eq!(a, history(2));
     assert_eq!(a, history(1), "the engine documents bit-identical results across thread counts");
+}
+
+#[test]
+fn bonded_cube_pulled_apart_splits_into_exactly_two_fragments() {
+    // 2×2×2 bonded cubes: the bottom four fixed, the top four pulled up together; the four
+    // vertical bonds break in tension and nothing else does.
+    let cells: Vec<[i32; 3]> = (0..8).map(|v| [v & 1, (v >> 1) & 1, (v >> 2) & 1]).collect();
+    let m0 = build(&pair_spec(Vector3::zeros()));
+    let bond = bond_of(&m0, 0, 1).clone();
+    let (kn, _) = bond.translational_stiffness_n_per_m();
+    let v = 290e6 * bond.area_m2() / kn / (2000.0 * 1e-9);
+    let fixes =
+        cells.iter().map(|c| if c[2] == 0 { Fix::Fixed } else { Fix::Velocity(Vector3::new(0.0, 0.0, v)) }).collect();
+    let spec = Spec {
+        cells: cells.clone(),
+        fixes,
+        walls: vec![],
+        damping: 0.0,
+        gravity: Vector3::zeros(),
+        fixed_dt_s: Some(1e-9),
+        threads: 1,
+    };
+    let mut m = build(&spec);
+    assert_eq!(m.counts().intact_bonds, 12);
+    let mut log = FractureLog::new();
+    for _ in 0..10_000 {
+        m.step().expect("stable");
+        if m.counts().intact_bonds < 12 {
+            break;
+        }
+    }
+    for b in &m.breaks {
+        assert_eq!(b.mode, BreakMode::Tension);
+        assert_eq!(cells[b.a as usize][2] + cells[b.b as usize][2], 1, "only vertical bonds across the cut break");
+        log.record_break(b.into());
+    }
+    assert_eq!(m.breaks.len(), 4, "the four bonds across z = a break in the same step");
+    let intact: Vec<(u32, u32)> = m.contacts.iter().filter(|c| c.has_intact_bond()).map(|c| (c.a, c.b)).collect();
+    let frag = fragments(8, intact.iter().copied());
+    for (i, c) in cells.iter().enumerate() {
+        assert_eq!(frag[i], c[2] as u32, "block {i}: bottom half is fragment 0, top half fragment 1");
+    }
+    let grain = vec![0; 8];
+    let vol = vec![EDGE.powi(3); 8];
+    let s = log.summary(&grain, &vol, intact, DEFAULT_MIN_FRAGMENT_FRACTION);
+    assert_eq!(s.grains[0].fragments, 2);
+    assert!((s.new_surface_area_m2 - 8.0 * EDGE * EDGE).abs() < 1e-12 * EDGE * EDGE);
+    let first = s.first_fractured_grain.expect("the cube fractured");
+    assert_eq!((first.grain, first.bonds_broken_by_then), (0, 4));
+    assert_eq!(first.fragment_volume_fractions.len(), 2);
+    assert!(first.fragment_volume_fractions.iter().all(|f| (f - 0.5).abs() < 1e-12));
 }
