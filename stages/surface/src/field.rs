@@ -4,12 +4,13 @@
 use ndarray::Array3;
 
 /// Normalised Gaussian taps for standard deviation `sigma_vox` (voxels), truncated at
-/// `ceil(3 sigma)`. `sigma_vox <= 0` gives the identity kernel.
+/// radius `ceil(2.5 sigma)` (5 taps for the default 0.7: the dropped taps weigh < 1e-4 of
+/// the centre). `sigma_vox <= 0` gives the identity kernel.
 pub fn gaussian_kernel(sigma_vox: f64) -> Vec<f32> {
     if sigma_vox <= 0.0 {
         return vec![1.0];
     }
-    let r = (3.0 * sigma_vox).ceil() as i64;
+    let r = (2.5 * sigma_vox).ceil() as i64;
     let w: Vec<f64> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma_vox * sigma_vox)).exp()).collect();
     let s: f64 = w.iter().sum();
     w.iter().map(|v| (v / s) as f32).collect()

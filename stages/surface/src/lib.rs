@@ -28,8 +28,8 @@ pub enum SurfaceError {
     LabelAbsent { label: u32 },
     #[error(
         "grain {label} has only {voxels} voxels (equivalent diameter {diameter_vox:.1} voxels); below {min_voxels} \
-         voxels a marching-cubes surface cannot be trusted (volume and shape errors grow past 10%, see \
-         docs/mesh.md); rescan finer, merge it, or lower SurfaceOptions::min_voxels"
+         voxels a marching-cubes surface cannot be trusted (volume errors of 20-40% at 3-4 voxels across, \
+         see the resolution sweep in docs/mesh.md); rescan finer, merge it, or lower SurfaceOptions::min_voxels"
     )]
     TooFewVoxels { label: u32, voxels: usize, min_voxels: usize, diameter_vox: f64 },
     #[error("invalid parameter {name} = {value}: {reason}")]
@@ -85,8 +85,8 @@ impl Default for SurfaceOptions {
             match_voxel_volume: true,
             volume_tolerance: 2e-4,
             close_border: true,
-            min_voxels: 33,
-            warn_diameter_vox: 8.0,
+            min_voxels: 34,
+            warn_diameter_vox: 12.0,
         }
     }
 }
@@ -282,15 +282,16 @@ fn surface_in_box(
         }
     }
     let inside: Vec<bool> = ind.iter().map(|&v| v > 0.5).collect();
+    let cubes = mc::active_cubes(&inside, dims);
     let smooth = field::smooth(ind, &kernel);
+    let smooth = smooth.as_slice().expect("standard layout");
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
     let o = labels.origin;
     let origin_xyz =
         [o.x_um + lo[2] as f64 * sp.x_um, o.y_um + lo[1] as f64 * sp.y_um, o.z_um + lo[0] as f64 * sp.z_um];
     let voxel_volume = b.voxels as f64 * sp.voxel_volume_um3();
     let contour = |iso: f64| {
-        let field = field::sign_preserving(&smooth, &inside, iso as f32, SIGN_MARGIN);
-        let mut m = mc::marching_cubes(field.view(), iso as f32, spacing_xyz, origin_xyz);
+        let mut m = mc::contour_active(smooth, &inside, dims, &cubes, iso as f32, SIGN_MARGIN, spacing_xyz, origin_xyz);
         if !opts.close_border && touches_border {
             cut_outside(&mut m, labels, shape);
         }

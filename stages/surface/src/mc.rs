@@ -185,25 +185,81 @@ const T_EPS: f32 = 1e-3;
 
 const NONE: u32 = u32::MAX;
 
+/// Cubes of a (nz, ny, nx) grid whose corners are not all on one side: (linear index of
+/// corner 0, case bits), in memory order. With sign-preserving fields the set does not
+/// depend on the iso-value, so it is found once per grain and reused by every contour pass.
+pub fn active_cubes(inside: &[bool], dims: [usize; 3]) -> Vec<(u32, u8)> {
+    let [nz, ny, nx] = dims;
+    let plane = nx * ny;
+    let mut out = Vec::new();
+    if nz < 2 || ny < 2 || nx < 2 {
+        return out;
+    }
+    for z in 0..nz - 1 {
+        for y in 0..ny - 1 {
+            let r0 = z * plane + y * nx;
+            let rows = [r0, r0 + nx, r0 + plane, r0 + plane + nx];
+            // Skip rows where the four corner rows are uniform and equal.
+            let first = inside[rows[0]];
+            if rows.iter().all(|&r| inside[r..r + nx].iter().all(|&b| b == first)) {
+                continue;
+            }
+            for x in 0..nx - 1 {
+                let mut case = 0u8;
+                for (i, &r) in rows.iter().enumerate() {
+                    case |= u8::from(inside[r + x]) << (2 * i);
+                    case |= u8::from(inside[r + x + 1]) << (2 * i + 1);
+                }
+                if case != 0 && case != 255 {
+                    out.push(((r0 + x) as u32, case));
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Contour `field` (shape (nz, ny, nx)) at `iso`, inside where `field > iso`.
 ///
 /// Grid point (z, y, x) maps to `origin + (x·sx, y·sy, z·sz)`. Returns a mesh in (x, y, z)
 /// with outward normals (pointing towards decreasing field). The field must be below `iso`
 /// on its whole outer layer for the result to be closed.
 pub fn marching_cubes(field: ArrayView3<f32>, iso: f32, spacing_xyz: [f64; 3], origin_xyz: [f64; 3]) -> TriMesh {
-    let tab = table();
     let (nz, ny, nx) = field.dim();
-    let mut mesh = TriMesh::default();
-    if nz < 2 || ny < 2 || nx < 2 {
-        return mesh;
-    }
     let f = field.as_standard_layout();
     let fs = f.as_slice().expect("standard layout");
+    let inside: Vec<bool> = fs.iter().map(|&v| v > iso).collect();
+    let dims = [nz, ny, nx];
+    let cubes = active_cubes(&inside, dims);
+    contour_active(fs, &inside, dims, &cubes, iso, 0.0, spacing_xyz, origin_xyz)
+}
+
+/// Contour the active `cubes` of `field` at `iso`, the value at each grid point first pushed
+/// to at least `iso + margin` where `inside` and at most `iso - margin` elsewhere
+/// (sign-preserving: the surface separates exactly the inside grid points from the rest).
+#[allow(clippy::too_many_arguments)]
+pub fn contour_active(
+    field: &[f32],
+    inside: &[bool],
+    dims: [usize; 3],
+    cubes: &[(u32, u8)],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+) -> TriMesh {
+    let tab = table();
+    let [_, ny, nx] = dims;
     let plane = nx * ny;
-    // Edge vertex caches: x- and y-edges of the lower and upper slice, z-edges between them.
+    let mut mesh = TriMesh::default();
+    let (hi, lo) = (iso + margin, iso - margin);
+    let value = |i: usize| if inside[i] { field[i].max(hi) } else { field[i].min(lo) };
+    // Edge vertex caches: x- and y-edges of the lower and upper slice, z-edges between them;
+    // each with the list of entries set, so that moving on costs only what was used.
     let mut xe = [vec![NONE; plane], vec![NONE; plane]];
     let mut ye = [vec![NONE; plane], vec![NONE; plane]];
     let mut ze = vec![NONE; plane];
+    let mut touched: [Vec<usize>; 5] = Default::default();
     let pos = |g: [usize; 3], axis: usize, t: f32| -> [f64; 3] {
         let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
         p[axis] += t as f64;
@@ -213,93 +269,106 @@ pub fn marching_cubes(field: ArrayView3<f32>, iso: f32, spacing_xyz: [f64; 3], o
             origin_xyz[2] + p[2] * spacing_xyz[2],
         ]
     };
-    // Inside bits of the previous row, to skip uniform cubes quickly.
-    for z in 0..nz - 1 {
-        for y in 0..ny - 1 {
-            let r00 = z * plane + y * nx;
-            let rows = [r00, r00 + nx, r00 + plane, r00 + plane + nx];
-            for x in 0..nx - 1 {
-                let v = [
-                    fs[rows[0] + x],
-                    fs[rows[0] + x + 1],
-                    fs[rows[1] + x],
-                    fs[rows[1] + x + 1],
-                    fs[rows[2] + x],
-                    fs[rows[2] + x + 1],
-                    fs[rows[3] + x],
-                    fs[rows[3] + x + 1],
-                ];
-                let mut case = 0usize;
-                for (i, &vi) in v.iter().enumerate() {
-                    if vi > iso {
-                        case |= 1 << i;
-                    }
-                }
-                if case == 0 || case == 255 {
+    let mut cur_z = usize::MAX;
+    for &(lin, case) in cubes {
+        let lin = lin as usize;
+        let z = lin / plane;
+        let y = (lin % plane) / nx;
+        let x = lin % nx;
+        if z != cur_z {
+            // Lower caches: reuse the upper ones when moving up by one slice, else clear.
+            let up = cur_z != usize::MAX && z == cur_z + 1;
+            for (k, t) in touched.iter_mut().enumerate() {
+                let cache: &mut Vec<u32> = match k {
+                    0 => &mut xe[0],
+                    1 => &mut ye[0],
+                    2 => &mut xe[1],
+                    3 => &mut ye[1],
+                    _ => &mut ze,
+                };
+                if up && (k == 2 || k == 3) {
                     continue;
                 }
-                let mut join = 0usize;
-                for &(fi, ins, outs) in &tab.ambiguous[case] {
-                    let a = (v[ins[0] as usize] - iso) * (v[ins[1] as usize] - iso);
-                    let b = (v[outs[0] as usize] - iso) * (v[outs[1] as usize] - iso);
-                    if a > b {
-                        join |= 1 << fi;
+                for &i in t.iter() {
+                    cache[i] = NONE;
+                }
+                t.clear();
+            }
+            if up {
+                xe.swap(0, 1);
+                ye.swap(0, 1);
+                touched.swap(0, 2);
+                touched.swap(1, 3);
+            }
+            cur_z = z;
+        }
+        let r0 = lin;
+        let idx = [r0, r0 + 1, r0 + nx, r0 + nx + 1, r0 + plane, r0 + plane + 1, r0 + plane + nx, r0 + plane + nx + 1];
+        let v = idx.map(value);
+        let case = case as usize;
+        let mut join = 0usize;
+        for &(fi, ins, outs) in &tab.ambiguous[case] {
+            let a = (v[ins[0] as usize] - iso) * (v[ins[1] as usize] - iso);
+            let b = (v[outs[0] as usize] - iso) * (v[outs[1] as usize] - iso);
+            if a > b {
+                join |= 1 << fi;
+            }
+        }
+        let mut vid = [NONE; 12];
+        for l in &tab.loops[case * 64 + join] {
+            for &e in &l.edges {
+                let e = e as usize;
+                if vid[e] != NONE {
+                    continue;
+                }
+                let (ca, cb) = EDGES[e];
+                let oa = corner_offset(ca);
+                let (k, ci, axis) = match e {
+                    0..=3 => (if oa[2] == 0 { 0 } else { 2 }, (y + oa[1]) * nx + x, 0),
+                    4..=7 => (if oa[2] == 0 { 1 } else { 3 }, y * nx + x + oa[0], 1),
+                    _ => (4, (y + oa[1]) * nx + x + oa[0], 2),
+                };
+                let slot = match k {
+                    0 => &mut xe[0][ci],
+                    1 => &mut ye[0][ci],
+                    2 => &mut xe[1][ci],
+                    3 => &mut ye[1][ci],
+                    _ => &mut ze[ci],
+                };
+                if *slot == NONE {
+                    let (va, vb) = (v[ca], v[cb]);
+                    let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
+                    let g = [x + oa[0], y + oa[1], z + oa[2]];
+                    *slot = mesh.vertices.len() as u32;
+                    mesh.vertices.push(pos(g, axis, t));
+                    touched[k].push(ci);
+                }
+                vid[e] = *slot;
+            }
+            let mut ids_buf = [0u32; 12];
+            for (k, &e) in l.edges.iter().enumerate() {
+                ids_buf[k] = vid[e as usize];
+            }
+            let ids = &ids_buf[..l.edges.len()];
+            if l.centre {
+                let mut c = [0.0; 3];
+                for &i in ids {
+                    let p = mesh.vertices[i as usize];
+                    for k in 0..3 {
+                        c[k] += p[k] / ids.len() as f64;
                     }
                 }
-                let mut vid = [NONE; 12];
-                for l in &tab.loops[case * 64 + join] {
-                    for &e in &l.edges {
-                        let e = e as usize;
-                        if vid[e] != NONE {
-                            continue;
-                        }
-                        let (ca, cb) = EDGES[e];
-                        let oa = corner_offset(ca);
-                        let (slot, idx) = match e {
-                            0..=3 => (&mut xe[oa[2]][(y + oa[1]) * nx + x], 0),
-                            4..=7 => (&mut ye[oa[2]][y * nx + x + oa[0]], 1),
-                            _ => (&mut ze[(y + oa[1]) * nx + x + oa[0]], 2),
-                        };
-                        if *slot == NONE {
-                            let (va, vb) = (v[ca], v[cb]);
-                            let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
-                            let g = [x + oa[0], y + oa[1], z + oa[2]];
-                            *slot = mesh.vertices.len() as u32;
-                            mesh.vertices.push(pos(g, idx, t));
-                        }
-                        vid[e] = *slot;
-                    }
-                    let mut ids_buf = [0u32; 12];
-                    for (k, &e) in l.edges.iter().enumerate() {
-                        ids_buf[k] = vid[e as usize];
-                    }
-                    let ids = &ids_buf[..l.edges.len()];
-                    if l.centre {
-                        let mut c = [0.0; 3];
-                        for &i in ids {
-                            let p = mesh.vertices[i as usize];
-                            for k in 0..3 {
-                                c[k] += p[k] / ids.len() as f64;
-                            }
-                        }
-                        let ci = mesh.vertices.len() as u32;
-                        mesh.vertices.push(c);
-                        for j in 0..ids.len() {
-                            mesh.triangles.push([ci, ids[j], ids[(j + 1) % ids.len()]]);
-                        }
-                    } else {
-                        for j in 1..ids.len() - 1 {
-                            mesh.triangles.push([ids[0], ids[j], ids[j + 1]]);
-                        }
-                    }
+                let ci = mesh.vertices.len() as u32;
+                mesh.vertices.push(c);
+                for j in 0..ids.len() {
+                    mesh.triangles.push([ci, ids[j], ids[(j + 1) % ids.len()]]);
+                }
+            } else {
+                for j in 1..ids.len() - 1 {
+                    mesh.triangles.push([ids[0], ids[j], ids[j + 1]]);
                 }
             }
         }
-        xe.swap(0, 1);
-        ye.swap(0, 1);
-        xe[1].fill(NONE);
-        ye[1].fill(NONE);
-        ze.fill(NONE);
     }
     mesh
 }

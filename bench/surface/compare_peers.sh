@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Side-by-side surface extraction on one multi-grain label volume: bbm-surface against
+# VTK vtkDiscreteFlyingEdges3D / vtkSurfaceNets3D and scikit-image marching_cubes, plus a
+# trimesh check of our STL. Peers go into a throwaway venv (bench/.venv, gitignored).
+#
+# Usage: bench/surface/compare_peers.sh [N=256] [GRAINS=60]   (run from the repository root)
+# Output: bench/out/surface/peers.json (and the table printed); numbers go to docs/bench/surface.md.
+set -euo pipefail
+N=${1:-256}
+GRAINS=${2:-60}
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+OUT="$ROOT/bench/out/surface"
+mkdir -p "$OUT"
+VENV="$ROOT/bench/.venv"
+if [ ! -x "$VENV/bin/python" ]; then python3 -m venv "$VENV"; fi
+"$VENV/bin/python" -c "import vtk, skimage, trimesh, scipy" 2>/dev/null || "$VENV/bin/pip" install -q vtk scikit-image trimesh numpy scipy
+cd "$ROOT"
+cargo run --release -q -p bbm-surface --example pack -- "$N" "$GRAINS" "$OUT/labels.raw" "$OUT/grain.stl" > "$OUT/ours.jsonl"
+cat "$OUT/ours.jsonl"
+"$VENV/bin/python" "$ROOT/bench/surface/peers.py" "$OUT/labels.raw" "$N" "$OUT/grain.stl" "$OUT/ours.jsonl" | tee "$OUT/peers.json"
+"$VENV/bin/python" - "$OUT/peers.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+ours = d["bbm_surface"]["triangles_per_s"]
+for k in ("vtk_discrete_flying_edges_3d", "vtk_surface_nets_3d", "skimage_marching_cubes"):
+    print(f"{k}: {d[k]['triangles_per_s']:.3g} tri/s, {d[k]['seconds']:.2f} s; bbm-surface is {ours / d[k]['triangles_per_s']:.1f}x")
+PY
+git -C "$ROOT" rev-parse HEAD > "$OUT/commit.txt"

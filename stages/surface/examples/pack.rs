@@ -1,0 +1,91 @@
+//! A deterministic multi-grain label volume (rough ellipsoidal grains in contact), our
+//! surfaces of all of it, timed; optionally the labels as raw u32 for the peer script.
+//!
+//! `cargo run --release -p bbm-surface --example pack -- [n=256] [grains=60] [raw_out] [stl_out]`
+//! prints one JSON line: grains, triangles, seconds, triangles per second, closed grains.
+use bbm_surface::{grain_surfaces, io, SurfaceOptions};
+use bbm_volume::{Spacing, Volume};
+use ndarray::Array3;
+use rand::{Rng, SeedableRng};
+use std::io::Write;
+use std::time::Instant;
+
+pub fn pack(n: usize, grains: usize, seed: u64) -> Volume<u32> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut labels = Array3::<u32>::zeros((n, n, n));
+    let mut best = Array3::<f32>::from_elem((n, n, n), 1.0);
+    // Radii so that the grains fill roughly half of the volume.
+    let r_mean = (0.5 * (n * n * n) as f64 / grains as f64 * 3.0 / (4.0 * std::f64::consts::PI)).cbrt();
+    for g in 0..grains {
+        let r = r_mean * rng.gen_range(0.7..1.3);
+        let c: [f64; 3] = std::array::from_fn(|_| rng.gen_range(0.0..n as f64));
+        let ax: [f64; 3] = [1.0, rng.gen_range(0.7..1.0), rng.gen_range(0.55..0.9)];
+        let ph: [f64; 3] = std::array::from_fn(|_| rng.gen_range(0.0..6.3));
+        let ext = (r * 1.2).ceil() as isize;
+        for z in (c[2] as isize - ext).max(0)..(c[2] as isize + ext).min(n as isize) {
+            for y in (c[1] as isize - ext).max(0)..(c[1] as isize + ext).min(n as isize) {
+                for x in (c[0] as isize - ext).max(0)..(c[0] as isize + ext).min(n as isize) {
+                    let d = [x as f64 - c[0], y as f64 - c[1], z as f64 - c[2]];
+                    let q = ((d[0] / ax[0]).powi(2) + (d[1] / ax[1]).powi(2) + (d[2] / ax[2]).powi(2)).sqrt();
+                    let dir = |k: usize| d[k] / q.max(1e-9);
+                    let rough = 1.0
+                        + 0.08 * ((3.0 * dir(0) / r + ph[0]).sin() * (2.0 * dir(1) / r + ph[1]).cos())
+                        + 0.05 * (4.0 * dir(2) / r + ph[2]).sin();
+                    let s = (q / (r * rough)) as f32;
+                    let idx = [z as usize, y as usize, x as usize];
+                    if s < 1.0 && s < best[idx] {
+                        best[idx] = s;
+                        labels[idx] = g as u32 + 1;
+                    }
+                }
+            }
+        }
+    }
+    Volume::new(labels, Spacing::isotropic(5.0))
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let n: usize = args.first().and_then(|a| a.parse().ok()).unwrap_or(256);
+    let grains: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(60);
+    let v = pack(n, grains, 7);
+    if let Some(p) = args.get(2) {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(p).expect("raw output"));
+        for &l in v.data.iter() {
+            f.write_all(&l.to_le_bytes()).unwrap();
+        }
+    }
+    let opts = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+    let mut times = Vec::new();
+    let mut out = Vec::new();
+    for _ in 0..3 {
+        let t = Instant::now();
+        out = grain_surfaces(&v, None, &opts).unwrap();
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    let secs = times[1];
+    let ok: Vec<_> = out.iter().filter_map(|(_, r)| r.as_ref().ok()).collect();
+    let tris: usize = ok.iter().map(|g| g.triangles).sum();
+    let closed = ok.iter().filter(|g| g.watertight && g.manifold).count();
+    if let Some(p) = args.get(3) {
+        // The largest interior grain, for the trimesh check.
+        let g = ok.iter().filter(|g| !g.touches_border).max_by_key(|g| g.voxels).expect("an interior grain");
+        io::write_stl(&g.mesh, std::path::Path::new(p)).unwrap();
+        eprintln!(
+            "wrote grain {} ({} triangles, volume {:.6e} um3) to {p}",
+            g.label, g.triangles, g.enclosed_volume_um3
+        );
+        println!(
+            "{{\"stl_label\": {}, \"stl_volume_um3\": {}, \"stl_triangles\": {}}}",
+            g.label, g.enclosed_volume_um3, g.triangles
+        );
+    }
+    println!(
+        "{{\"tool\": \"bbm-surface\", \"n\": {n}, \"grains\": {}, \"triangles\": {tris}, \"seconds\": {secs:.4}, \
+         \"triangles_per_s\": {:.0}, \"closed_manifold\": {closed}, \"threads\": {}}}",
+        ok.len(),
+        tris as f64 / secs,
+        rayon::current_num_threads()
+    );
+}
