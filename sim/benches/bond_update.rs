@@ -2,13 +2,18 @@
 //! force/moment read-back the contact loop does), on a cube-sized set of 46k bonds (the
 //! paper's 6,600-block cube has about that many bonded faces), 1 and 2 threads.
 //!
+//! Second group: whole `Model::step` calls on a bonded 10³ cube (bond-steps/s through the engine).
+//!
 //! Run: `cargo bench -p bbm-sim --bench bond_update`. Throughput is reported in bond-steps/s.
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use rayon::prelude::*;
 
+use bbm_sim::body::build_shape;
 use bbm_sim::bond::{Bond, BondKinematics, BondParams};
+use bbm_sim::contact::{Contact, LinearParams};
+use bbm_sim::model::{Fix, Model, Params};
 
 const BONDS: usize = 46_000;
 
@@ -80,4 +85,119 @@ fn bench(c: &mut Criterion) {
 }
 
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+/// Vertices and outward faces of an axis-aligned cube of edge `h` at corner `o`.
+fn cube(o: Vector3<f64>, h: f64) -> (Vec<Point3<f64>>, Vec<Vec<u32>>) {
+    let verts: Vec<Point3<f64>> = (0..8)
+        .map(|v| Point3::from(o + Vector3::new((v & 1) as f64, ((v >> 1) & 1) as f64, ((v >> 2) & 1) as f64) * h))
+        .collect();
+    let faces = vec![
+        vec![0, 2, 3, 1],
+        vec![4, 5, 7, 6],
+        vec![0, 1, 5, 4],
+        vec![2, 6, 7, 3],
+        vec![0, 4, 6, 2],
+        vec![1, 3, 7, 5],
+    ];
+    (verts, faces)
+}
+
+/// A free-floating n³ cube of bonded cubic blocks (edge 50 µm, Table 1 bonds), given a small
+/// random velocity field so that every bond is loaded, no walls, no gravity.
+///
+/// `gap` (fraction of the edge) spaces the blocks apart so that unbonded neighbours (touching at
+/// an edge or a corner when `gap` = 0) have disjoint boxes: it isolates the cost of the bonded
+/// path from the narrow phase of those neighbours.
+fn bonded_cube_model(n: i32, threads: usize, gap: f64) -> Model {
+    const H: f64 = 50e-6;
+    let mut shapes = Vec::new();
+    let mut poses = Vec::new();
+    let mut cells = Vec::new();
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let (v, f) = cube(Vector3::new(i as f64, j as f64, k as f64) * (H * (1.0 + gap)), H);
+                let (s, x, q) = build_shape(cells.len() as u32, &v, &f).expect("cube");
+                shapes.push(s);
+                poses.push((x, q));
+                cells.push([i, j, k]);
+            }
+        }
+    }
+    let pose = |i: usize| Isometry3::from_parts(Translation3::from(poses[i].0.coords), poses[i].1);
+    let bp = BondParams::default();
+    let mut bonded = Vec::new();
+    for a in 0..cells.len() {
+        for (d, axis) in [([1, 0, 0], Vector3::x()), ([0, 1, 0], Vector3::y()), ([0, 0, 1], Vector3::z())] {
+            let c = [cells[a][0] + d[0], cells[a][1] + d[1], cells[a][2] + d[2]];
+            if c.iter().any(|&x| x >= n) {
+                continue;
+            }
+            let b = (c[0] + n * (c[1] + n * c[2])) as usize;
+            let p = Point3::from((poses[a].0.coords + poses[b].0.coords) * 0.5);
+            let bond = Bond::new(p, axis, H * H, shapes[a].enclosing_radius_m, shapes[b].enclosing_radius_m, &bp)
+                .attached(&pose(a), &pose(b));
+            let mut ct = Contact::new(a as u32, b as u32);
+            ct.bond = Some(bond);
+            bonded.push(ct);
+        }
+    }
+    let nb = cells.len();
+    let params = Params {
+        linear: LinearParams { modulus_pa: 70e9, stiffness_ratio: 2.0, friction: 0.5 },
+        damping: 0.7,
+        gravity: Vector3::zeros(),
+        dt_factor: 0.5,
+        fixed_dt_s: None,
+        density_scaling: 1.0,
+        bond: Some(bp),
+    };
+    let mut m = Model::new(
+        shapes,
+        poses,
+        (0..nb as u32).collect(),
+        vec![0; nb],
+        2650.0,
+        vec![Fix::Free; nb],
+        vec![],
+        bonded,
+        params,
+        threads,
+    )
+    .expect("model");
+    let mut rng = Rng(11);
+    for b in &mut m.bodies {
+        b.velocity = Vector3::new(rng.gen_range(-1e-3..1e-3), rng.gen_range(-1e-3..1e-3), rng.gen_range(-1e-3..1e-3));
+    }
+    m
+}
+
+/// Whole engine steps on a bonded cube of 10³ blocks (2,700 bonds): bond-steps per second
+/// through `Model::step` (bond updates plus everything else a step does: the narrow phase
+/// of touching unbonded neighbours, integration, broad phase).
+fn bench_engine(c: &mut Criterion) {
+    let mut group = c.benchmark_group("engine_bonded_cube_10");
+    group.sample_size(10);
+    for (name, gap) in [("touching", 0.0), ("gapped", 0.05)] {
+        for threads in [1usize, 2] {
+            let mut m = bonded_cube_model(10, threads, gap);
+            let bonds = m.counts().intact_bonds as u64;
+            let before = m.contact_steps;
+            m.step().expect("stable");
+            eprintln!(
+                "engine_bonded_cube_10/{name}: {} blocks, {bonds} bonds, {} contact evaluations per step, dt {:.3e} s",
+                m.bodies.len(),
+                m.contact_steps - before,
+                m.dt_s
+            );
+            group.throughput(Throughput::Elements(bonds));
+            group.bench_with_input(BenchmarkId::new(name, format!("threads{threads}")), &threads, |bch, _| {
+                bch.iter(|| m.step().expect("stable"))
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(engine, bench_engine);
+criterion_main!(benches, engine);
