@@ -14,6 +14,7 @@ pub mod diffusion;
 pub mod distance;
 pub mod edge_check;
 pub mod error;
+pub mod failure;
 pub mod grid;
 pub mod measure;
 pub mod morphology;
