@@ -782,4 +782,51 @@ mod tests {
         assert!((k.rotation_increment_rad - Vector3::new(0.0, -1.0, 2.0)).norm() < 1e-15);
         assert!((k.mean_spin_increment_rad - 1.0).abs() < 1e-15);
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+        /// Any elastic load path with tilting normals, spins, displacements and rotations, run
+        /// forward then exactly backward, leaves the bond unloaded: the update is reversible.
+        #[test]
+        fn elastic_path_run_backward_unloads(
+            path in proptest::collection::vec(
+                ([-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0], [-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0],
+                 [-1.0f64..1.0, -1.0f64..1.0], -1.0f64..1.0),
+                1..40,
+            )
+        ) {
+            let mut b = bond_z();
+            let (kn, _) = b.translational_stiffness_n_per_m();
+            let du_max = 290e6 * b.area_m2() / kn / 200.0; // far inside the elastic range
+            let dth_max = 290e6 / (b.kn_pa_per_m() * b.radius_m()) / 200.0;
+            let mut normals = vec![Vector3::z()];
+            let mut steps = Vec::new();
+            for (du, dth, tilt, spin) in &path {
+                let prev = *normals.last().unwrap();
+                let n = (prev + Vector3::new(tilt[0], tilt[1], 0.0) * 1e-3).normalize();
+                normals.push(n);
+                steps.push((Vector3::from(*du) * du_max, Vector3::from(*dth) * dth_max, spin * 1e-3));
+            }
+            for (i, (du, dth, spin)) in steps.iter().enumerate() {
+                let k = BondKinematics { normal: normals[i + 1], displacement_increment_m: *du,
+                                         rotation_increment_rad: *dth, mean_spin_increment_rad: *spin };
+                proptest::prop_assert_eq!(b.update(&k), BondOutcome::Intact);
+            }
+            let loaded = b.strain_energy_j();
+            // Backward: undo each step's increments in its own plane, then undo the plane change.
+            for (i, (du, dth, spin)) in steps.iter().enumerate().rev() {
+                let undo = BondKinematics { normal: normals[i + 1], displacement_increment_m: -du,
+                                            rotation_increment_rad: -dth, mean_spin_increment_rad: 0.0 };
+                b.update(&undo);
+                let back = BondKinematics { normal: normals[i + 1], displacement_increment_m: Vector3::zeros(),
+                                            rotation_increment_rad: Vector3::zeros(), mean_spin_increment_rad: -spin };
+                b.update(&back);
+                let tilt_back = BondKinematics { normal: normals[i], displacement_increment_m: Vector3::zeros(),
+                                                 rotation_increment_rad: Vector3::zeros(), mean_spin_increment_rad: 0.0 };
+                b.update(&tilt_back);
+            }
+            proptest::prop_assert!(b.force_on_b().norm() < 1e-9 * kn * du_max);
+            proptest::prop_assert!(b.strain_energy_j() <= 1e-12 * loaded.max(1e-30));
+        }
+    }
 }
