@@ -181,6 +181,28 @@ fn run(args: Args) -> Result<()> {
         bail!("--blocks must be at least 1");
     }
     let mut grains = read_grains(&args)?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build().context("thread pool")?;
+    // Surfaces from voxels are far finer than the blocks: remesh them isotropically to the block
+    // scale first (issue 4), or the mesher fills every staircase triangle with its own sliver-prone
+    // block. Closed STL/PLY inputs (e.g. the exact cube.stl) are used as given.
+    if args.shape.is_none() {
+        pool.install(|| {
+            grains.par_iter_mut().filter(|g| g.voxel_um.is_some()).try_for_each(|g| -> Result<()> {
+                let target = match (args.surface_edge_um, args.blocks) {
+                    (Some(s), _) => s,
+                    (None, None) => args.edge_um,
+                    // Mean edge of a regular tetrahedron of the mean block volume.
+                    (None, Some(n)) => (g.mesh.signed_volume() / n as f64 * 6.0 * std::f64::consts::SQRT_2).cbrt(),
+                };
+                if !(target.is_finite() && target > 0.0) {
+                    bail!("grain {}: surface edge {target} µm must be a positive length", g.label);
+                }
+                g.mesh = bbm_surface::remesh::isotropic_remesh(&g.mesh, target, &Default::default())
+                    .with_context(|| format!("remeshing grain {} to {target:.1} µm", g.label))?;
+                Ok(())
+            })
+        })?;
+    }
     if args.shape.is_some() {
         for g in grains.iter_mut() {
             g.mesh = equal_volume_sphere(&g.mesh);
@@ -219,7 +241,6 @@ fn run(args: Args) -> Result<()> {
         }
         base.surface_edge_um = s;
     }
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build().context("thread pool")?;
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
