@@ -217,7 +217,19 @@ impl BodyView<'_> {
 
 /// Evaluate one contact at the current poses: bond path or narrow phase + linear law.
 /// `dt` is the step whose relative motion the mid-step velocities describe.
-pub fn evaluate(c: &mut Contact, a: &BodyView, b: &BodyView, lp: &LinearParams, dt: f64, s: &mut Scratch) {
+///
+/// `linear_on_bonded_faces`: evaluate the linear part of an intact bonded pair too, from the
+/// bond's geometry (depth = −gap, area = the shared face's), as PFC's `linearpbond` does
+/// whenever the surface gap is ≤ 0; no narrow phase either way.
+pub fn evaluate(
+    c: &mut Contact,
+    a: &BodyView,
+    b: &BodyView,
+    lp: &LinearParams,
+    linear_on_bonded_faces: bool,
+    dt: f64,
+    s: &mut Scratch,
+) {
     let xa = Point3::from(a.pose.translation.vector);
     let xb = Point3::from(b.pose.translation.vector);
     c.out = ContactOut::default();
@@ -240,10 +252,37 @@ pub fn evaluate(c: &mut Contact, a: &BodyView, b: &BodyView, lp: &LinearParams, 
         if let BondOutcome::Broken { mode, released_energy_j } = outcome {
             c.out.broke = Some(BreakEvent { mode, released_energy_j, point: g.point });
         }
-        // linear part in parallel: inactive while the bond is intact (module docs)
-        c.linear.deactivate();
-        c.linear.normal = g.normal;
-        c.linear.point = g.point;
+        let depth = -g.gap_m;
+        if linear_on_bonded_faces && depth > 0.0 {
+            // linear part in parallel from the bond's geometry (option; no narrow phase)
+            let area = bond.face_area_m2();
+            let kn = area * lp.modulus_pa / (a.enclosing_radius_m + b.enclosing_radius_m);
+            let ks = kn / lp.stiffness_ratio;
+            let du = kin.displacement_increment_m;
+            c.out.slip_j = linear_update(
+                &mut c.linear,
+                g.normal,
+                g.point,
+                depth,
+                area,
+                kn,
+                ks,
+                lp.friction,
+                du,
+                kin.mean_spin_increment_rad,
+            );
+            let fl = g.normal * c.linear.normal_force_n + c.linear.shear_force_n;
+            c.out.force_on_b += fl;
+            c.out.torque_on_b += (g.point - xb).cross(&fl);
+            c.out.torque_on_a -= (g.point - xa).cross(&fl);
+            c.out.k_normal += kn;
+            c.out.k_shear += ks;
+        } else {
+            // linear part in parallel: inactive while the bond is intact (module docs)
+            c.linear.deactivate();
+            c.linear.normal = g.normal;
+            c.linear.point = g.point;
+        }
         return;
     }
     // ---- UNBONDED (or broken-bond) PATH: narrow phase ----

@@ -128,6 +128,7 @@ pub struct BreakRecord {
     pub b: u32,
     pub grain: u32,
     pub mode: BreakMode,
+    /// Shared face area of the bond (the new surface is twice this), m².
     pub area_m2: f64,
     pub point: Point3<f64>,
     pub released_energy_j: f64,
@@ -171,6 +172,8 @@ pub struct Model {
     input_peak_j: f64,
     pool: rayon::ThreadPool,
     pub threads: usize,
+    /// Evaluate the linear part of intact bonded pairs too (see [`crate::contact::evaluate`]); default false.
+    pub linear_on_bonded_faces: bool,
 }
 
 /// Counts of contacts by kind at the current step.
@@ -284,6 +287,7 @@ impl Model {
             input_peak_j: 0.0,
             pool,
             threads: threads.max(1),
+            linear_on_bonded_faces: false,
         };
         m.update_caches();
         m.compute_forces();
@@ -342,6 +346,7 @@ impl Model {
         let shapes = &self.shapes;
         let tight = &self.tight;
         let lp = self.params.linear;
+        let lob = self.linear_on_bonded_faces;
         let view = |i: usize| BodyView {
             pose: bodies[i].pose,
             velocity: bodies[i].velocity,
@@ -357,7 +362,7 @@ impl Model {
                     c.out = Default::default();
                     return;
                 }
-                with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, dt, s));
+                with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
             });
         });
         let nw = self.walls.len();
@@ -452,7 +457,7 @@ impl Model {
         // bond breaks, in contact order
         for c in &self.contacts {
             if let Some(ev) = c.out.broke {
-                let area = c.bond.as_ref().map(|b| b.area_m2()).unwrap_or(0.0);
+                let area = c.bond.as_ref().map(|b| b.face_area_m2()).unwrap_or(0.0);
                 self.energy.broken_bond_j += ev.released_energy_j;
                 self.breaks.push(BreakRecord {
                     step: self.step,

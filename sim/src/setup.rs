@@ -341,7 +341,8 @@ pub fn build(scene: &SceneFile, scene_dir: &Path, dt_factor: f64, threads: usize
     let ids: Vec<u32> = bf.blocks.iter().map(|b| b.id).collect();
     let grains: Vec<u32> = bf.blocks.iter().map(|b| b.grain).collect();
     let min_r = shapes.iter().map(|s| s.enclosing_radius_m).fold(f64::INFINITY, f64::min);
-    let model = Model::new(shapes, poses, ids, grains, m.density_kg_per_m3, fixes, walls, bonded, params, threads)?;
+    let mut model = Model::new(shapes, poses, ids, grains, m.density_kg_per_m3, fixes, walls, bonded, params, threads)?;
+    model.linear_on_bonded_faces = m.linear.active_on_bonded_faces;
     let tol = scene.initial_overlap_tolerance_m.unwrap_or(0.01 * min_r);
     if let Some((d, a, b)) = model.deepest_intergrain_overlap() {
         if d > tol {

@@ -233,3 +233,48 @@ fn blocks_pressed_face_to_face_reach_kn_times_overlap() {
     // the fixed block feels the reaction
     assert!((m.bodies[0].force.z + kn * delta).abs() < 1e-6 * kn * delta);
 }
+
+/// Two bonded cubes of one grain pressed together: the bond carries K̄n·δ; with
+/// `active_on_bonded_faces` the linear part adds k_n·δ (k_n = A_face·E/(R1+R2)), without it nothing.
+#[test]
+fn compressed_bonded_face_linear_part_in_parallel_is_optional() {
+    let run = |active: bool| {
+        let dir = tempfile::tempdir().unwrap();
+        let face = bbm_contracts::blocks::SharedFace {
+            a: 0,
+            b: 1,
+            area: 1.0,
+            centroid: [0.5, 0.5, 1.0],
+            normal: [0.0, 0.0, 1.0],
+        };
+        let blocks = blocks_file(
+            vec![box_block(0, 0, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]), box_block(1, 0, [0.0, 0.0, 1.0], [1.0, 1.0, 2.0])],
+            "mm",
+            vec![face],
+        );
+        let scene = json!({"materials": {"density_kg_per_m3": RHO, "bond": {},
+                                         "linear": {"active_on_bonded_faces": active}},
+                           "gravity_m_per_s2": [0.0, 0.0, 0.0], "timestep": {"fixed_dt_s": 1e-8},
+                           "fixity": [{"region": {"kind": "half_space", "point_m": [0.0, 0.0, 1e-3], "normal": [0.0, 0.0, -1.0]}},
+                                      {"region": {"kind": "half_space", "point_m": [0.0, 0.0, 1e-3], "normal": [0.0, 0.0, 1.0]},
+                                       "velocity_m_per_s": [0.0, 0.0, -1e-3]}],
+                           "stages": [{"kind": "settle", "max_steps": 1}]});
+        let mut m = build_model(dir.path(), &blocks, scene, 1);
+        for _ in 0..50 {
+            m.step().unwrap();
+        }
+        let c = &m.contacts[0];
+        let bond = c.bond.as_ref().unwrap();
+        (c.out.force_on_b.z, bond.normal_force_n(), c.linear.normal_force_n, m.time_s)
+    };
+    let (f_off, nb_off, nl_off, _) = run(false);
+    let (f_on, nb_on, nl_on, t) = run(true);
+    assert_eq!(nl_off, 0.0);
+    assert!((f_off - nb_off).abs() < 1e-12 * nb_off.abs());
+    assert!((nb_on - nb_off).abs() < 1e-12 * nb_off.abs(), "the bond does not depend on the option");
+    // δ at the last force evaluation = v (t − dt); k_n = 1 mm² · 70 GPa / (2 · √3/2 mm)
+    let delta = 1e-3 * (t - 1e-8);
+    let kn = 1e-6 * 70e9 / (3f64.sqrt() * 1e-3);
+    assert!((nl_on - kn * delta).abs() < 1e-6 * kn * delta, "linear {nl_on} vs {}", kn * delta);
+    assert!((f_on - (nb_on + nl_on)).abs() < 1e-9 * f_on);
+}

@@ -84,11 +84,16 @@ pub struct LinearGroup {
     /// Friction coefficient μ (0.5).
     #[serde(default = "half")]
     pub friction: f64,
+    /// Also evaluate the linear part on intact bonded faces (from the bond geometry, when the
+    /// face is compressed), as PFC's linearpbond does; false = linear part inactive until the
+    /// bond breaks (docs/sim.md §4).
+    #[serde(default)]
+    pub active_on_bonded_faces: bool,
 }
 
 impl Default for LinearGroup {
     fn default() -> Self {
-        LinearGroup { modulus_pa: e70(), stiffness_ratio: 2.0, friction: 0.5 }
+        LinearGroup { modulus_pa: e70(), stiffness_ratio: 2.0, friction: 0.5, active_on_bonded_faces: false }
     }
 }
 
