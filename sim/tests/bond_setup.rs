@@ -156,3 +156,48 @@ fn bonded_tet_cluster_spins_as_one_rigid_body() {
         assert!(c.normal_stress_pa().abs() < 1e-3 * 290e6 && c.shear_stress_pa() < 1e-3 * 290e6);
     }
 }
+
+#[test]
+#[ignore = "fails on the engine as of this commit: imbalance 12 % of the work at the peak (accounted > input), from \
+            the linear-law strain energy ½N²/kn of edge/vertex contacts whose kn grows with the overlap; \
+            docs/sim-bond.md integration note 7"]
+fn bonded_tet_cube_crushed_between_plates_balances_energy_to_peak() {
+    // The Kuhn cube of six bonded tets between a fixed bottom plate and a top plate moving down
+    // at the paper's 0.035 m/s: the bonds on the inclined internal faces fail; up to the peak
+    // load the boundary work equals stored + dissipated energy within 1 %.
+    let blocks = cube_tets(0, 0, [0.0; 3], H_UM);
+    let faces = shared_faces(&blocks);
+    let h = H_UM * 1e-6;
+    let mut sc = scene();
+    sc["walls"] = json!({"bottom_plate": {"point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
+                         "top_plate": {"point_m": [0.0, 0.0, h], "normal": [0.0, 0.0, -1.0]}});
+    sc["damping"] = json!({"kind": "local", "coefficient": 0.7});
+    let dir = tempfile::tempdir().unwrap();
+    let p = write_case(dir.path(), &blocks_file(blocks, "um", faces), sc);
+    let scf = read_scene(&p).unwrap();
+    let mut m = build(&scf, dir.path(), scf.timestep.dt_factor, 1).unwrap().model;
+    let top = m.wall_index(bbm_sim::wall::WallRole::TopPlate).unwrap();
+    m.walls[top].velocity = Vector3::new(0.0, 0.0, -0.035);
+    let mut peak = (0.0_f64, 0u64);
+    let mut worst_to_peak = 0.0_f64;
+    let mut worst_so_far = 0.0_f64;
+    let mut work_at_peak = 0.0;
+    for _ in 0..200_000 {
+        m.step().expect("stable");
+        let f = m.wall_normal_force_n(top);
+        worst_so_far = worst_so_far.max((m.energy.input_j() - m.energy.accounted_j()).abs());
+        if f > peak.0 {
+            peak = (f, m.step);
+            worst_to_peak = worst_so_far;
+            work_at_peak = m.energy.boundary_work_j;
+        }
+        if !m.breaks.is_empty() && f < 0.5 * peak.0 {
+            break;
+        }
+    }
+    assert!(!m.breaks.is_empty(), "the bonded tet cube did not fracture");
+    assert!(
+        worst_to_peak < 0.01 * work_at_peak,
+        "energy imbalance {worst_to_peak:e} J up to the peak, work {work_at_peak:e} J"
+    );
+}
