@@ -19,6 +19,9 @@ use tiff::decoder::{ChunkType, Decoder, Limits};
 use tiff::tags::Tag;
 use tiff::TiffError;
 
+/// Read buffer for IFD parsing (a few hundred bytes per IFD; a seek discards the buffer).
+const IFD_BUF: usize = 1024;
+
 /// Largest decoded/compressed size ratio accepted for a compressed page (deflate's limit is ~1032:1).
 const MAX_COMPRESSION_RATIO: u128 = 1100;
 
@@ -305,10 +308,11 @@ fn read_tiff_from<R: Read + Seek, R2: Read + Seek>(
     }
     let mut dec = open_decoder(r, file_len, path)?;
     let spacing = read_spacing(&mut dec);
-    if let Some(info) = match dec.find_tag(Tag::ImageDescription) {
+    let ij = match dec.find_tag(Tag::ImageDescription) {
         Ok(Some(v)) => v.into_string().ok().and_then(|d| imagej::parse_description(&d)),
         _ => None,
-    } {
+    };
+    if let Some(info) = &ij {
         for (name, n) in [("channels", info.channels), ("frames", info.frames)] {
             if n.unwrap_or(1) > 1 {
                 return Err(VolumeError::Unsupported {
@@ -338,6 +342,33 @@ fn read_tiff_from<R: Read + Seek, R2: Read + Seek>(
             });
         }
         pages.push(p);
+    }
+    // ImageJ writes stacks over 4 GiB as one IFD plus `images=N` contiguous pages (and any
+    // ImageJ stack may be read that way): expand page 0 into N pages when the file has one IFD.
+    let ij_images = ij.as_ref().and_then(|i| i.images).unwrap_or(1);
+    if pages.len() == 1 && ij_images > 1 && pages[0].plain {
+        let p0 = pages[0].clone();
+        let page_bytes = (p0.width * p0.height * p0.dtype.size_bytes()) as u64;
+        let contiguous = p0.chunks.windows(2).all(|w| w[0].0 + w[0].1 == w[1].0);
+        let end = p0.chunks[0].0 as u128 + ij_images as u128 * page_bytes as u128;
+        if !contiguous {
+            return Err(corrupt(
+                path,
+                format!("ImageJ stack of {ij_images} images in one IFD, but page 0's strips are not contiguous"),
+            ));
+        }
+        if end > file_len as u128 {
+            return Err(VolumeError::ClaimsTooMuch {
+                path: path.to_path_buf(),
+                claimed_bytes: end,
+                file_bytes: file_len,
+            });
+        }
+        for z in 1..ij_images {
+            let mut p = p0.clone();
+            p.chunks.iter_mut().for_each(|c| c.0 += z * page_bytes);
+            pages.push(p);
+        }
     }
     let all_uncompressed = pages.iter().all(|p| !p.compressed);
     check_total(path, pages.len(), &pages[0], file_len, all_uncompressed)?;
@@ -398,24 +429,31 @@ fn read_plain<T: Voxel, R: Read + Seek>(
     let (w, h) = (pages[0].width, pages[0].height);
     let page_len = w * h;
     let size = T::DTYPE.size_bytes();
-    let mut r = BufReader::with_capacity(1 << 16, r);
-    let mut pos = u64::MAX;
-    let mut buf = crate::alloc_voxels::<T>(pages.len() * page_len);
-    for (z, (out, p)) in buf.chunks_exact_mut(page_len).zip(pages).enumerate() {
+    // Runs of strips that follow each other both in the file and in the volume are read with
+    // one `read` (a bbm or ImageJ stack is a single run): no buffering, no double copy.
+    let mut runs: Vec<(u64, usize, usize)> = Vec::new(); // (file offset, first voxel, voxels)
+    for (z, p) in pages.iter().enumerate() {
         let rps = p.chunk_dims.1;
         for (i, &(off, _)) in p.chunks.iter().enumerate() {
-            let start = i * rps * w;
-            let end = ((i + 1) * rps * w).min(page_len);
-            let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out[start..end]);
-            if pos != off {
-                r.seek(std::io::SeekFrom::Start(off)).map_err(|e| VolumeError::io(path, e))?;
+            let start = z * page_len + i * rps * w;
+            let n = ((i + 1) * rps * w).min(page_len) - i * rps * w;
+            match runs.last_mut() {
+                Some((o, s0, len)) if *o + (*len * size) as u64 == off && *s0 + *len == start => *len += n,
+                _ => runs.push((off, start, n)),
             }
-            r.read_exact(bytes).map_err(|e| match e.kind() {
-                std::io::ErrorKind::UnexpectedEof => corrupt(path, format!("page {z}: file ends early (truncated)")),
-                _ => VolumeError::io(path, e),
-            })?;
-            pos = off + bytes.len() as u64;
         }
+    }
+    let mut r = r;
+    let mut buf = crate::alloc_voxels::<T>(pages.len() * page_len);
+    for &(off, start, n) in &runs {
+        r.seek(std::io::SeekFrom::Start(off)).map_err(|e| VolumeError::io(path, e))?;
+        let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut buf[start..start + n]);
+        r.read_exact(bytes).map_err(|e| match e.kind() {
+            std::io::ErrorKind::UnexpectedEof => {
+                corrupt(path, format!("file ends early (truncated) inside page {}", start / page_len))
+            }
+            _ => VolumeError::io(path, e),
+        })?;
     }
     if size > 1 && big_endian != cfg!(target_endian = "big") {
         buf.iter_mut().for_each(|v| *v = v.swap_bytes());
@@ -429,7 +467,8 @@ pub fn read_tiff(path: &Path) -> Result<AnyVolume, VolumeError> {
     let f = File::open(path).map_err(|e| VolumeError::io(path, e))?;
     let len = f.metadata().map_err(|e| VolumeError::io(path, e))?.len();
     let f2 = f.try_clone().map_err(|e| VolumeError::io(path, e))?;
-    read_tiff_from(BufReader::with_capacity(1 << 16, f), || Ok(f2), len, path)
+    // Small buffer: tag reads seek all over the header, and every seek discards the buffer.
+    read_tiff_from(BufReader::with_capacity(IFD_BUF, f), || Ok(f2), len, path)
 }
 
 /// Read a TIFF held in memory (the fuzzing entry point); errors name the file `<memory>`.
@@ -502,7 +541,7 @@ pub fn read_tiff_folder(dir: &Path) -> Result<AnyVolume, VolumeError> {
         if len < 8 {
             return Err(corrupt(f, format!("only {len} bytes, too short for a TIFF header")));
         }
-        let mut dec = open_decoder(BufReader::new(file), len, f)?;
+        let mut dec = open_decoder(BufReader::with_capacity(IFD_BUF, file), len, f)?;
         let p = scan_page(&mut dec, len, f, 0)?;
         if dec.more_images() {
             return Err(VolumeError::Unsupported {
@@ -533,7 +572,7 @@ pub fn read_tiff_folder(dir: &Path) -> Result<AnyVolume, VolumeError> {
         for (z, (out, f)) in buf.chunks_exact_mut(page_len).zip(files).enumerate() {
             let file = File::open(f).map_err(|e| VolumeError::io(f, e))?;
             let len = file.metadata().map_err(|e| VolumeError::io(f, e))?.len();
-            let mut dec = open_decoder(BufReader::new(file), len, f)?;
+            let mut dec = open_decoder(BufReader::with_capacity(IFD_BUF, file), len, f)?;
             let info = scan_page(&mut dec, len, f, 0)?;
             if info.width != p0.width || info.height != p0.height || info.dtype != p0.dtype {
                 return Err(VolumeError::InconsistentPages {

@@ -268,3 +268,47 @@ fn ifd_chain_that_loops_is_corrupt() {
     let e = read_tiff_bytes(&b).unwrap_err();
     assert!(matches!(e, VolumeError::CorruptTiff { .. }) && e.to_string().contains("loops"), "{e}");
 }
+
+/// ImageJ saves stacks over 4 GiB as a single IFD with `images=N` and N contiguous pages; such a
+/// file must give N slices (not silently one), and a count the file cannot hold is refused.
+#[test]
+fn imagej_single_ifd_stack_reads_all_images() {
+    let make = |images: u32, data_pages: u32| {
+        // Header, IFD (10 entries), description, then data_pages pages of 4 x 2 u8.
+        let desc = format!("ImageJ=1.54f\nimages={images}\nslices={images}\n\0");
+        let ifd_len = 2 + 12 * 10 + 4;
+        let desc_at = 8 + ifd_len;
+        let data_at = desc_at + desc.len() as u32 + (desc.len() as u32 % 2);
+        let mut e = gray8_page(4, 2, 1, data_at, 8);
+        e.push((270, 2, desc_at));
+        e.sort_by_key(|x| x.0);
+        let mut b = b"II*\0".to_vec();
+        b.extend_from_slice(&8u32.to_le_bytes());
+        b.extend_from_slice(&10u16.to_le_bytes());
+        for (tag, ty, v) in e {
+            b.extend_from_slice(&tag.to_le_bytes());
+            b.extend_from_slice(&ty.to_le_bytes());
+            let count = if tag == 270 { desc.len() as u32 } else { 1 };
+            b.extend_from_slice(&count.to_le_bytes());
+            if ty == 3 {
+                b.extend_from_slice(&(v as u16).to_le_bytes());
+                b.extend_from_slice(&[0, 0]);
+            } else {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        b.extend_from_slice(&0u32.to_le_bytes());
+        b.extend_from_slice(desc.as_bytes());
+        if desc.len() % 2 == 1 {
+            b.push(0);
+        }
+        assert_eq!(b.len() as u32, data_at);
+        b.extend((0..8 * data_pages).map(|i| i as u8));
+        b
+    };
+    let v = read_tiff_bytes(&make(3, 3)).unwrap();
+    assert_eq!(v.shape_zyx(), [3, 2, 4]);
+    assert_eq!(v.as_typed::<u8>().unwrap().data[[2, 1, 3]], 23);
+    let e = read_tiff_bytes(&make(1_000_000, 3)).unwrap_err();
+    assert!(matches!(e, VolumeError::ClaimsTooMuch { .. }), "{e:?}");
+}
