@@ -55,7 +55,14 @@ fn main() {
             f.write_all(&l.to_le_bytes()).unwrap();
         }
     }
-    let opts = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+    // BBM_SIGMA / BBM_NO_MATCH: see what smoothing and volume matching cost.
+    let mut opts = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+    if let Some(s) = std::env::var("BBM_SIGMA").ok().and_then(|s| s.parse().ok()) {
+        opts.sigma_vox = s;
+    }
+    if std::env::var("BBM_NO_MATCH").is_ok() {
+        opts.match_voxel_volume = false;
+    }
     let mut times = Vec::new();
     let mut out = Vec::new();
     for _ in 0..3 {

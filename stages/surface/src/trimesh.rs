@@ -169,49 +169,20 @@ impl TriMesh {
         }
     }
 
-    /// Edge, vertex and component topology (see [`MeshTopology`]).
+    /// Edge, vertex and component topology (see [`MeshTopology`]). Linear time: every
+    /// count is made around each vertex from its incident triangles (no global edge sort).
     pub fn topology(&self) -> MeshTopology {
         let nv = self.vertices.len();
-        // Directed edges keyed by (min, max); low bit says whether it runs min -> max.
-        let mut keys: Vec<(u64, bool)> = Vec::with_capacity(self.triangles.len() * 3);
-        for t in &self.triangles {
-            for j in 0..3 {
-                let (a, b) = (t[j], t[(j + 1) % 3]);
-                let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-                keys.push(((lo as u64) << 32 | hi as u64, a < b));
-            }
-        }
-        keys.sort_unstable();
-        let mut topo = MeshTopology::default();
-        let mut i = 0;
-        while i < keys.len() {
-            let mut j = i;
-            let mut fwd = 0;
-            while j < keys.len() && keys[j].0 == keys[i].0 {
-                fwd += usize::from(keys[j].1);
-                j += 1;
-            }
-            let n = j - i;
-            topo.edges += 1;
-            match n {
-                1 => topo.boundary_edges += 1,
-                2 if fwd != 1 => topo.misoriented_edges += 1,
-                2 => {}
-                _ => topo.nonmanifold_edges += 1,
-            }
-            i = j;
-        }
-        // Vertex links: the opposite edges of a vertex's triangles must form one path or cycle.
-        let mut deg = vec![0u32; nv + 1];
+        let mut start = vec![0u32; nv + 1];
         for t in &self.triangles {
             for &v in t {
-                deg[v as usize + 1] += 1;
+                start[v as usize + 1] += 1;
             }
         }
         for v in 0..nv {
-            deg[v + 1] += deg[v];
+            start[v + 1] += start[v];
         }
-        let mut fill = deg.clone();
+        let mut fill = start.clone();
         let mut vt = vec![0u32; self.triangles.len() * 3];
         for (ti, t) in self.triangles.iter().enumerate() {
             for &v in t {
@@ -219,42 +190,60 @@ impl TriMesh {
                 fill[v as usize] += 1;
             }
         }
+        let mut topo = MeshTopology::default();
+        // Link of v: for each incident triangle (v, b, c), the directed link edge b -> c.
         let mut link: Vec<(u32, u32)> = Vec::new();
-        let mut nodes: Vec<u32> = Vec::new();
+        let mut seen: Vec<u32> = Vec::new();
         for v in 0..nv {
-            let (s, e) = (deg[v] as usize, deg[v + 1] as usize);
+            let (s, e) = (start[v] as usize, start[v + 1] as usize);
             if s == e {
                 topo.unreferenced_vertices += 1;
                 continue;
             }
             link.clear();
-            nodes.clear();
             for &ti in &vt[s..e] {
                 let t = self.triangles[ti as usize];
                 let k = t.iter().position(|&x| x == v as u32).unwrap_or(0);
-                let (b, c) = (t[(k + 1) % 3], t[(k + 2) % 3]);
-                link.push((b, c));
-                nodes.push(b);
-                nodes.push(c);
+                link.push((t[(k + 1) % 3], t[(k + 2) % 3]));
             }
-            nodes.sort_unstable();
-            nodes.dedup();
-            let mut local = Dsu::new(nodes.len());
-            let mut ldeg = vec![0u8; nodes.len()];
-            let idx = |x: u32| nodes.binary_search(&x).unwrap_or(0) as u32;
-            let mut bad = false;
+            // Edges (v, w) with w > v, counted once here: n triangles hold the edge, `fwd`
+            // of them run v -> w (w follows v, i.e. w is a link edge's start).
+            seen.clear();
             for &(b, c) in &link {
-                let (ib, ic) = (idx(b), idx(c));
-                ldeg[ib as usize] = ldeg[ib as usize].saturating_add(1);
-                ldeg[ic as usize] = ldeg[ic as usize].saturating_add(1);
-                local.union(ib, ic);
+                for w in [b, c] {
+                    if w <= v as u32 || seen.contains(&w) {
+                        continue;
+                    }
+                    seen.push(w);
+                    let n = link.iter().filter(|&&(b2, c2)| b2 == w || c2 == w).count();
+                    let fwd = link.iter().filter(|&&(b2, _)| b2 == w).count();
+                    topo.edges += 1;
+                    match n {
+                        1 => topo.boundary_edges += 1,
+                        2 if fwd != 1 => topo.misoriented_edges += 1,
+                        2 => {}
+                        _ => topo.nonmanifold_edges += 1,
+                    }
+                }
             }
-            if ldeg.iter().any(|&d| d > 2) {
-                bad = true;
-            }
-            let root = local.find(0);
-            if (0..nodes.len() as u32).any(|i| local.find(i) != root) {
-                bad = true;
+            // One fan or one cycle: starts and ends unique, and one walk visits every entry.
+            let k = link.len();
+            let mut bad = (0..k).any(|i| (i + 1..k).any(|j| link[i].0 == link[j].0 || link[i].1 == link[j].1));
+            if !bad {
+                let begin = (0..k).find(|&i| !link.iter().any(|l| l.1 == link[i].0)).unwrap_or(0);
+                let mut cur = begin;
+                let mut steps = 1;
+                while let Some(nx) = (0..k).find(|&j| link[j].0 == link[cur].1) {
+                    if nx == begin {
+                        break;
+                    }
+                    cur = nx;
+                    steps += 1;
+                    if steps > k {
+                        break;
+                    }
+                }
+                bad = steps != k;
             }
             if bad {
                 topo.nonmanifold_vertices += 1;

@@ -73,3 +73,29 @@ fn write_into_a_missing_folder_fails_cleanly() {
     let p = dir.path().join("missing").join("g.stl");
     assert!(matches!(write_stl(&grain(), &p), Err(SurfaceError::Io { .. })));
 }
+
+#[test]
+fn topology_counts_edges_of_hand_made_meshes() {
+    // Tetrahedron: closed, χ = 2; minus one face: 3 boundary edges; two tetrahedra sharing a
+    // vertex: a pinched vertex.
+    let v = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let t = vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
+    let tet = TriMesh { vertices: v.clone(), triangles: t.clone() };
+    let s = tet.topology();
+    assert!(s.is_watertight() && s.is_manifold(), "{s:?}");
+    assert_eq!((s.edges, s.euler_characteristic, s.components), (6, 2, 1));
+    assert!(tet.signed_volume() > 0.0);
+    let open = TriMesh { vertices: v.clone(), triangles: t[..3].to_vec() };
+    let s = open.topology();
+    assert_eq!((s.boundary_edges, s.nonmanifold_vertices), (3, 0), "{s:?}");
+    let mut v2 = v.clone();
+    v2.extend([[0.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]].iter().skip(1));
+    v2.push([0.0, 0.0, -1.0]);
+    let t2: Vec<[u32; 3]> = t.iter().copied().chain([[0, 4, 5], [0, 6, 4], [0, 5, 6], [4, 6, 5]]).collect();
+    let s = TriMesh { vertices: v2, triangles: t2 }.topology();
+    assert_eq!(s.nonmanifold_vertices, 1, "{s:?}");
+    assert_eq!(s.boundary_edges + s.nonmanifold_edges + s.misoriented_edges, 0, "{s:?}");
+    let mut flipped = tet.clone();
+    flipped.triangles[0] = [0, 1, 2];
+    assert_eq!(flipped.topology().misoriented_edges, 3);
+}

@@ -166,3 +166,19 @@ fn absent_label_and_tiny_grain_give_typed_errors() {
     assert!(matches!(e, bbm_surface::SurfaceError::TooFewVoxels { voxels: 1, .. }), "{e}");
     assert!(e.to_string().contains("cannot be trusted"));
 }
+
+#[test]
+fn close_border_off_cuts_the_surface_open_at_the_border() {
+    let d =
+        Array3::from_shape_fn((10, 10, 10), |(z, y, x)| u32::from(z < 4 && (2..8).contains(&y) && (2..8).contains(&x)));
+    let v = Volume::new(d, Spacing::isotropic(2.0));
+    let o = SurfaceOptions { close_border: false, ..opts() };
+    let g = grain_surfaces(&v, None, &o).unwrap().remove(0).1.unwrap();
+    let t = g.mesh.topology();
+    assert!(g.touches_border);
+    assert!(!g.watertight && t.boundary_edges > 0, "{t:?}");
+    assert!(t.is_manifold(), "{t:?}");
+    let (lo, _) = g.mesh.bounds();
+    assert!(lo[2] >= 0.0, "nothing below the first voxel centre plane: {lo:?}");
+    assert!(g.warnings.iter().any(|w| w.contains("cut open")));
+}
