@@ -78,7 +78,8 @@ fn tilt(w: V3, t1: V3, t2: V3, cos_t: f64, phi: f64) -> V3 {
 pub fn deepest(a: &Shape, b: &dyn SignedField) -> (f64, V3) {
     let f = |w: V3| b.signed_um(a.surface_point(w));
     let mut best = (f64::INFINITY, [0.0, 0.0, 1.0]);
-    for w in geom::fibonacci_sphere(1500) {
+    static DIRS: std::sync::OnceLock<Vec<V3>> = std::sync::OnceLock::new();
+    for &w in DIRS.get_or_init(|| geom::fibonacci_sphere(1500)) {
         let v = f(w);
         if v < best.0 {
             best = (v, w);

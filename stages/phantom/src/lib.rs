@@ -16,7 +16,7 @@ pub mod shape;
 
 pub use geom::{Aabb, Rotation, V3};
 pub use render::{render, GreyLevels, Grid, Mold, RenderInput, Rendered, ScanParams};
-pub use shape::{two_grains, two_grains_unequal, Class, RoughGrain, RoughMode, Shape};
+pub use shape::{two_grains, two_grains_unequal, Class, RoughGrain, RoughMode, RowSpan, Shape};
 
 /// Everything that can go wrong when building or rendering a phantom.
 #[derive(Debug, thiserror::Error)]

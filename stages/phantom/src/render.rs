@@ -204,30 +204,19 @@ struct Candidate<'a> {
     shape: &'a Shape,
     label: u32,
     margin: f64,
-    /// Voxel index range [x0, x1) where the padded box covers the row.
+    /// Voxel index range [x0, x1) where the shape may not be `Far` on this row.
     x0: usize,
     x1: usize,
-    bbox: Aabb,
+    /// Voxel index range [d0, d1) where it is certainly `Deep`.
+    d0: usize,
+    d1: usize,
 }
 
-/// Render the phase at one point: 2 quartz, 1 acrylic, 0 air.
-#[inline]
-fn phase_at(p: V3, row: &[Candidate], near: &[usize], mold: Option<&Mold>) -> u8 {
-    for &i in near {
-        let c = &row[i];
-        let inside = match c.shape.classify(p, 0.0) {
-            Class::Deep => true,
-            Class::Far => false,
-            Class::Near { gauge, .. } => gauge < 0.0,
-        };
-        if inside {
-            return 2;
-        }
-    }
-    match mold {
-        Some(m) if m.signed_um(p) < 0.0 => 1,
-        _ => 0,
-    }
+/// How a boundary voxel's sub-samples test one nearby grain.
+enum Sub<'a> {
+    Exact(&'a Shape),
+    /// Signed value and gradient at the voxel centre.
+    Linear(f64, V3),
 }
 
 /// Labels and noise-free, unblurred grey values (f32) of the scene.
@@ -251,6 +240,7 @@ pub fn render_clean(
     let n_ss = params.supersample;
     let offsets: Vec<f64> = (0..n_ss).map(|k| ((k as f64 + 0.5) / n_ss as f64 - 0.5) * dx).collect();
     let inv_count = 1.0 / (n_ss * n_ss * n_ss) as f64;
+    let eps = 1e-3 * dx;
     let g = params.grey;
     let grains: Vec<(usize, &Shape, f64, Aabb)> = input
         .grains
@@ -274,16 +264,32 @@ pub fn render_clean(
             let slab: Vec<_> = grains.iter().filter(|c| c.3.min[2] <= zc && zc <= c.3.max[2]).collect();
             let mut row: Vec<Candidate> = Vec::new();
             let mut active: Vec<usize> = Vec::new();
-            let mut near: Vec<usize> = Vec::new();
+            let mut subs: Vec<Sub> = Vec::new();
+            let mut nears: Vec<(usize, f64)> = Vec::new();
             for y in 0..ny {
                 let yc = grid.center(z, y, 0)[1];
                 row.clear();
                 for &&(i, s, m, b) in &slab {
                     if b.min[1] <= yc && yc <= b.max[1] {
-                        let x0 = ((b.min[0] - grid.origin_um[0]) / dx).ceil().max(0.0) as usize;
-                        let x1 = (((b.max[0] - grid.origin_um[0]) / dx).floor() + 1.0).clamp(0.0, nx as f64) as usize;
+                        let to_ix = |v: f64| ((v - grid.origin_um[0]) / dx).clamp(-1.0, nx as f64 + 1.0);
+                        let (mut lo, mut hi) = (b.min[0], b.max[0]);
+                        let (mut d0, mut d1) = (0usize, 0usize);
+                        match s.row_span(yc, zc, m) {
+                            None => {}
+                            Some(span) => {
+                                let Some((a, bb)) = span.near else { continue };
+                                lo = lo.max(a - 1e-6);
+                                hi = hi.min(bb + 1e-6);
+                                if let Some((a, bb)) = span.deep {
+                                    d0 = (to_ix(a + 1e-6).ceil().max(0.0)) as usize;
+                                    d1 = ((to_ix(bb - 1e-6).floor() + 1.0).max(0.0)) as usize;
+                                }
+                            }
+                        }
+                        let x0 = to_ix(lo).ceil().max(0.0) as usize;
+                        let x1 = (to_ix(hi).floor() + 1.0).clamp(0.0, nx as f64) as usize;
                         if x0 < x1 {
-                            row.push(Candidate { shape: s, label: i as u32 + 1, margin: m, x0, x1, bbox: b });
+                            row.push(Candidate { shape: s, label: i as u32 + 1, margin: m, x0, x1, d0, d1 });
                         }
                     }
                 }
@@ -294,13 +300,20 @@ pub fn render_clean(
                     let mut label = 0u32;
                     let mut best = f64::NAN; // gauge of `label`, computed lazily
                     let mut boundary = false;
+                    let mut any_deep = false;
+                    nears.clear();
                     for &ci in &active {
                         let c = &row[ci];
-                        let (inside, gauge) = match c.shape.classify(p, c.margin) {
-                            Class::Deep => (true, f64::NAN),
+                        let cls = if c.d0 <= x && x < c.d1 { Class::Deep } else { c.shape.classify(p, c.margin) };
+                        let (inside, gauge) = match cls {
+                            Class::Deep => {
+                                any_deep = true;
+                                (true, f64::NAN)
+                            }
                             Class::Far => (false, f64::NAN),
-                            Class::Near { gauge, .. } => {
+                            Class::Near { gauge, signed_um } => {
                                 boundary = true;
+                                nears.push((ci, signed_um));
                                 (gauge < 0.0, gauge)
                             }
                         };
@@ -334,23 +347,72 @@ pub fn render_clean(
                             g.air
                         }
                     } else {
-                        let (mut nq, mut na) = (0usize, 0usize);
-                        let vox = Aabb { min: geom::sub(p, [dx; 3]), max: geom::add(p, [dx; 3]) };
-                        near.clear();
-                        near.extend(active.iter().copied().filter(|&i| row[i].bbox.overlaps(&vox, 0.0)));
-                        for &oz in &offsets {
-                            for &oy in &offsets {
-                                for &ox in &offsets {
-                                    match phase_at([p[0] + ox, p[1] + oy, p[2] + oz], &row, &near, input.mold) {
-                                        2 => nq += 1,
-                                        1 => na += 1,
-                                        _ => {}
+                        // Each nearby grain is tested exactly (sphere, cube: cheap) or through
+                        // its tangent model s + ∇s·δ (ellipsoid, rough: error ~ δ²/2R, far
+                        // below a sub-sample for grains tens of voxels across).
+                        // A `Deep` grain covers the whole voxel; `Far` ones touch none of it.
+                        subs.clear();
+                        let mut all_quartz = any_deep;
+                        for &(i, s0) in &nears {
+                            if all_quartz {
+                                break;
+                            }
+                            let c = &row[i];
+                            match c.shape {
+                                Shape::Sphere { .. } | Shape::Cube { .. } => subs.push(Sub::Exact(c.shape)),
+                                _ => {
+                                    let gr: V3 = std::array::from_fn(|k| {
+                                        let mut q = p;
+                                        q[k] += eps;
+                                        (c.shape.signed_um(q) - s0) / eps
+                                    });
+                                    let reach = (gr[0].abs() + gr[1].abs() + gr[2].abs()) * 0.5 * dx;
+                                    if s0 < -reach {
+                                        all_quartz = true;
+                                    } else if s0 <= reach {
+                                        subs.push(Sub::Linear(s0, gr));
                                     }
                                 }
                             }
                         }
-                        let nair = n_ss * n_ss * n_ss - nq - na;
-                        (nq as f64 * g.quartz + na as f64 * g.acrylic + nair as f64 * g.air) * inv_count
+                        let mold_near = mold_s.is_some_and(|s| s.abs() < half_diag);
+                        let centre_acrylic = mold_s.is_some_and(|s| s < 0.0);
+                        if all_quartz {
+                            g.quartz
+                        } else if subs.is_empty() && !mold_near {
+                            if label > 0 {
+                                g.quartz
+                            } else if centre_acrylic {
+                                g.acrylic
+                            } else {
+                                g.air
+                            }
+                        } else {
+                            let (mut nq, mut na) = (0usize, 0usize);
+                            for &oz in &offsets {
+                                for &oy in &offsets {
+                                    for &ox in &offsets {
+                                        let d = [ox, oy, oz];
+                                        let q = [p[0] + ox, p[1] + oy, p[2] + oz];
+                                        let quartz = subs.iter().any(|s| match s {
+                                            Sub::Exact(shape) => shape.contains(q),
+                                            Sub::Linear(s0, gr) => s0 + geom::dot(*gr, d) < 0.0,
+                                        });
+                                        if quartz {
+                                            nq += 1;
+                                        } else if mold_near {
+                                            if input.mold.is_some_and(|m| m.signed_um(q) < 0.0) {
+                                                na += 1;
+                                            }
+                                        } else if centre_acrylic {
+                                            na += 1;
+                                        }
+                                    }
+                                }
+                            }
+                            let nair = n_ss * n_ss * n_ss - nq - na;
+                            (nq as f64 * g.quartz + na as f64 * g.acrylic + nair as f64 * g.air) * inv_count
+                        }
                     };
                     gs[[y, x]] = value as f32;
                     ls[[y, x]] = label;
@@ -369,53 +431,84 @@ fn gaussian_kernel(sigma: f64) -> Vec<f32> {
     w.iter().map(|v| (v / s) as f32).collect()
 }
 
-/// Convolve one line in place with `k` (edges replicated).
+/// Convolve one contiguous line in place with `k` (edges replicated).
 fn convolve_line(line: &mut [f32], buf: &mut Vec<f32>, k: &[f32]) {
-    let r = (k.len() / 2) as i64;
-    let n = line.len() as i64;
+    let r = k.len() / 2;
+    let n = line.len();
     buf.clear();
     buf.extend_from_slice(line);
     for (i, out) in line.iter_mut().enumerate() {
         let mut acc = 0.0f32;
-        for (j, &w) in k.iter().enumerate() {
-            let idx = (i as i64 + j as i64 - r).clamp(0, n - 1) as usize;
-            acc += w * buf[idx];
+        if i >= r && i + r < n {
+            for (w, v) in k.iter().zip(&buf[i - r..=i + r]) {
+                acc += w * v;
+            }
+        } else {
+            for (j, &w) in k.iter().enumerate() {
+                let idx = (i as i64 + j as i64 - r as i64).clamp(0, n as i64 - 1) as usize;
+                acc += w * buf[idx];
+            }
         }
         *out = acc;
     }
 }
 
-fn blur_plane_rows(mut plane: ArrayViewMut2<f32>, k: &[f32]) {
+/// Blur a plane along its rows (axis 1, contiguous x).
+fn blur_along_rows(mut plane: ArrayViewMut2<f32>, k: &[f32]) {
     let mut buf = Vec::new();
     let mut line = Vec::new();
     for mut row in plane.rows_mut() {
-        line.clear();
-        line.extend(row.iter().copied());
-        convolve_line(&mut line, &mut buf, k);
-        row.iter_mut().zip(&line).for_each(|(o, v)| *o = *v);
+        if let Some(s) = row.as_slice_mut() {
+            convolve_line(s, &mut buf, k);
+        } else {
+            line.clear();
+            line.extend(row.iter().copied());
+            convolve_line(&mut line, &mut buf, k);
+            row.iter_mut().zip(&line).for_each(|(o, v)| *o = *v);
+        }
     }
 }
 
-/// Separable Gaussian blur with σ voxels along every axis, in place.
+/// Blur a plane along axis 0 by combining whole rows (cache-friendly for y and z).
+fn blur_across_rows(mut plane: ArrayViewMut2<f32>, k: &[f32]) {
+    let (na, nx) = plane.dim();
+    let r = (k.len() / 2) as i64;
+    let buf: Vec<f32> = plane.iter().copied().collect(); // row-major (a, x)
+    for a in 0..na {
+        let mut out = plane.row_mut(a);
+        out.fill(0.0);
+        for (j, &w) in k.iter().enumerate() {
+            let src = (a as i64 + j as i64 - r).clamp(0, na as i64 - 1) as usize;
+            let src_row = &buf[src * nx..(src + 1) * nx];
+            out.iter_mut().zip(src_row).for_each(|(o, v)| *o += w * v);
+        }
+    }
+}
+
+/// Separable Gaussian blur with σ voxels along every axis, in place (edges replicated).
 pub fn gaussian_blur(data: &mut Array3<f32>, sigma_vox: f64) {
     if sigma_vox <= 0.0 {
         return;
     }
     let k = gaussian_kernel(sigma_vox);
-    // x: rows of each z plane; y: columns of each z plane; z: columns of each y plane.
-    data.axis_iter_mut(Axis(0)).into_par_iter().for_each(|p| blur_plane_rows(p, &k));
-    data.axis_iter_mut(Axis(0)).into_par_iter().for_each(|p| blur_plane_rows(p.reversed_axes(), &k));
-    data.axis_iter_mut(Axis(1)).into_par_iter().for_each(|p| blur_plane_rows(p.reversed_axes(), &k));
+    // x: rows of each z plane; y: across rows of each z plane; z: across rows of each y plane.
+    data.axis_iter_mut(Axis(0)).into_par_iter().for_each(|p| blur_along_rows(p, &k));
+    data.axis_iter_mut(Axis(0)).into_par_iter().for_each(|p| blur_across_rows(p, &k));
+    data.axis_iter_mut(Axis(1)).into_par_iter().for_each(|p| blur_across_rows(p, &k));
 }
 
-/// One standard normal variate pair (Box–Muller).
+/// One standard normal variate pair (Marsaglia's polar method: no trigonometry).
 #[inline]
 fn normal_pair(rng: &mut ChaCha8Rng) -> (f64, f64) {
-    let u1: f64 = 1.0 - rng.gen::<f64>();
-    let u2: f64 = rng.gen::<f64>();
-    let r = (-2.0 * u1.ln()).sqrt();
-    let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-    (r * c, r * s)
+    loop {
+        let u: f64 = 2.0 * rng.gen::<f64>() - 1.0;
+        let v: f64 = 2.0 * rng.gen::<f64>() - 1.0;
+        let s = u * u + v * v;
+        if s > 0.0 && s < 1.0 {
+            let f = (-2.0 * s.ln() / s).sqrt();
+            return (u * f, v * f);
+        }
+    }
 }
 
 /// Poisson variate: Knuth's product method below λ = 64, normal approximation above.
@@ -467,7 +560,7 @@ pub fn add_noise_u16(clean: &Array3<f32>, params: &ScanParams, progress: &(dyn F
                 } else {
                     v + sigma * next_normal(&mut rng)
                 };
-                *ov = noisy_v.round().clamp(0.0, 65535.0) as u16;
+                *ov = (noisy_v.clamp(0.0, 65535.0) + 0.5) as u16; // round half up
             }
             progress(1);
         },
@@ -567,14 +660,20 @@ mod tests {
 
     #[test]
     fn partial_volume_grey_sum_matches_volume() {
-        // Without blur or noise the mean quartz fraction over the grid is the solid volume.
-        let s = [Shape::sphere([0.37, 0.11, -0.2], 9.0)];
-        let grid = Grid::around(&s[0].bounding_box(), 1.0, 3);
-        let input = RenderInput { grains: &s, mold: None, grid };
-        let p = ScanParams::default();
-        let (grey, _) = render_clean(&input, &p, &|_| {}).unwrap();
-        let frac: f64 = grey.iter().map(|&v| (v as f64 - p.grey.air) / (p.grey.quartz - p.grey.air)).sum();
-        assert!(rel(frac, s[0].volume_um3()) < 0.003, "{frac} vs {}", s[0].volume_um3());
+        // Without blur or noise the summed quartz fraction is the solid volume (in voxels),
+        // through the exact path (sphere) and the tangent-model path (rough grain).
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let rough = Shape::Rough(RoughGrain::random(&mut rng, [0.2, 0.4, 0.1], 24.0, 0.05));
+        for s in [Shape::sphere([0.37, 0.11, -0.2], 9.0), rough] {
+            let grains = [s];
+            let grid = Grid::around(&grains[0].bounding_box(), 1.0, 3);
+            let input = RenderInput { grains: &grains, mold: None, grid };
+            let p = ScanParams::default();
+            let (grey, _) = render_clean(&input, &p, &|_| {}).unwrap();
+            let frac: f64 = grey.iter().map(|&v| (v as f64 - p.grey.air) / (p.grey.quartz - p.grey.air)).sum();
+            let want = grains[0].volume_um3();
+            assert!(rel(frac, want) < 0.003, "{frac} vs {want}");
+        }
     }
 
     #[test]

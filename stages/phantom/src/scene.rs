@@ -203,7 +203,7 @@ impl Profile {
         let b = shape.bounding_box();
         let (i0, i1) = (((b.min[0] - c[0]) / cell_um).floor() as i64, ((b.max[0] - c[0]) / cell_um).ceil() as i64);
         let (j0, j1) = (((b.min[1] - c[1]) / cell_um).floor() as i64, ((b.max[1] - c[1]) / cell_um).ceil() as i64);
-        let n = 40;
+        let n = 24;
         let (z0, z1) = (b.min[2], b.max[2]);
         let dz = (z1 - z0) / n as f64;
         let mut lines = Vec::new();
@@ -216,7 +216,7 @@ impl Profile {
                 let last = (first..=n).rev().find(|&k| inside(z0 + k as f64 * dz)).unwrap_or(first);
                 // Bisect the entry below `first` and the exit above `last`.
                 let bisect = |mut out: f64, mut inn: f64| {
-                    for _ in 0..30 {
+                    for _ in 0..20 {
                         let m = 0.5 * (out + inn);
                         if inside(m) {
                             inn = m
@@ -387,6 +387,12 @@ fn random_grain(rng: &mut ChaCha8Rng, roughness: f64) -> Shape {
     Shape::Rough(RoughGrain::random(rng, [0.0; 3], d, roughness))
 }
 
+/// `n` random grains, built in parallel from per-grain seeds drawn in order (deterministic).
+fn random_grains(rng: &mut ChaCha8Rng, n: usize, roughness: f64) -> Vec<Shape> {
+    let seeds: Vec<u64> = (0..n).map(|_| rng.gen()).collect();
+    seeds.par_iter().map(|&s| random_grain(&mut ChaCha8Rng::seed_from_u64(s), roughness)).collect()
+}
+
 /// Largest horizontal distance of the surface from the shape's centre, µm.
 fn lateral_extent(shape: &Shape) -> f64 {
     let c = shape.center_um();
@@ -450,7 +456,7 @@ pub fn build(params: &SceneParams) -> Result<Scene, PhantomError> {
                 kind: ContainerKind::Cylinder,
                 bounds: Aabb { min: [-r_in, -r_in, 0.0], max: [r_in, r_in, 10_000.0] },
             };
-            let grains = deposit(shapes, &container, voxel / 2.0, overlap, 1, &mut rng)?;
+            let grains = deposit(shapes, &container, voxel, overlap, 1, &mut rng)?;
             let top = grains.iter().map(top_z).fold(f64::NEG_INFINITY, f64::max);
             let top_plate = top - overlap;
             let mold = Mold {
@@ -476,13 +482,29 @@ pub fn build(params: &SceneParams) -> Result<Scene, PhantomError> {
             let mean_d = 0.5 * (ASTM_20_30_UM.0 + ASTM_20_30_UM.1);
             // Box edge for ~25% solid fraction, so that a loose drop deposit fits.
             let auto_l = mean_d * (n as f64 * std::f64::consts::PI / 6.0 / 0.25).cbrt();
-            let voxel = params.voxel_um.unwrap_or(auto_l / (size - 2 * margin.min(size / 4)) as f64);
-            let m = margin.min(size / 4) as f64 * voxel;
-            let l = size as f64 * voxel;
-            let overlap = params.contact_overlap_vox * voxel;
-            let shapes: Vec<Shape> = (0..n).map(|_| random_grain(&mut rng, params.roughness)).collect();
-            let container = Container { kind: params.container, bounds: Aabb { min: [m; 3], max: [l - m; 3] } };
-            let grains = deposit(shapes, &container, 2.0 * voxel, overlap, 8, &mut rng)?;
+            let shapes = random_grains(&mut rng, n, params.roughness);
+            // With an automatic voxel size, grow the box by 10% until the drop deposit fits
+            // (few grains pack loosely against the walls).
+            let mut voxel = params.voxel_um.unwrap_or(auto_l / (size - 2 * margin.min(size / 4)) as f64);
+            let mut attempt = 0;
+            let (grains, container, l, m) = loop {
+                let m = margin.min(size / 4) as f64 * voxel;
+                let l = size as f64 * voxel;
+                let overlap = params.contact_overlap_vox * voxel;
+                let container = Container { kind: params.container, bounds: Aabb { min: [m; 3], max: [l - m; 3] } };
+                let mut drop_rng = rng.clone();
+                match deposit(shapes.clone(), &container, 2.0 * voxel, overlap, 8, &mut drop_rng) {
+                    Ok(g) => break (g, container, l, m),
+                    Err(e @ PhantomError::DoesNotFit { .. }) if params.voxel_um.is_some() || attempt >= 12 => {
+                        return Err(e)
+                    }
+                    Err(PhantomError::DoesNotFit { .. }) => {
+                        voxel *= 1.1;
+                        attempt += 1;
+                    }
+                    Err(e) => return Err(e),
+                }
+            };
             let grid = Grid { shape_zyx: [size; 3], voxel_um: voxel, origin_um: [0.5 * voxel; 3] };
             let mold = (params.container == ContainerKind::Cylinder).then(|| Mold {
                 axis_xy_um: container.axis_xy_um(),

@@ -46,6 +46,9 @@ pub struct RoughGrain {
     // Derived (kept consistent by the constructors).
     inv_a2: V3,
     amp_sum: f64,
+    /// Bounds of the modulation 1 + Σ a_k T(ω·d_k) over all directions (sampled, padded).
+    mod_lo: f64,
+    mod_hi: f64,
     volume_um3: f64,
     area_um2: f64,
     centroid_local_um: V3,
@@ -63,10 +66,22 @@ impl RoughGrain {
             modes,
             inv_a2,
             amp_sum,
+            mod_lo: 1.0 - amp_sum,
+            mod_hi: 1.0 + amp_sum,
             volume_um3: 0.0,
             area_um2: 0.0,
             centroid_local_um: [0.0; 3],
         };
+        // Sampled bounds of the modulation: the modes have degree ≤ 8, so between samples
+        // ~0.03 rad apart it cannot stray by more than ~3e-3 (pad 0.01, clamp to the hard bound).
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for w in geom::fibonacci_sphere(12_000) {
+            let m = g.modulation(w);
+            lo = lo.min(m);
+            hi = hi.max(m);
+        }
+        g.mod_lo = (lo - 0.01).max(1.0 - amp_sum);
+        g.mod_hi = (hi + 0.01).min(1.0 + amp_sum);
         let (v, c, a) = quadrature_mass_properties(|w| g.radius_local(w));
         g.volume_um3 = v;
         g.centroid_local_um = c;
@@ -177,6 +192,15 @@ pub enum Shape {
         rotation: Rotation,
     },
     Rough(RoughGrain),
+}
+
+/// Bounds along one grid row (see [`Shape::row_span`]): x intervals in µm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowSpan {
+    /// Outside this interval (or everywhere if `None`) the row is `Far`.
+    pub near: Option<(f64, f64)>,
+    /// Inside this interval the row is `Deep`.
+    pub deep: Option<(f64, f64)>,
 }
 
 /// Result of a fast inside/outside test with a margin (see [`Shape::classify`]).
@@ -304,17 +328,31 @@ impl Shape {
     #[inline]
     pub fn classify(&self, p: V3, margin_um: f64) -> Class {
         if let Shape::Rough(g) = self {
-            let q = geom::sub(p, g.center_um);
-            let n2 = geom::dot(q, q);
-            let (lo, hi) = g.radial_bounds_um();
-            let lo = lo - margin_um;
-            if lo > 0.0 && n2 < lo * lo {
+            // Bounds from the ellipsoid gauge e and the modulation range [lo, hi]:
+            // gauge ∈ [e/hi − 1, e/lo − 1], and the radial distance n·g/(1+g) grows with g.
+            let q = g.rotation.to_local(geom::sub(p, g.center_um));
+            let n = geom::norm(q);
+            if n == 0.0 {
                 return Class::Deep;
             }
-            let hi = hi + margin_um;
-            if n2 > hi * hi {
+            let e = (q[0] * q[0] * g.inv_a2[0] + q[1] * q[1] * g.inv_a2[1] + q[2] * q[2] * g.inv_a2[2]).sqrt();
+            let g_hi = e / g.mod_lo - 1.0;
+            if g_hi < 0.0 && n * g_hi / (1.0 + g_hi) < -margin_um {
+                return Class::Deep;
+            }
+            let g_lo = e / g.mod_hi - 1.0;
+            if g_lo > 0.0 && n * g_lo / (1.0 + g_lo) > margin_um {
                 return Class::Far;
             }
+            let gauge = e / g.modulation(geom::scale(q, 1.0 / n)) - 1.0;
+            let signed_um = radial_signed(n, gauge);
+            return if signed_um < -margin_um {
+                Class::Deep
+            } else if signed_um > margin_um {
+                Class::Far
+            } else {
+                Class::Near { gauge, signed_um }
+            };
         }
         let (gauge, signed_um) = self.eval(p);
         if signed_um < -margin_um {
@@ -324,6 +362,48 @@ impl Shape {
         } else {
             Class::Near { gauge, signed_um }
         }
+    }
+
+    /// For the line {(x, y, z) : x ∈ ℝ}: the x interval outside which every point is `Far`
+    /// and the x interval inside which every point is `Deep` for [`Shape::classify`] with
+    /// `margin_um` (conservative; from the ellipsoid gauge, quadratic along the line).
+    /// `None` for shapes without such bounds (cube): classify every point.
+    pub fn row_span(&self, y: f64, z: f64, margin_um: f64) -> Option<RowSpan> {
+        let (c, rot, inv_a2, lo, hi, a_min) = match self {
+            Shape::Sphere { center_um, radius_um } => {
+                (*center_um, Rotation::IDENTITY, [1.0 / (radius_um * radius_um); 3], 1.0, 1.0, *radius_um)
+            }
+            Shape::Ellipsoid { center_um, semi_axes_um: a, rotation } => {
+                (*center_um, *rotation, a.map(|v| 1.0 / (v * v)), 1.0, 1.0, a[0].min(a[1]).min(a[2]))
+            }
+            Shape::Rough(g) => {
+                let a = g.semi_axes_um;
+                (g.center_um, g.rotation, g.inv_a2, g.mod_lo, g.mod_hi, a[0].min(a[1]).min(a[2]))
+            }
+            Shape::Cube { .. } => return None,
+        };
+        // e(x)² = A x² + B x + C along the line, with e the ellipsoid gauge + 1.
+        let q0 = rot.to_local(geom::sub([0.0, y, z], c));
+        let r = rot.to_local([1.0, 0.0, 0.0]);
+        let (mut qa, mut qb, mut qc) = (0.0, 0.0, 0.0);
+        for i in 0..3 {
+            qa += r[i] * r[i] * inv_a2[i];
+            qb += 2.0 * q0[i] * r[i] * inv_a2[i];
+            qc += q0[i] * q0[i] * inv_a2[i];
+        }
+        let solve = |e: f64| -> Option<(f64, f64)> {
+            let disc = qb * qb - 4.0 * qa * (qc - e * e);
+            (disc >= 0.0).then(|| {
+                let sq = disc.sqrt();
+                ((-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa))
+            })
+        };
+        // Far when a_min (e − hi) > margin; Deep when a_min (lo − e) > margin (see classify).
+        let e_far = hi + margin_um / a_min;
+        let e_deep = lo - margin_um / a_min;
+        let near = solve(e_far);
+        let deep = if e_deep > 0.0 { solve(e_deep) } else { None };
+        Some(RowSpan { near, deep })
     }
 
     /// An axis-aligned box enclosing the shape (tight for sphere, ellipsoid and cube).
@@ -491,6 +571,35 @@ mod tests {
                 let n = s.normal(p);
                 let radial = geom::normalize(geom::sub(p, s.center_um()));
                 assert!(geom::dot(n, radial) > 1.0 / 1.6, "seed {seed}: cos = {}", geom::dot(n, radial));
+            }
+        }
+    }
+
+    #[test]
+    fn row_span_agrees_with_classify() {
+        let s = rough(21);
+        let e = Shape::Ellipsoid {
+            center_um: [3.0; 3],
+            semi_axes_um: [300.0, 200.0, 150.0],
+            rotation: Rotation::about_axis([1.0, 0.2, 0.1], 0.9),
+        };
+        for shape in [s, e] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+            for _ in 0..200 {
+                let (y, z) = (rng.gen_range(-400.0..400.0), rng.gen_range(-400.0..400.0));
+                let span = shape.row_span(y, z, 5.0).unwrap();
+                for k in 0..100 {
+                    let x = -500.0 + 10.0 * k as f64;
+                    let c = shape.classify([x, y, z], 5.0);
+                    let in_near = span.near.is_some_and(|(a, b)| a <= x && x <= b);
+                    let in_deep = span.deep.is_some_and(|(a, b)| a <= x && x <= b);
+                    if !in_near {
+                        assert_eq!(c, Class::Far);
+                    }
+                    if in_deep {
+                        assert_eq!(c, Class::Deep);
+                    }
+                }
             }
         }
     }

@@ -35,7 +35,7 @@ enum ContainerArg {
 
 /// Synthetic micro-CT scans of sand with exact ground truth.
 #[derive(Debug, Parser)]
-#[command(name = "bbm-phantom", version, about, long_about = None)]
+#[command(name = "bbm-phantom", version, about, long_about = None, allow_negative_numbers = true)]
 struct Args {
     /// Scene to generate.
     #[arg(value_enum)]
