@@ -535,6 +535,34 @@ impl FractureLog {
     }
 }
 
+/// Pairs of bodies (model indices, which are the block ids) whose bond is still intact.
+pub fn intact_bond_pairs(m: &crate::model::Model) -> Vec<(u32, u32)> {
+    m.contacts.iter().filter(|c| c.has_intact_bond()).map(|c| (c.a, c.b)).collect()
+}
+
+/// Fragment id of every body of the model over its intact bonds (for frames: colour by fragment).
+pub fn model_fragments(m: &crate::model::Model) -> Vec<u32> {
+    fragments(m.bodies.len(), intact_bond_pairs(m))
+}
+
+impl FractureLog {
+    /// A log holding the model's break records so far (in order).
+    pub fn from_model(m: &crate::model::Model) -> Self {
+        let mut log = FractureLog::new();
+        for b in &m.breaks {
+            log.record_break(b.into());
+        }
+        log
+    }
+
+    /// [`FractureLog::summary`] with the grains, block volumes and intact bonds of `m`.
+    pub fn summary_of_model(&self, m: &crate::model::Model, min_fraction: f64) -> FractureSummary {
+        let grain_of: Vec<u32> = m.bodies.iter().map(|b| b.grain).collect();
+        let volume_m3: Vec<f64> = m.shapes.iter().map(|s| s.volume_m3).collect();
+        self.summary(&grain_of, &volume_m3, intact_bond_pairs(m), min_fraction)
+    }
+}
+
 /// Fracture results of a run (`summary.json`, SI units in every key).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct FractureSummary {

@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use bbm_sim::body::build_shape;
 use bbm_sim::bond::{Bond, BondParams, BreakMode};
 use bbm_sim::contact::{Contact, LinearParams};
-use bbm_sim::fracture::{fragments, FractureLog, DEFAULT_MIN_FRAGMENT_FRACTION};
+use bbm_sim::fracture::{fragments, model_fragments, FractureLog, DEFAULT_MIN_FRAGMENT_FRACTION};
 use bbm_sim::model::{Fix, Model, Params};
 use bbm_sim::wall::{Wall, WallRole, WallShape, WallStiffness};
 
@@ -442,9 +442,14 @@ fn bonded_cube_pulled_apart_splits_into_exactly_two_fragments() {
     for (i, c) in cells.iter().enumerate() {
         assert_eq!(frag[i], c[2] as u32, "block {i}: bottom half is fragment 0, top half fragment 1");
     }
+    assert_eq!(model_fragments(&m), frag);
     let grain = vec![0; 8];
     let vol = vec![EDGE.powi(3); 8];
     let s = log.summary(&grain, &vol, intact, DEFAULT_MIN_FRAGMENT_FRACTION);
+    // The model-level helpers give the same summary (up to the rounding of the block volumes).
+    let sm = FractureLog::from_model(&m).summary_of_model(&m, DEFAULT_MIN_FRAGMENT_FRACTION);
+    assert_eq!((sm.bonds_broken, sm.grains[0].fragments), (s.bonds_broken, s.grains[0].fragments));
+    assert_eq!(sm.first_fractured_grain.as_ref().map(|f| (f.grain, f.bonds_broken_by_then)), Some((0, 4)));
     assert_eq!(s.grains[0].fragments, 2);
     assert!((s.new_surface_area_m2 - 8.0 * EDGE * EDGE).abs() < 1e-12 * EDGE * EDGE);
     let first = s.first_fractured_grain.expect("the cube fractured");
