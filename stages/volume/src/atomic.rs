@@ -41,7 +41,8 @@ impl AtomicFile {
         };
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let tmp = dir.join(format!(".{name}.{}.{n}.tmp", std::process::id()));
-        let file = File::create(&tmp).map_err(|e| VolumeError::io(&tmp, e))?;
+        // Errors name the destination (the temporary name means nothing to the user).
+        let file = File::create(&tmp).map_err(|e| VolumeError::io(path, e))?;
         Ok(AtomicFile { dest: path.to_path_buf(), tmp, file: Some(BufWriter::with_capacity(1 << 20, file)) })
     }
 
@@ -58,8 +59,8 @@ impl AtomicFile {
     /// Flush, fsync and rename onto the destination (then fsync the folder, best effort).
     pub fn commit(mut self) -> Result<(), VolumeError> {
         let w = self.file.take().expect("AtomicFile committed twice");
-        let file = w.into_inner().map_err(|e| VolumeError::io(&self.tmp, e.into_error()))?;
-        file.sync_all().map_err(|e| VolumeError::io(&self.tmp, e))?;
+        let file = w.into_inner().map_err(|e| VolumeError::io(&self.dest, e.into_error()))?;
+        file.sync_all().map_err(|e| VolumeError::io(&self.dest, e))?;
         drop(file);
         std::fs::rename(&self.tmp, &self.dest).map_err(|e| VolumeError::io(&self.dest, e))?;
         if let Some(dir) = self.dest.parent() {

@@ -230,8 +230,9 @@ fn bad_writes_leave_no_file() {
     assert!(matches!(write_raw(&v, &dir.path().join("a.raw")), Err(VolumeError::InvalidSpacing { .. })));
     let empty = Volume::new(Array3::<u8>::zeros((0, 3, 3)), Spacing::default());
     assert!(matches!(write_tiff(&empty, &dir.path().join("e.tif")), Err(VolumeError::EmptyVolume { .. })));
-    // Folder missing: error, nothing created anywhere.
-    assert!(write_tiff(&small_u16(), &dir.path().join("no/such/dir/x.tif")).is_err());
+    // Folder missing: error naming the destination, nothing created anywhere.
+    let e = write_tiff(&small_u16(), &dir.path().join("no/such/dir/x.tif")).unwrap_err();
+    assert!(matches!(e, VolumeError::NotFound { .. }) && e.to_string().contains("x.tif"), "{e}");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
 
