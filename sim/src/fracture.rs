@@ -555,6 +555,15 @@ impl FractureLog {
         log
     }
 
+    /// Call at each history record during a run: logs the model's breaks not yet logged, then
+    /// an energy sample (time, boundary work, slip) with the new area so far.
+    pub fn sync(&mut self, m: &crate::model::Model) {
+        for b in &m.breaks[self.breaks.len().min(m.breaks.len())..] {
+            self.record_break(b.into());
+        }
+        self.record_sample(m.time_s, m.energy.boundary_work_j, m.energy.slip_j);
+    }
+
     /// [`FractureLog::summary`] with the grains, block volumes and intact bonds of `m`.
     pub fn summary_of_model(&self, m: &crate::model::Model, min_fraction: f64) -> FractureSummary {
         let grain_of: Vec<u32> = m.bodies.iter().map(|b| b.grain).collect();

@@ -425,12 +425,17 @@ fn bonded_cube_pulled_apart_splits_into_exactly_two_fragments() {
     let mut m = build(&spec);
     assert_eq!(m.counts().intact_bonds, 12);
     let mut log = FractureLog::new();
+    let mut synced = FractureLog::new();
     for _ in 0..10_000 {
         m.step().expect("stable");
+        synced.sync(&m);
         if m.counts().intact_bonds < 12 {
             break;
         }
     }
+    assert_eq!(synced.breaks().len(), m.breaks.len());
+    assert_eq!(synced.samples().len() as u64, m.step);
+    assert_eq!(synced.samples().last().unwrap().boundary_work_j, m.energy.boundary_work_j);
     for b in &m.breaks {
         assert_eq!(b.mode, BreakMode::Tension);
         assert_eq!(cells[b.a as usize][2] + cells[b.b as usize][2], 1, "only vertical bonds across the cut break");
