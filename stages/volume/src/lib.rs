@@ -299,7 +299,7 @@ impl AnyVolume {
         }
     }
     /// Every voxel as a u32 label. Integer volumes convert exactly; an f32 volume converts only if
-    /// every value is a whole number in 0..=2³², otherwise [`VolumeError::NotLabels`].
+    /// every value is a whole number in 0..2³², otherwise [`VolumeError::NotLabels`].
     pub fn to_labels_u32(&self) -> Result<Volume<u32>, VolumeError> {
         let geom = |d: Array3<u32>, s: Spacing, o: Origin| Volume { data: d, spacing: s, origin: o };
         Ok(match self {
@@ -307,11 +307,10 @@ impl AnyVolume {
             AnyVolume::U16(v) => geom(v.data.mapv(u32::from), v.spacing, v.origin),
             AnyVolume::U32(v) => v.clone(),
             AnyVolume::F32(v) => {
-                if let Some((i, bad)) = v
-                    .data
-                    .iter()
-                    .enumerate()
-                    .find(|(_, x)| !(x.is_finite() && **x >= 0.0 && x.fract() == 0.0 && **x <= u32::MAX as f32))
+                if let Some((i, bad)) =
+                    v.data.iter().enumerate().find(|(_, x)| {
+                        !(x.is_finite() && **x >= 0.0 && x.fract() == 0.0 && (**x as f64) < 4_294_967_296.0)
+                    })
                 {
                     let [_, ny, nx] = v.shape_zyx();
                     let (z, y, x) = (i / (ny * nx), (i / nx) % ny, i % nx);

@@ -111,6 +111,10 @@ fn to_labels_accepts_whole_floats_and_rejects_fractions() {
     assert_eq!(v.to_labels_u32().unwrap().data.as_slice().unwrap(), &[0, 1, 2, 3]);
     let bad = AnyVolume::from(vol_of((1, 2, 2), |i| i as f32 + 0.5, Spacing::default()));
     assert!(matches!(bad.to_labels_u32(), Err(VolumeError::NotLabels { .. })));
+    for v in [-1.0f32, 4_294_967_296.0, f32::NAN] {
+        let bad = AnyVolume::from(vol_of((1, 1, 1), |_| v, Spacing::default()));
+        assert!(matches!(bad.to_labels_u32(), Err(VolumeError::NotLabels { .. })), "{v}");
+    }
     let u = AnyVolume::from(vol_of((2, 1, 1), |i| i as u16 + 7, Spacing::default()));
     assert_eq!(u.to_labels_u32().unwrap().data.as_slice().unwrap(), &[7, 8]);
     assert_eq!(u.to_f32().data.as_slice().unwrap(), &[7.0, 8.0]);
