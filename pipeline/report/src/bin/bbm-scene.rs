@@ -92,13 +92,14 @@ fn run() -> anyhow::Result<()> {
     let rel = relative(&in_abs, &out_abs);
     let mut wall = bbm_contracts::scene::WallGroup { plate_friction: a.friction, ..Default::default() };
     wall.normal_stiffness_n_per_m = a.plate_stiffness_n_per_m;
+    let linear = bbm_contracts::scene::LinearGroup {
+        modulus_pa: a.linear_modulus_gpa * 1e9,
+        friction: a.friction,
+        ..Default::default()
+    };
     let opts = SceneOptions {
         blocks_file: rel,
-        linear: bbm_contracts::scene::LinearGroup {
-            modulus_pa: a.linear_modulus_gpa * 1e9,
-            stiffness_ratio: 2.0,
-            friction: a.friction,
-        },
+        linear,
         bond: (!a.unbonded).then_some(BondGroup {
             modulus_pa: a.bond_modulus_gpa * 1e9,
             stiffness_ratio: a.bond_kappa,
