@@ -9,7 +9,7 @@
 //! unbonded pair and the linear law carries compression and friction.
 
 use crate::bond::{Bond, BondKinematics, BondOutcome, BreakMode, RigidMotion};
-use crate::geom::{overlap_volume, penetration, Posed, Scratch};
+use crate::geom::{overlap_volume, penetration_cached, Posed, Scratch};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
@@ -32,6 +32,9 @@ pub struct LinearState {
     /// Shear force S acting on B, N (in the contact plane).
     pub shear_force_n: Vector3<f64>,
     pub slipping: bool,
+    /// Elastic energy stored in the contact: the accumulated work of its normal and shear
+    /// springs (trapezoid rule per step), J. Equals ½(N²/kn + |S|²/ks) when kn, ks are constant.
+    pub energy_j: f64,
 }
 
 impl Default for LinearState {
@@ -47,13 +50,26 @@ impl Default for LinearState {
             normal_force_n: 0.0,
             shear_force_n: Vector3::zeros(),
             slipping: false,
+            energy_j: 0.0,
         }
     }
 }
 
 impl LinearState {
-    /// Strain energy ½(N²/kn + |S|²/ks), J.
+    /// Strain energy stored in the contact, J: the accumulated elastic work [`LinearState::energy_j`].
+    /// With an area-dependent stiffness (vertex/edge contacts: A grows with the overlap) PFC's
+    /// ½(N²/kn + |S|²/ks) is not the work done on the contact; the accumulated work is, so the
+    /// energy balance closes (docs/sim.md §4).
     pub fn strain_energy_j(&self) -> f64 {
+        if self.active {
+            self.energy_j
+        } else {
+            0.0
+        }
+    }
+
+    /// PFC's state-function strain energy ½(N²/kn + |S|²/ks), J (for comparison).
+    pub fn pfc_strain_energy_j(&self) -> f64 {
         if !self.active || self.kn_n_per_m <= 0.0 {
             return 0.0;
         }
@@ -61,8 +77,12 @@ impl LinearState {
             + if self.ks_n_per_m > 0.0 { self.shear_force_n.norm_squared() / self.ks_n_per_m } else { 0.0 })
     }
 
-    fn deactivate(&mut self) {
+    /// Deactivate; returns the elastic energy left in the contact (J), which a geometric
+    /// contact law with changing area need not bring back to zero at separation.
+    pub fn deactivate(&mut self) -> f64 {
+        let left = if self.active { self.energy_j } else { 0.0 };
         *self = LinearState { normal: self.normal, ..LinearState::default() };
+        left
     }
 }
 
@@ -121,10 +141,18 @@ pub fn linear_update(
     let (s_new, slipping) =
         if tn > limit { (if tn > 0.0 { trial * (limit / tn) } else { trial }, true) } else { (trial, false) };
     let mut slip_j = 0.0;
+    let mut du_slip = Vector3::zeros();
     if slipping && ks > 0.0 {
-        let du_slip = dus + (s_new - s_rot) / ks;
+        du_slip = dus + (s_new - s_rot) / ks;
         slip_j = (-0.5 * (s_rot + s_new).dot(&du_slip)).max(0.0);
     }
+    // elastic work: normal (trapezoid over the overlap change) + shear (over the elastic part of Δu_s)
+    let energy_j = if was_active {
+        st.energy_j + 0.5 * (st.normal_force_n + n_force) * (depth_m - st.overlap_m)
+            - 0.5 * (s_rot + s_new).dot(&(dus - du_slip))
+    } else {
+        0.5 * n_force * depth_m.max(0.0) - 0.5 * s_new.dot(&(dus - du_slip))
+    };
     *st = LinearState {
         active: true,
         normal,
@@ -136,6 +164,7 @@ pub fn linear_update(
         normal_force_n: n_force,
         shear_force_n: s_new,
         slipping,
+        energy_j,
     };
     slip_j
 }
@@ -156,6 +185,8 @@ pub struct ContactOut {
     pub torque_on_a: Vector3<f64>,
     pub torque_on_b: Vector3<f64>,
     pub slip_j: f64,
+    /// Elastic energy left in a contact that closed this step, J.
+    pub residual_j: f64,
     /// Translational stiffness (normal, shear) and rotational stiffness of the contact for the
     /// timestep estimate, N/m and N m/rad.
     pub k_normal: f64,
@@ -175,11 +206,13 @@ pub struct Contact {
     pub bond: Option<Bond>,
     pub linear: LinearState,
     pub out: ContactOut,
+    /// Index of the axis that last separated the pair (narrow-phase cache).
+    pub sep_axis: u32,
 }
 
 impl Contact {
     pub fn new(a: u32, b: u32) -> Self {
-        Contact { a, b, bond: None, linear: LinearState::default(), out: ContactOut::default() }
+        Contact { a, b, bond: None, linear: LinearState::default(), out: ContactOut::default(), sep_axis: 0 }
     }
 
     pub fn has_intact_bond(&self) -> bool {
@@ -279,7 +312,7 @@ pub fn evaluate(
             c.out.k_shear += ks;
         } else {
             // linear part in parallel: inactive while the bond is intact (module docs)
-            c.linear.deactivate();
+            c.out.residual_j = c.linear.deactivate();
             c.linear.normal = g.normal;
             c.linear.point = g.point;
         }
@@ -287,19 +320,19 @@ pub fn evaluate(
     }
     // ---- UNBONDED (or broken-bond) PATH: narrow phase ----
     c.out.evaluated = true;
-    let Some(pen) = penetration(&a.posed, &b.posed) else {
-        c.linear.deactivate();
+    let Some(pen) = penetration_cached(&a.posed, &b.posed, &mut c.sep_axis) else {
+        c.out.residual_j = c.linear.deactivate();
         return;
     };
     let scale = a.enclosing_radius_m.min(b.enclosing_radius_m);
     if pen.depth <= 1e-12 * scale {
-        c.linear.deactivate();
+        c.out.residual_j = c.linear.deactivate();
         return;
     }
     let reference = nalgebra::center(&xa, &xb);
     let ov = overlap_volume(&a.posed, &b.posed, &reference, 1e-9 * scale, s);
     if ov.volume <= 0.0 {
-        c.linear.deactivate();
+        c.out.residual_j = c.linear.deactivate();
         return;
     }
     let area = ov.volume / pen.depth;

@@ -50,39 +50,64 @@ fn project(verts: &[Point3<f64>], axis: &Vector3<f64>) -> (f64, f64) {
 /// Exact penetration depth and direction, or `None` when the blocks are separated
 /// (or only touching).
 pub fn penetration(a: &Posed, b: &Posed) -> Option<Penetration> {
-    let mut best = Penetration { depth: f64::INFINITY, normal: Vector3::zeros() };
-    // returns false when separated along this axis
-    let test = |axis: Vector3<f64>, best: &mut Penetration| -> bool {
-        let (amin, amax) = project(a.verts, &axis);
-        let (bmin, bmax) = project(b.verts, &axis);
-        let pos = amax - bmin; // move B along +axis
-        let neg = bmax - amin; // move B along -axis
+    let mut hint = u32::MAX;
+    penetration_cached(a, b, &mut hint)
+}
+
+/// Overlap along `axis`: (push B along +axis, push B along −axis); either ≤ 0 = separated.
+#[inline]
+fn overlaps_along(a: &Posed, b: &Posed, axis: &Vector3<f64>) -> (f64, f64) {
+    let (amin, amax) = project(a.verts, axis);
+    let (bmin, bmax) = project(b.verts, axis);
+    (amax - bmin, bmax - amin)
+}
+
+/// Candidate axis number `k` (faces of A, faces of B, then edge pairs), or `None` for a
+/// degenerate edge pair or an index out of range.
+#[inline]
+fn axis(a: &Posed, b: &Posed, k: usize) -> Option<Vector3<f64>> {
+    let (na, nb) = (a.normals.len(), b.normals.len());
+    if k < na {
+        return Some(a.normals[k]);
+    }
+    if k < na + nb {
+        return Some(b.normals[k - na]);
+    }
+    let e = k - na - nb;
+    let (ia, ib) = (e / b.edge_dirs.len().max(1), e % b.edge_dirs.len().max(1));
+    let (ea, eb) = (a.edge_dirs.get(ia)?, b.edge_dirs.get(ib)?);
+    let c = ea.cross(eb);
+    let n2 = c.norm_squared();
+    if n2 <= 1e-12 * ea.norm_squared() * eb.norm_squared() {
+        return None;
+    }
+    Some(c / n2.sqrt())
+}
+
+/// [`penetration`] with separating-axis caching (temporal coherence): `hint` holds the index of
+/// the axis that separated the pair last time; it is tried first, and updated when another axis
+/// separates. Touching or separated neighbours then cost one axis test per step.
+pub fn penetration_cached(a: &Posed, b: &Posed, hint: &mut u32) -> Option<Penetration> {
+    if let Some(ax) = axis(a, b, *hint as usize) {
+        let (pos, neg) = overlaps_along(a, b, &ax);
         if pos <= 0.0 || neg <= 0.0 {
-            return false;
-        }
-        if pos < best.depth {
-            *best = Penetration { depth: pos, normal: axis };
-        }
-        if neg < best.depth {
-            *best = Penetration { depth: neg, normal: -axis };
-        }
-        true
-    };
-    for n in a.normals.iter().chain(b.normals.iter()) {
-        if !test(*n, &mut best) {
             return None;
         }
     }
-    for ea in a.edge_dirs {
-        for eb in b.edge_dirs {
-            let c = ea.cross(eb);
-            let n2 = c.norm_squared();
-            if n2 <= 1e-12 * ea.norm_squared() * eb.norm_squared() {
-                continue;
-            }
-            if !test(c / n2.sqrt(), &mut best) {
-                return None;
-            }
+    let mut best = Penetration { depth: f64::INFINITY, normal: Vector3::zeros() };
+    let n_axes = a.normals.len() + b.normals.len() + a.edge_dirs.len() * b.edge_dirs.len();
+    for k in 0..n_axes {
+        let Some(ax) = axis(a, b, k) else { continue };
+        let (pos, neg) = overlaps_along(a, b, &ax);
+        if pos <= 0.0 || neg <= 0.0 {
+            *hint = k as u32;
+            return None;
+        }
+        if pos < best.depth {
+            best = Penetration { depth: pos, normal: ax };
+        }
+        if neg < best.depth {
+            best = Penetration { depth: neg, normal: -ax };
         }
     }
     Some(best)

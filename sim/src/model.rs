@@ -97,6 +97,9 @@ pub struct Energy {
     pub damping_j: f64,
     pub broken_bond_j: f64,
     pub initial_j: f64,
+    /// Elastic energy left in linear contacts when they closed (the geometric contact law is
+    /// not exactly conservative when the contact area changes with more than the overlap), J.
+    pub contact_residual_j: f64,
 }
 
 impl Energy {
@@ -106,7 +109,13 @@ impl Energy {
     }
     /// Stored + dissipated.
     pub fn accounted_j(&self) -> f64 {
-        self.kinetic_j + self.strain_j + self.bond_strain_j + self.slip_j + self.damping_j + self.broken_bond_j
+        self.kinetic_j
+            + self.strain_j
+            + self.bond_strain_j
+            + self.slip_j
+            + self.damping_j
+            + self.broken_bond_j
+            + self.contact_residual_j
     }
     /// |in − accounted| / (|boundary| + |body| + initial).
     pub fn balance_error(&self) -> f64 {
@@ -144,6 +153,12 @@ pub struct Model {
     inflated: Vec<Aabb>,
     pub margin_m: f64,
     pub contacts: Vec<Contact>,
+    /// Compact per-contact data aligned with `contacts`: the pair, and whether the contact is
+    /// "live" (bonded or active), so that far, dead candidates are skipped without touching
+    /// their (large) records; `touched` lists the contacts evaluated this step, in order.
+    keys: Vec<(u32, u32)>,
+    live: Vec<bool>,
+    touched: Vec<u32>,
     pub walls: Vec<Wall>,
     /// Block–wall linear states, body-major (`body * walls.len() + wall`).
     pub wall_states: Vec<LinearState>,
@@ -266,6 +281,9 @@ impl Model {
             inflated: vec![Aabb { min: Point3::origin(), max: Point3::origin() }; n],
             margin_m,
             contacts: bonded,
+            keys: Vec::new(),
+            live: Vec::new(),
+            touched: Vec::new(),
             wall_force: vec![Vector3::zeros(); nw],
             walls,
             wall_states: vec![LinearState::default(); n * nw],
@@ -333,6 +351,8 @@ impl Model {
         });
         let old = std::mem::take(&mut self.contacts);
         self.contacts = merge_contacts(old, &pairs);
+        self.keys = self.contacts.iter().map(|c| (c.a, c.b)).collect();
+        self.live = self.contacts.iter().map(|c| c.bond.is_some() || c.linear.active).collect();
         self.needs_rebuild = false;
         self.broadphase_rebuilds += 1;
     }
@@ -354,17 +374,46 @@ impl Model {
             enclosing_radius_m: shapes[i].enclosing_radius_m,
             posed: posed[i].posed(),
         };
-        self.pool.install(|| {
-            self.contacts.par_iter_mut().with_min_len(64).for_each(|c| {
-                let (a, b) = (c.a as usize, c.b as usize);
-                if c.bond.as_ref().is_none_or(|b| !b.is_intact()) && !tight[a].overlaps(&tight[b]) {
-                    c.linear = LinearState { normal: c.linear.normal, ..LinearState::default() };
-                    c.out = Default::default();
-                    return;
-                }
-                with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
-            });
+        if self.keys.len() != self.contacts.len() {
+            // the contact list was edited from outside: re-derive the compact arrays
+            self.keys = self.contacts.iter().map(|c| (c.a, c.b)).collect();
+            self.live = self.contacts.iter().map(|c| c.bond.is_some() || c.linear.active).collect();
+        }
+        // which contacts need work: live ones, and candidates whose tight boxes overlap
+        let keys = &self.keys;
+        let live = &self.live;
+        let touched: Vec<u32> = self.pool.install(|| {
+            (0..keys.len() as u32)
+                .into_par_iter()
+                .with_min_len(1024)
+                .filter(|&i| {
+                    let (a, b) = keys[i as usize];
+                    live[i as usize] || tight[a as usize].overlaps(&tight[b as usize])
+                })
+                .collect()
         });
+        self.pool.install(|| {
+            let mut flags = vec![false; self.contacts.len()];
+            for &i in &touched {
+                flags[i as usize] = true;
+            }
+            self.contacts.par_iter_mut().zip(flags.par_iter()).with_min_len(64).filter(|(_, f)| **f).for_each(
+                |(c, _)| {
+                    let (a, b) = (c.a as usize, c.b as usize);
+                    if c.bond.as_ref().is_none_or(|b| !b.is_intact()) && !tight[a].overlaps(&tight[b]) {
+                        c.out = Default::default();
+                        c.out.residual_j = c.linear.deactivate();
+                        return;
+                    }
+                    with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
+                },
+            );
+        });
+        for &i in &touched {
+            let c = &self.contacts[i as usize];
+            self.live[i as usize] = c.bond.is_some() || c.linear.active;
+        }
+        self.touched = touched;
         let nw = self.walls.len();
         if nw > 0 {
             let walls = &self.walls;
@@ -399,15 +448,18 @@ impl Model {
         let mut strain = 0.0;
         let mut bond_strain = 0.0;
         let mut slip = 0.0;
+        let mut residual = 0.0;
         let mut evaluated = 0u64;
         let gersh = |n: &Vector3<f64>, kn: f64, ks: f64| n.map(|x| kn * x * x + ks * (1.0 - x * x));
         let rot_k = |r: &Vector3<f64>, k: f64| {
             Vector3::new(r.y * r.y + r.z * r.z, r.x * r.x + r.z * r.z, r.x * r.x + r.y * r.y) * k
         };
-        for c in &self.contacts {
+        for &ci in &self.touched {
+            let c = &self.contacts[ci as usize];
             let o = &c.out;
             evaluated += o.evaluated as u64;
             slip += o.slip_j;
+            residual += o.residual_j;
             strain += c.linear.strain_energy_j();
             if let Some(bd) = &c.bond {
                 bond_strain += bd.strain_energy_j();
@@ -439,6 +491,7 @@ impl Model {
             for (i, (st, out)) in self.wall_states.chunks(nw).zip(self.wall_out.chunks(nw)).enumerate() {
                 for k in 0..nw {
                     let o = &out[k];
+                    residual += o.residual_j;
                     if o.k_normal == 0.0 {
                         continue;
                     }
@@ -455,7 +508,8 @@ impl Model {
             }
         }
         // bond breaks, in contact order
-        for c in &self.contacts {
+        for &ci in &self.touched {
+            let c = &self.contacts[ci as usize];
             if let Some(ev) = c.out.broke {
                 let area = c.bond.as_ref().map(|b| b.face_area_m2()).unwrap_or(0.0);
                 self.energy.broken_bond_j += ev.released_energy_j;
@@ -476,6 +530,7 @@ impl Model {
         self.energy.strain_j = strain;
         self.energy.bond_strain_j = bond_strain;
         self.energy.slip_j += slip;
+        self.energy.contact_residual_j += residual;
         if !self.initial_recorded {
             self.energy.kinetic_j = self.bodies.iter().map(|b| b.kinetic_energy_j()).sum();
             self.energy.initial_j = self.energy.kinetic_j + strain + bond_strain;
@@ -668,7 +723,7 @@ impl Model {
         w.advance(1.0);
         w.velocity = v;
         for i in 0..self.bodies.len() {
-            self.wall_states[i * self.walls.len() + k] = LinearState::default();
+            self.energy.contact_residual_j += self.wall_states[i * self.walls.len() + k].deactivate();
         }
     }
 

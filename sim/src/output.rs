@@ -21,6 +21,7 @@ pub const HISTORY_COLUMNS: &[&str] = &[
     "slip_j",
     "damping_j",
     "broken_bond_j",
+    "contact_residual_j",
     "boundary_work_j",
     "body_work_j",
     "energy_balance_error",
@@ -64,7 +65,7 @@ impl HistoryRow {
         let e = &self.energy;
         let _ = writeln!(
             s,
-            "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{}",
+            "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{},{},{}",
             self.step,
             self.time_s,
             self.dt_s,
@@ -78,6 +79,7 @@ impl HistoryRow {
             e.slip_j,
             e.damping_j,
             e.broken_bond_j,
+            e.contact_residual_j,
             e.boundary_work_j,
             e.body_work_j,
             e.balance_error(),

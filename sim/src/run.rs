@@ -273,6 +273,7 @@ pub fn run_scene(
             damping_j: e.damping_j,
             broken_bond_j: e.broken_bond_j,
             initial_j: e.initial_j,
+            contact_residual_j: e.contact_residual_j,
         },
         energy_balance_error: e.balance_error(),
         stages,

@@ -107,6 +107,8 @@ pub struct WallOut {
     pub force_on_block: Vector3<f64>,
     pub torque_on_block: Vector3<f64>,
     pub slip_j: f64,
+    /// Elastic energy left in a contact that closed this step, J.
+    pub residual_j: f64,
     pub k_normal: f64,
     pub k_shear: f64,
 }
@@ -123,19 +125,16 @@ pub fn evaluate_wall(st: &mut LinearState, w: &Wall, b: &WallBody, dt: f64, s: &
         }
     };
     if far {
-        *st = LinearState::default();
-        return WallOut::default();
+        return WallOut { residual_j: st.deactivate(), ..WallOut::default() };
     }
     let (p, n, min_dist) = w.local_plane(b.posed.verts);
     if min_dist >= 0.0 {
-        *st = LinearState::default();
-        return WallOut::default();
+        return WallOut { residual_j: st.deactivate(), ..WallOut::default() };
     }
     let depth = -min_dist;
     let ov = halfspace_overlap(&b.posed, &p, &n, s);
     if ov.volume <= 0.0 {
-        *st = LinearState::default();
-        return WallOut::default();
+        return WallOut { residual_j: st.deactivate(), ..WallOut::default() };
     }
     let area = ov.volume / depth;
     let kn = match w.stiffness {
@@ -149,5 +148,12 @@ pub fn evaluate_wall(st: &mut LinearState, w: &Wall, b: &WallBody, dt: f64, s: &
     let spin = 0.5 * b.omega.dot(&n) * dt;
     let slip_j = linear_update(st, n, c, depth, area, kn, ks, w.friction, du, spin);
     let f = n * st.normal_force_n + st.shear_force_n;
-    WallOut { force_on_block: f, torque_on_block: (c - x).cross(&f), slip_j, k_normal: kn, k_shear: ks }
+    WallOut {
+        force_on_block: f,
+        torque_on_block: (c - x).cross(&f),
+        slip_j,
+        residual_j: 0.0,
+        k_normal: kn,
+        k_shear: ks,
+    }
 }

@@ -73,6 +73,9 @@ pub struct EnergySummary {
     pub broken_bond_j: f64,
     /// Kinetic + strain at the start (initial state), J.
     pub initial_j: f64,
+    /// Elastic energy left in linear contacts when they closed (docs/sim.md §4), J.
+    #[serde(default)]
+    pub contact_residual_j: f64,
 }
 
 /// One stage's outcome.
