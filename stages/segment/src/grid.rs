@@ -45,6 +45,46 @@ impl Dims {
     }
 }
 
+/// Division by a fixed u32 divisor with one 128-bit multiply (Lemire, Kaser & Kurz 2019,
+/// "Faster remainder by direct computation"), for flat-index → (z, y, x) in hot loops.
+#[derive(Debug, Clone, Copy)]
+pub struct FastDiv {
+    m: u64,
+    d: u64,
+}
+
+impl FastDiv {
+    pub fn new(d: usize) -> Self {
+        assert!(d > 0 && d <= u32::MAX as usize);
+        FastDiv { m: (u64::MAX / d as u64).wrapping_add(1), d: d as u64 }
+    }
+    /// (n / d, n % d) for n < 2³².
+    #[inline(always)]
+    pub fn divmod(&self, n: usize) -> (usize, usize) {
+        let q = if self.d == 1 { n as u64 } else { ((self.m as u128 * n as u128) >> 64) as u64 };
+        (q as usize, n - (q * self.d) as usize)
+    }
+}
+
+/// Fast (z, y, x) of flat indices below 2³² of one volume.
+#[derive(Debug, Clone, Copy)]
+pub struct Unravel {
+    nx: FastDiv,
+    ny: FastDiv,
+}
+
+impl Unravel {
+    pub fn new(dims: Dims) -> Self {
+        Unravel { nx: FastDiv::new(dims.nx.max(1)), ny: FastDiv::new(dims.ny.max(1)) }
+    }
+    #[inline(always)]
+    pub fn zyx(&self, i: usize) -> (usize, usize, usize) {
+        let (t, x) = self.nx.divmod(i);
+        let (z, y) = self.ny.divmod(t);
+        (z, y, x)
+    }
+}
+
 /// Voxel types the segmentation reads as grey values.
 pub trait Grey: Copy + Send + Sync + 'static {
     fn to_f32(self) -> f32;
@@ -191,6 +231,21 @@ impl Neighbours {
 /// A raw pointer to a buffer that several threads write at provably disjoint indices.
 /// Used by line passes whose lines are strided (the EDT's z pass), where the safe
 /// chunk splitters cannot express the partition.
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn fast_unravel_matches_division(nz in 1usize..300, ny in 1usize..300, nx in 1usize..3000, f in 0.0f64..1.0) {
+            let d = Dims::new(nz, ny, nx);
+            let i = ((d.len() - 1) as f64 * f) as usize;
+            prop_assert_eq!(Unravel::new(d).zyx(i), d.zyx(i));
+        }
+    }
+}
+
 #[derive(Clone, Copy)]
 pub(crate) struct SharedMut<T>(pub *mut T);
 unsafe impl<T: Send> Send for SharedMut<T> {}

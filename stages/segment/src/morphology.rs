@@ -5,7 +5,7 @@
 //! "Morphological grayscale reconstruction in image analysis", IEEE TIP 2(2), hybrid
 //! algorithm) and h-maxima markers (Soille 2003, "Morphological Image Analysis", §6.3.4).
 
-use crate::grid::{Connectivity, Dims, Neighbours};
+use crate::grid::{Connectivity, Dims, Neighbours, Unravel};
 use rayon::prelude::*;
 use std::collections::VecDeque;
 
@@ -279,9 +279,10 @@ pub fn reconstruct_by_dilation(marker: &mut [f32], mask: &[f32], dims: Dims, con
         }
     }
     // propagation
+    let un = Unravel::new(dims);
     while let Some(p) = fifo.pop_front() {
         let p = p as usize;
-        let (z, y, x) = dims.zyx(p);
+        let (z, y, x) = un.zyx(p);
         let v = j[p];
         all.for_each(p, z, y, x, |q| {
             if j[q] < v && mask[q] != j[q] {
@@ -309,28 +310,42 @@ pub struct Markers {
 /// map have tied plateaus, and labelling those separately over-segments flat grains.
 /// `h` is in the units of `d` and must be > 0.
 pub fn h_maxima_markers(d: &[f32], dims: Dims, h: f32) -> Markers {
+    let (rec, c) = h_maxima_components(d, dims, h);
+    let mut labels = vec![0u32; d.len()];
+    paint_labels(&c, dims, &mut labels);
+    let plateau = first_voxel_values(&c, dims, &rec);
+    Markers { labels, count: c.count() as u32, plateau }
+}
+
+/// The h-maxima plateaus as run components (no label image), with the reconstruction.
+pub fn h_maxima_components(d: &[f32], dims: Dims, h: f32) -> (Vec<f32>, Components) {
     let conn = Connectivity::TwentySix;
     let mut rec: Vec<f32> =
         d.par_iter().with_min_len(1 << 16).map(|&v| if v > 0.0 { (v - h).max(0.0) } else { 0.0 }).collect();
     reconstruct_by_dilation(&mut rec, d, dims, conn, 0.0);
-    let labels = regional_maxima(&rec, dims, |i| d[i] > 0.0, conn);
-    let mut plateau = vec![f32::NAN; labels.1 as usize];
-    for (i, &l) in labels.0.iter().enumerate() {
-        if l != 0 && plateau[l as usize - 1].is_nan() {
-            plateau[l as usize - 1] = rec[i];
+    let c = regional_maxima(&rec, dims, |i| d[i] > 0.0, conn);
+    (rec, c)
+}
+
+/// Flat index of the first voxel of each component (raster order), by component − 1.
+pub fn first_voxels(c: &Components, dims: Dims) -> Vec<usize> {
+    let mut first = vec![usize::MAX; c.count()];
+    for_each_run(c, dims, |l, x0, _, lab| {
+        let f = &mut first[lab as usize - 1];
+        if *f == usize::MAX {
+            *f = l * dims.nx + x0;
         }
-    }
-    Markers { labels: labels.0, count: labels.1, plateau }
+    });
+    first
+}
+
+fn first_voxel_values(c: &Components, dims: Dims, f: &[f32]) -> Vec<f32> {
+    first_voxels(c, dims).into_iter().map(|i| f[i]).collect()
 }
 
 /// Regional maxima of `f` restricted to voxels where `inside(i)`: connected plateaus with no
 /// higher neighbour, labelled 1.. in raster order of their first voxel.
-pub fn regional_maxima(
-    f: &[f32],
-    dims: Dims,
-    inside: impl Fn(usize) -> bool + Sync,
-    conn: Connectivity,
-) -> (Vec<u32>, u32) {
+pub fn regional_maxima(f: &[f32], dims: Dims, inside: impl Fn(usize) -> bool + Sync, conn: Connectivity) -> Components {
     let nb = Neighbours::new(dims, conn);
     // 1: candidate = no strictly higher neighbour
     let mut cand = vec![0u8; f.len()];
@@ -372,11 +387,7 @@ pub fn regional_maxima(
             }
         });
     }
-    let c = label_runs(runs_where(&cand, dims, |&b| b == 1), dims, conn);
-    let mut labels = vec![0u32; f.len()];
-    paint_labels(&c, dims, &mut labels);
-    let n = c.count() as u32;
-    (labels, n)
+    label_runs(runs_where(&cand, dims, |&b| b == 1), dims, conn)
 }
 
 #[cfg(test)]

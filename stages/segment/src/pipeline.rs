@@ -45,7 +45,7 @@ impl Default for SegmentParams {
             fill_cavities: true,
             min_voxels: 100,
             marker_h: 2.0,
-            connectivity: Connectivity::TwentySix,
+            connectivity: Connectivity::Six,
             checks: true,
         }
     }
@@ -184,8 +184,44 @@ pub fn segment<T: Grey>(
     params: &SegmentParams,
     obs: &mut dyn Observer,
 ) -> Result<SegmentOutput> {
+    run(Input::View(input), spacing, origin, params, obs)
+}
+
+/// As [`segment`], taking ownership of the input so that it is freed right after the edge
+/// check (it is not needed afterwards): lower peak memory for the binary.
+pub fn segment_owned<T: Grey>(
+    input: Array3<T>,
+    spacing: Spacing,
+    origin: Origin,
+    params: &SegmentParams,
+    obs: &mut dyn Observer,
+) -> Result<SegmentOutput> {
+    run(Input::Owned(input), spacing, origin, params, obs)
+}
+
+enum Input<'a, T> {
+    View(ArrayView3<'a, T>),
+    Owned(Array3<T>),
+}
+
+impl<T> Input<'_, T> {
+    fn view(&self) -> ArrayView3<'_, T> {
+        match self {
+            Input::View(v) => v.view(),
+            Input::Owned(a) => a.view(),
+        }
+    }
+}
+
+fn run<T: Grey>(
+    input: Input<'_, T>,
+    spacing: Spacing,
+    origin: Origin,
+    params: &SegmentParams,
+    obs: &mut dyn Observer,
+) -> Result<SegmentOutput> {
     params.validate()?;
-    let dims = Dims::of(&input);
+    let dims = Dims::of(&input.view());
     if dims.is_empty() {
         return Err(SegmentError::EmptyVolume(dims.shape()));
     }
@@ -217,9 +253,11 @@ pub fn segment<T: Grey>(
 
     obs.step(STEPS[2], 2, n_steps);
     let edge = {
-        let raw = contiguous(&input);
+        let v = input.view();
+        let raw = contiguous(&v);
         edge_shift(&raw, fslice, dims, thr.mid_level, mold.as_deref())
     };
+    drop(input);
     if obs.wants_intermediates() {
         obs.filtered(filtered.view()).map_err(out_err)?;
     }
@@ -279,15 +317,17 @@ pub fn segment<T: Grey>(
             ),
         });
     }
-    if params.checks {
-        obs.step(STEPS[8], 8, n_steps);
-        warnings.extend(ambiguity_warnings(d, &labels, dims, params.marker_h, &mut grains));
-        timer.lap(STEPS[8]);
-    }
     if obs.wants_intermediates() {
         obs.distance(dist.view()).map_err(out_err)?;
     }
-    drop(dist);
+    if params.checks {
+        obs.step(STEPS[8], 8, n_steps);
+        let mut d = dist.into_raw_vec_and_offset().0;
+        warnings.extend(ambiguity_warnings(&mut d, &labels, dims, params.marker_h, &mut grains));
+        timer.lap(STEPS[8]);
+    } else {
+        drop(dist);
+    }
     Ok(SegmentOutput {
         labels: to_array(dims, labels),
         n_grains: n,
@@ -346,32 +386,40 @@ pub fn convexity(labels: &[u32], dims: Dims, g: &GrainRecord, pairs: usize) -> f
 /// map whose peaks are each at least half the label's inscribed radius ("two strong maxima
 /// under one label", a grain pair close to the merge boundary); (2) a label whose
 /// [`convexity`] is below [`CONVEXITY_WARN`]. Fills `grains[..].convexity`.
+///
+/// To keep the cost low, the h/2 pass runs on the distance map masked (in place: `d` is
+/// overwritten) to the voxels of each label deeper than half its inscribed radius minus
+/// h/2: two strong maxima joined only through shallower voxels dip by more than h/2 anyway,
+/// so the strong h/2-maxima are the same as on the whole map.
 pub fn ambiguity_warnings(
-    d: &[f32],
+    d: &mut [f32],
     labels: &[u32],
     dims: Dims,
     h: f32,
     grains: &mut [GrainRecord],
 ) -> Vec<WarningRecord> {
+    use rayon::prelude::*;
     let mut w = Vec::new();
-    let half = h_maxima_markers(d, dims, 0.5 * h);
-    // first voxel of each half-h marker → its label and peak height
-    let mut seen = vec![false; half.count as usize];
-    let mut strong: Vec<Vec<f32>> = vec![Vec::new(); grains.len() + 1];
-    for (i, &m) in half.labels.iter().enumerate() {
-        if m == 0 || seen[m as usize - 1] {
-            continue;
+    let floor: Vec<f32> =
+        std::iter::once(f32::INFINITY).chain(grains.iter().map(|g| 0.5 * g.max_distance_vox - 0.5 * h)).collect();
+    d.par_iter_mut().zip(labels.par_iter()).with_min_len(1 << 16).for_each(|(v, &l)| {
+        if (l as usize) < floor.len() && *v < floor[l as usize] {
+            *v = 0.0;
         }
-        seen[m as usize - 1] = true;
+    });
+    let (rec, half) = crate::morphology::h_maxima_components(d, dims, 0.5 * h);
+    let mut strong: Vec<Vec<f32>> = vec![Vec::new(); grains.len() + 1];
+    for i in crate::morphology::first_voxels(&half, dims) {
         let l = labels[i] as usize;
         if l == 0 || l > grains.len() {
             continue;
         }
-        let peak = half.plateau[m as usize - 1] + 0.5 * h;
+        let peak = rec[i] + 0.5 * h;
         if peak >= 0.5 * grains[l - 1].max_distance_vox {
             strong[l].push(peak);
         }
     }
+    drop(rec);
     for g in grains.iter_mut() {
         let s = &strong[g.label as usize];
         if s.len() >= 2 {

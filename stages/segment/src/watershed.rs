@@ -3,7 +3,7 @@
 //! foreground: the flood starts at the markers and descends the distance map, so that two
 //! grains meet at the narrowest section (the neck) between their centres.
 
-use crate::grid::{Connectivity, Dims, Neighbours};
+use crate::grid::{Connectivity, Dims, Neighbours, Unravel};
 
 /// Priority levels per unit of distance: voxels whose distances differ by less than
 /// 1/`LEVELS_PER_UNIT` are flooded in first-come order.
@@ -33,6 +33,7 @@ pub fn watershed_from_markers(distance: &[f32], dims: Dims, labels: &mut [u32], 
         }
     }
     let nb = Neighbours::new(dims, conn);
+    let un = Unravel::new(dims);
     let mut flooded = 0u64;
     for lv in 0..nlev {
         let mut k = 0;
@@ -40,7 +41,7 @@ pub fn watershed_from_markers(distance: &[f32], dims: Dims, labels: &mut [u32], 
             let p = buckets[lv][k] as usize;
             k += 1;
             let lab = labels[p];
-            let (z, y, x) = dims.zyx(p);
+            let (z, y, x) = un.zyx(p);
             let mut pushed: [u32; 26] = [0; 26];
             let mut np = 0;
             nb.for_each(p, z, y, x, |q| {

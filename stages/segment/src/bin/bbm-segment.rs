@@ -11,7 +11,7 @@ use bbm_contracts::segment::{
 use bbm_contracts::ToolHeader;
 use bbm_segment::accuracy::compare_labels;
 use bbm_segment::diffusion::{DiffusionParams, MAX_DT};
-use bbm_segment::pipeline::{segment, Observer, SegmentOutput, SegmentParams, STEPS};
+use bbm_segment::pipeline::{segment_owned, Observer, SegmentOutput, SegmentParams, STEPS};
 use bbm_segment::threshold::ThresholdMode;
 use bbm_segment::{Connectivity, Dims, SegmentError};
 use bbm_volume::atomic::write_json_atomic;
@@ -56,7 +56,7 @@ struct Args {
     #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     marker_h: f32,
     /// Watershed connectivity: 6 or 26.
-    #[arg(long, default_value_t = 26)]
+    #[arg(long, default_value_t = 6)]
     connectivity: u32,
     /// Truth label volume (same shape): adds an accuracy block to segment.json.
     #[arg(long)]
@@ -169,28 +169,36 @@ impl Observer for Cli {
     }
 }
 
-fn run_pipeline(vol: &AnyVolume, p: &SegmentParams, obs: &mut Cli) -> Result<SegmentOutput, SegmentError> {
+fn run_pipeline(vol: AnyVolume, p: &SegmentParams, obs: &mut Cli) -> Result<SegmentOutput, SegmentError> {
     let (s, o) = (vol.spacing(), vol.origin());
     match vol {
-        AnyVolume::U8(v) => segment(v.data.view(), s, o, p, obs),
-        AnyVolume::U16(v) => segment(v.data.view(), s, o, p, obs),
-        AnyVolume::U32(v) => segment(v.data.view(), s, o, p, obs),
-        AnyVolume::F32(v) => segment(v.data.view(), s, o, p, obs),
+        AnyVolume::U8(v) => segment_owned(v.data, s, o, p, obs),
+        AnyVolume::U16(v) => segment_owned(v.data, s, o, p, obs),
+        AnyVolume::U32(v) => segment_owned(v.data, s, o, p, obs),
+        AnyVolume::F32(v) => segment_owned(v.data, s, o, p, obs),
     }
 }
 
-fn build_report(a: &Args, p: &SegmentParams, vol: &AnyVolume, out: &SegmentOutput, threads: usize) -> SegmentReport {
+/// What the report needs to know of the input once the input itself is gone.
+struct InputInfo {
+    dtype: &'static str,
+    shape_zyx: [usize; 3],
+    spacing: bbm_volume::Spacing,
+    origin: bbm_volume::Origin,
+}
+
+fn build_report(a: &Args, p: &SegmentParams, vol: &InputInfo, out: &SegmentOutput, threads: usize) -> SegmentReport {
     let r = &out.report;
-    let s = vol.spacing();
-    let o = vol.origin();
+    let s = vol.spacing;
+    let o = vol.origin;
     let t = &r.threshold;
     SegmentReport {
         header: ToolHeader { tool: "bbm-segment".into(), version: env!("CARGO_PKG_VERSION").into() },
         format_version: SEGMENT_FORMAT_VERSION,
         input: InputRecord {
             path: a.input.display().to_string(),
-            dtype: vol.dtype().name().into(),
-            shape_zyx: vol.shape_zyx(),
+            dtype: vol.dtype.into(),
+            shape_zyx: vol.shape_zyx,
             spacing_um: [s.x_um, s.y_um, s.z_um],
             origin_um: [o.x_um, o.y_um, o.z_um],
         },
@@ -250,22 +258,17 @@ fn real_main(a: &Args) -> anyhow::Result<()> {
         b.build().context("cannot start the worker threads")?
     };
     let vol = read_volume(&a.input).with_context(|| format!("reading input volume {}", a.input.display()))?;
-    let truth = match &a.truth {
-        Some(t) => {
-            let tv = read_volume(t).with_context(|| format!("reading truth labels {}", t.display()))?;
-            let tl = tv.to_labels_u32().with_context(|| format!("truth {} is not a label volume", t.display()))?;
-            if tl.shape_zyx() != vol.shape_zyx() {
-                bail!(
-                    "truth {} has shape {:?} (z, y, x) but the input has {:?}",
-                    t.display(),
-                    tl.shape_zyx(),
-                    vol.shape_zyx()
-                );
-            }
-            Some(tl)
-        }
-        None => None,
+    let info = InputInfo {
+        dtype: vol.dtype().name(),
+        shape_zyx: vol.shape_zyx(),
+        spacing: vol.spacing(),
+        origin: vol.origin(),
     };
+    if let Some(t) = &a.truth {
+        if !t.exists() {
+            bail!("truth labels {} do not exist", t.display());
+        }
+    }
     let created = !a.out.exists();
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating output folder {}", a.out.display()))?;
     let stage = a.out.join(format!(".bbm-segment.tmp-{}", std::process::id()));
@@ -285,8 +288,8 @@ fn real_main(a: &Args) -> anyhow::Result<()> {
             );
             b
         });
-        let mut cli = Cli { bar, stage: stage.clone(), keep: a.keep, spacing: vol.spacing(), origin: vol.origin() };
-        let (out, threads) = pool.install(|| (run_pipeline(&vol, &params, &mut cli), rayon::current_num_threads()));
+        let mut cli = Cli { bar, stage: stage.clone(), keep: a.keep, spacing: info.spacing, origin: info.origin };
+        let (out, threads) = pool.install(|| (run_pipeline(vol, &params, &mut cli), rayon::current_num_threads()));
         if let Some(b) = &cli.bar {
             b.finish_and_clear();
         }
@@ -294,8 +297,19 @@ fn real_main(a: &Args) -> anyhow::Result<()> {
             SegmentError::InvalidParameter { .. } => usage(e.to_string()),
             e => anyhow::Error::new(e).context(format!("segmenting {}", a.input.display())),
         })?;
-        let mut report = build_report(a, &params, &vol, &out, threads);
-        if let Some(t) = &truth {
+        let mut report = build_report(a, &params, &info, &out, threads);
+        if let Some(tp) = &a.truth {
+            let tv = read_volume(tp).with_context(|| format!("reading truth labels {}", tp.display()))?;
+            let t = tv.to_labels_u32().with_context(|| format!("truth {} is not a label volume", tp.display()))?;
+            drop(tv);
+            if t.shape_zyx() != info.shape_zyx {
+                bail!(
+                    "truth {} has shape {:?} (z, y, x) but the input has {:?}",
+                    tp.display(),
+                    t.shape_zyx(),
+                    info.shape_zyx
+                );
+            }
             let dims = Dims::of(&out.labels.view());
             let mut acc = compare_labels(
                 t.data.as_slice().context("truth layout")?,
@@ -306,7 +320,7 @@ fn real_main(a: &Args) -> anyhow::Result<()> {
             report.accuracy = Some(acc);
         }
         let labels_path = stage.join("labels.tif");
-        let (s, o) = (vol.spacing(), vol.origin());
+        let (s, o) = (info.spacing, info.origin);
         if out.n_grains <= u16::MAX as u32 {
             let v = Volume { data: out.labels.mapv(|l| l as u16), spacing: s, origin: o };
             bbm_volume::write_tiff(&v, &labels_path)
