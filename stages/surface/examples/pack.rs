@@ -75,6 +75,8 @@ fn main() {
     let ok: Vec<_> = out.iter().filter_map(|(_, r)| r.as_ref().ok()).collect();
     let tris: usize = ok.iter().map(|g| g.triangles).sum();
     let closed = ok.iter().filter(|g| g.watertight && g.manifold).count();
+    let passes: usize = ok.iter().map(|g| g.contour_passes).sum();
+    eprintln!("contour passes: {:.2} per grain", passes as f64 / ok.len() as f64);
     if let Some(p) = args.get(3) {
         // The largest interior grain, for the trimesh check.
         let g = ok.iter().filter(|g| !g.touches_border).max_by_key(|g| g.voxels).expect("an interior grain");

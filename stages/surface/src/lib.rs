@@ -83,7 +83,7 @@ impl Default for SurfaceOptions {
             sigma_vox: 0.7,
             iso: 0.5,
             match_voxel_volume: true,
-            volume_tolerance: 2e-4,
+            volume_tolerance: 1e-3,
             close_border: true,
             min_voxels: 34,
             warn_diameter_vox: 12.0,
@@ -116,6 +116,8 @@ pub struct GrainSurface {
     pub touches_border: bool,
     /// Iso-value the surface was contoured at.
     pub iso: f64,
+    /// Contour passes the volume matching took (1 without it).
+    pub contour_passes: usize,
     /// Human-readable cautions (border contact, low resolution).
     pub warnings: Vec<String>,
 }
@@ -299,6 +301,7 @@ fn surface_in_box(
     };
     let mut iso = opts.iso;
     let mut mesh = contour(iso);
+    let mut passes = 1;
     if opts.match_voxel_volume && opts.close_border {
         // Secant on V(iso); the first slope is that of a smoothed planar step:
         // dV/diso = -A h / w0 with w0 the kernel's centre tap (field rise per voxel).
@@ -320,6 +323,7 @@ fn surface_in_box(
             prev = Some((iso, v));
             iso = next;
             mesh = contour(iso);
+            passes += 1;
             v = mesh.signed_volume();
         }
     }
@@ -361,6 +365,7 @@ fn surface_in_box(
         sphericity,
         touches_border,
         iso,
+        contour_passes: passes,
         warnings,
     })
 }

@@ -14,7 +14,7 @@ use crate::{SurfaceError, TriMesh};
 use rayon::prelude::*;
 
 /// Remeshing parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RemeshOptions {
     /// Split / collapse / flip / relax rounds.
     pub iterations: usize,
@@ -114,15 +114,21 @@ impl Work {
 
     fn neighbours(&self, v: u32, out: &mut Vec<u32>) {
         out.clear();
+        // Closed manifold: each neighbour is the successor of v in exactly one face.
         for &f in &self.vf[v as usize] {
-            for &w in &self.tri[f as usize] {
-                if w != v {
-                    out.push(w);
-                }
+            let t = self.tri[f as usize];
+            let i = if t[0] == v {
+                0
+            } else if t[1] == v {
+                1
+            } else {
+                2
+            };
+            let w = t[(i + 1) % 3];
+            if !out.contains(&w) {
+                out.push(w);
             }
         }
-        out.sort_unstable();
-        out.dedup();
     }
 
     fn edges(&self) -> Vec<(u32, u32)> {
@@ -218,7 +224,7 @@ impl Work {
         self.neighbours(a, na);
         self.neighbours(b, nb);
         // Link condition: a and b share exactly the neighbours c and d.
-        let common = na.iter().filter(|x| nb.binary_search(x).is_ok()).count();
+        let common = na.iter().filter(|x| nb.contains(x)).count();
         if common != 2 {
             return false;
         }
@@ -267,7 +273,7 @@ impl Work {
             return false;
         }
         self.neighbours(c, buf);
-        if buf.binary_search(&d).is_ok() {
+        if buf.contains(&d) {
             return false;
         }
         let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.p[v as usize]);
