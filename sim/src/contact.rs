@@ -320,11 +320,11 @@ pub fn evaluate(
     }
     // ---- UNBONDED (or broken-bond) PATH: narrow phase ----
     c.out.evaluated = true;
-    let Some(pen) = penetration_cached(&a.posed, &b.posed, &mut c.sep_axis) else {
+    let scale = a.enclosing_radius_m.min(b.enclosing_radius_m);
+    let Some(pen) = penetration_cached(&a.posed, &b.posed, 1e-12 * scale, &mut c.sep_axis) else {
         c.out.residual_j = c.linear.deactivate();
         return;
     };
-    let scale = a.enclosing_radius_m.min(b.enclosing_radius_m);
     if pen.depth <= 1e-12 * scale {
         c.out.residual_j = c.linear.deactivate();
         return;

@@ -51,7 +51,7 @@ fn project(verts: &[Point3<f64>], axis: &Vector3<f64>) -> (f64, f64) {
 /// (or only touching).
 pub fn penetration(a: &Posed, b: &Posed) -> Option<Penetration> {
     let mut hint = u32::MAX;
-    penetration_cached(a, b, &mut hint)
+    penetration_cached(a, b, 0.0, &mut hint)
 }
 
 /// Overlap along `axis`: (push B along +axis, push B along −axis); either ≤ 0 = separated.
@@ -86,11 +86,13 @@ fn axis(a: &Posed, b: &Posed, k: usize) -> Option<Vector3<f64>> {
 
 /// [`penetration`] with separating-axis caching (temporal coherence): `hint` holds the index of
 /// the axis that separated the pair last time; it is tried first, and updated when another axis
-/// separates. Touching or separated neighbours then cost one axis test per step.
-pub fn penetration_cached(a: &Posed, b: &Posed, hint: &mut u32) -> Option<Penetration> {
+/// separates. Touching or separated neighbours then cost one axis test per step. Overlaps up
+/// to `eps_m` count as touching (blocks of one grain share faces exactly; in their own principal
+/// frames the shared vertices differ by round-off).
+pub fn penetration_cached(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> Option<Penetration> {
     if let Some(ax) = axis(a, b, *hint as usize) {
         let (pos, neg) = overlaps_along(a, b, &ax);
-        if pos <= 0.0 || neg <= 0.0 {
+        if pos <= eps_m || neg <= eps_m {
             return None;
         }
     }
@@ -99,7 +101,7 @@ pub fn penetration_cached(a: &Posed, b: &Posed, hint: &mut u32) -> Option<Penetr
     for k in 0..n_axes {
         let Some(ax) = axis(a, b, k) else { continue };
         let (pos, neg) = overlaps_along(a, b, &ax);
-        if pos <= 0.0 || neg <= 0.0 {
+        if pos <= eps_m || neg <= eps_m {
             *hint = k as u32;
             return None;
         }
