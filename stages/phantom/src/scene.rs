@@ -312,6 +312,18 @@ pub fn deposit<R: Rng>(
     rng: &mut R,
 ) -> Result<Vec<Shape>, PhantomError> {
     let requested = shapes.len();
+    // At most ~200 profile lines across a grain: finer grids only cost time.
+    let widest = shapes.iter().map(|s| {
+        let b = s.bounding_box();
+        (b.max[0] - b.min[0]).max(b.max[1] - b.min[1])
+    });
+    let widest = widest.fold(0.0, f64::max);
+    let cell_um = cell_um.max(widest / 200.0);
+    let b = container.bounds;
+    if widest > (b.max[0] - b.min[0]).min(b.max[1] - b.min[1]) {
+        let hint = "the container is narrower than a grain: use a larger --size or --voxel-um".to_string();
+        return Err(PhantomError::DoesNotFit { placed: 0, requested, hint });
+    }
     let centred: Vec<Shape> = shapes
         .into_iter()
         .map(|mut s| {
@@ -321,7 +333,6 @@ pub fn deposit<R: Rng>(
         })
         .collect();
     let profiles: Vec<Profile> = centred.par_iter().map(|s| Profile::of(s, cell_um)).collect();
-    let b = container.bounds;
     let mut map = HeightMap::new([b.min[0], b.min[1]], [b.max[0], b.max[1]], cell_um, b.min[2]);
     let mut placed = Vec::with_capacity(requested);
     let gap = 0.25 * cell_um;
@@ -443,6 +454,11 @@ pub fn build(params: &SceneParams) -> Result<Scene, PhantomError> {
         SceneKind::Column3 => {
             let voxel = params.voxel_um.unwrap_or(4.95);
             let r_in = COLUMN_INNER_RADIUS_UM;
+            // Refuse early a grid that cannot be rendered (the stack is < 3 × 1.2 mm tall).
+            let nz_max = (3600.0 / voxel) as usize + 2 * margin;
+            let est =
+                Grid { shape_zyx: [nz_max, COLUMN_FOV_VOX, COLUMN_FOV_VOX], voxel_um: voxel, origin_um: [0.0; 3] };
+            est.check()?;
             let overlap = params.contact_overlap_vox * voxel;
             let mut shapes = Vec::new();
             while shapes.len() < 3 {

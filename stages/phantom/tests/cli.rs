@@ -74,3 +74,10 @@ fn same_seed_same_bytes_different_seed_different_noise() {
     assert_ne!(a[0], c[0]);
     assert!(d.path().join("a/phantom.json").exists());
 }
+
+#[test]
+fn absurd_voxel_sizes_fail_fast_for_stacked_scenes() {
+    // Regression: these used to spend minutes profiling grains before refusing.
+    assert_usage_error(&["column3", "--voxel-um", "0.05"], "too large");
+    assert_usage_error(&["pack", "--size", "64", "--voxel-um", "0.1"], "fit");
+}
