@@ -83,51 +83,57 @@ fn flux(d: f32, inv_k2: f32) -> f32 {
     d / (1.0 + d * d * inv_k2)
 }
 
-/// One explicit step for output plane z, reading `src` (whole volume).
-fn step_plane(src: &[f32], dst: &mut [f32], z: usize, dims: Dims, inv_k2: f32, dt: f32) {
+/// One explicit step for output plane z, reading `src` (whole volume). The flux function is
+/// odd, so each face flux is evaluated once and used with both signs: per voxel one x face,
+/// one y face (carried from the previous row) and the two z faces — 4 evaluations, not 6.
+/// `scratch` holds 3 rows (x faces, y faces below and above).
+fn step_plane(src: &[f32], dst: &mut [f32], scratch: &mut [f32], z: usize, dims: Dims, inv_k2: f32, dt: f32) {
     let (ny, nx) = (dims.ny, dims.nx);
-    let zm = z.saturating_sub(1);
-    let zp = (z + 1).min(dims.nz - 1);
     let row = |zz: usize, yy: usize| &src[(zz * ny + yy) * nx..(zz * ny + yy + 1) * nx];
+    let (fx, rest) = scratch.split_at_mut(nx);
+    let (fy_lo, fy_hi) = rest.split_at_mut(nx);
+    fy_lo.fill(0.0); // no face below row 0
     for y in 0..ny {
-        let ym = y.saturating_sub(1);
-        let yp = (y + 1).min(ny - 1);
         let c = row(z, y);
-        let (a, b, e, f) = (row(z, ym), row(z, yp), row(zm, y), row(zp, y));
-        let out = &mut dst[y * nx..(y + 1) * nx];
-        // Border columns (clamped x neighbour = zero flux).
-        let edge = |x: usize| {
-            let v = c[x];
-            let xm = c[x.saturating_sub(1)];
-            let xp = c[(x + 1).min(nx - 1)];
-            let s = flux(xm - v, inv_k2)
-                + flux(xp - v, inv_k2)
-                + flux(a[x] - v, inv_k2)
-                + flux(b[x] - v, inv_k2)
-                + flux(e[x] - v, inv_k2)
-                + flux(f[x] - v, inv_k2);
-            v + dt * s
-        };
-        out[0] = edge(0);
-        if nx > 1 {
-            out[nx - 1] = edge(nx - 1);
+        // x faces: fx[i] = flux(c[i + 1] − c[i]); fx[nx − 1] = 0 (border)
+        for i in 0..nx - 1 {
+            fx[i] = flux(c[i + 1] - c[i], inv_k2);
         }
-        if nx > 2 {
-            let n = nx - 2;
-            let (cl, cc, cr) = (&c[..n], &c[1..n + 1], &c[2..n + 2]);
-            let (a, b, e, f) = (&a[1..n + 1], &b[1..n + 1], &e[1..n + 1], &f[1..n + 1]);
-            let o = &mut out[1..n + 1];
-            for i in 0..n {
-                let v = cc[i];
-                let s = flux(cl[i] - v, inv_k2)
-                    + flux(cr[i] - v, inv_k2)
-                    + flux(a[i] - v, inv_k2)
-                    + flux(b[i] - v, inv_k2)
-                    + flux(e[i] - v, inv_k2)
-                    + flux(f[i] - v, inv_k2);
-                o[i] = v + dt * s;
+        fx[nx - 1] = 0.0;
+        // y faces above this row
+        if y + 1 < ny {
+            let n = row(z, y + 1);
+            for i in 0..nx {
+                fy_hi[i] = flux(n[i] - c[i], inv_k2);
+            }
+        } else {
+            fy_hi.fill(0.0);
+        }
+        let out = &mut dst[y * nx..(y + 1) * nx];
+        let zl = if z > 0 { Some(row(z - 1, y)) } else { None };
+        let zh = if z + 1 < dims.nz { Some(row(z + 1, y)) } else { None };
+        // x: + fx[i] − fx[i − 1]
+        out[0] = fx[0];
+        for i in 1..nx {
+            out[i] = fx[i] - fx[i - 1];
+        }
+        for i in 0..nx {
+            out[i] += fy_hi[i] - fy_lo[i];
+        }
+        if let Some(zl) = zl {
+            for i in 0..nx {
+                out[i] += flux(zl[i] - c[i], inv_k2);
             }
         }
+        if let Some(zh) = zh {
+            for i in 0..nx {
+                out[i] += flux(zh[i] - c[i], inv_k2);
+            }
+        }
+        for i in 0..nx {
+            out[i] = c[i] + dt * out[i];
+        }
+        fy_lo.copy_from_slice(fy_hi);
     }
 }
 
@@ -143,8 +149,8 @@ pub fn to_f32_checked<T: Grey>(input: &ArrayView3<T>) -> Result<Vec<f32>> {
 
 /// Perona–Malik diffusion of `input` (any grey type) into an f32 volume.
 ///
-/// Parallel over z-planes (rayon), double-buffered: two f32 buffers are allocated once,
-/// no allocation per iteration. The result is bit-identical for any thread count (each
+/// Parallel over z-planes (rayon), double-buffered: two f32 buffers (and 3 rows of face fluxes per plane) are
+/// allocated once, no allocation per iteration. The result is bit-identical for any thread count (each
 /// voxel's update reads only the previous buffer).
 pub fn anisotropic_diffusion<T: Grey>(
     input: ArrayView3<T>,
@@ -170,12 +176,14 @@ pub fn anisotropic_diffusion<T: Grey>(
     }
     let inv_k2 = 1.0 / (k * k);
     let mut b = vec![0f32; a.len()];
+    let mut scratch = vec![0f32; 3 * dims.nx * dims.nz];
     for _ in 0..params.iterations {
         {
             let src = &a;
             b.par_chunks_mut(dims.plane())
+                .zip(scratch.par_chunks_mut(3 * dims.nx))
                 .enumerate()
-                .for_each(|(z, dst)| step_plane(src, dst, z, dims, inv_k2, params.dt));
+                .for_each(|(z, (dst, scr))| step_plane(src, dst, scr, z, dims, inv_k2, params.dt));
         }
         std::mem::swap(&mut a, &mut b);
     }
@@ -212,6 +220,34 @@ mod tests {
             it.iter().map(|v| (v - m) * (v - m)).sum::<f32>()
         };
         assert!(var(&f) < var(&a));
+    }
+
+    /// The face-sharing kernel equals the textbook 6-flux update.
+    #[test]
+    fn face_shared_step_matches_naive_six_flux_update() {
+        let d = Dims::new(5, 6, 7);
+        let a = Array3::from_shape_fn((5, 6, 7), |(z, y, x)| ((z * 31 + y * 17 + x * 7) % 11) as f32 * 3.0);
+        let (k, dt) = (4.0f32, MAX_DT);
+        let (f, _) =
+            anisotropic_diffusion(a.view(), &DiffusionParams { iterations: 1, conductance: Some(k), dt }).unwrap();
+        let src = a.as_slice().unwrap();
+        for z in 0..d.nz {
+            for y in 0..d.ny {
+                for x in 0..d.nx {
+                    let v = src[d.idx(z, y, x)];
+                    let mut s = 0.0;
+                    for (dz, dy, dx) in [(-1, 0, 0), (1, 0, 0), (0, -1, 0), (0, 1, 0), (0, 0, -1), (0, 0, 1)] {
+                        let (zz, yy, xx) = (z as i64 + dz, y as i64 + dy, x as i64 + dx);
+                        if zz < 0 || yy < 0 || xx < 0 || zz >= 5 || yy >= 6 || xx >= 7 {
+                            continue;
+                        }
+                        s += flux(src[d.idx(zz as usize, yy as usize, xx as usize)] - v, 1.0 / (k * k));
+                    }
+                    let want = v + dt * s;
+                    assert!((f[[z, y, x]] - want).abs() < 1e-4, "({z},{y},{x}): {} vs {want}", f[[z, y, x]]);
+                }
+            }
+        }
     }
 
     #[test]

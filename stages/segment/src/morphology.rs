@@ -319,11 +319,12 @@ pub fn h_maxima_markers(d: &[f32], dims: Dims, h: f32) -> Markers {
 
 /// The h-maxima plateaus as run components (no label image), with the reconstruction.
 pub fn h_maxima_components(d: &[f32], dims: Dims, h: f32) -> (Vec<f32>, Components) {
-    let conn = Connectivity::TwentySix;
     let mut rec: Vec<f32> =
         d.par_iter().with_min_len(1 << 16).map(|&v| if v > 0.0 { (v - h).max(0.0) } else { 0.0 }).collect();
-    reconstruct_by_dilation(&mut rec, d, dims, conn, 0.0);
-    let c = regional_maxima(&rec, dims, |i| d[i] > 0.0, conn);
+    // 6-connected reconstruction (4× fewer neighbour reads than 26; the distance map is
+    // 1-Lipschitz, so domes are reconstructed alike), 26-connected plateaus.
+    reconstruct_by_dilation(&mut rec, d, dims, Connectivity::Six, 0.0);
+    let c = regional_maxima(&rec, dims, |i| d[i] > 0.0, Connectivity::TwentySix);
     (rec, c)
 }
 
