@@ -85,6 +85,10 @@ fn bench(c: &mut Criterion) {
     group.sample_size(10);
     for threads in [1usize, 2] {
         let mut m = pack_model(n, inflate, threads);
+        if inflate > 0.0 {
+            // initial strain of the inflated vertex contacts is only estimated (½N·d): velocity test only
+            m.watchdog_energy_factor = f64::INFINITY;
+        }
         // let the pack start settling so that contacts exist
         for _ in 0..settle {
             m.step().unwrap();

@@ -189,6 +189,10 @@ pub struct Model {
     pub threads: usize,
     /// Evaluate the linear part of intact bonded pairs too (see [`crate::contact::evaluate`]); default false.
     pub linear_on_bonded_faces: bool,
+    /// The watchdog's energy test fires when the stored energy exceeds this factor times the
+    /// largest energy input so far (1.5). A run starting from large overlaps of vertex contacts,
+    /// whose initial strain energy ½N·d is only an estimate, may need more (or ∞: velocity test only).
+    pub watchdog_energy_factor: f64,
 }
 
 /// Counts of contacts by kind at the current step.
@@ -306,6 +310,7 @@ impl Model {
             pool,
             threads: threads.max(1),
             linear_on_bonded_faces: false,
+            watchdog_energy_factor: 1.5,
         };
         m.update_caches();
         m.compute_forces();
@@ -677,7 +682,7 @@ impl Model {
         }
         let stored = e.kinetic_j + e.strain_j + e.bond_strain_j;
         let input = self.input_peak_j;
-        if self.step > 2 && input > 0.0 && stored > 1.5 * input {
+        if self.step > 2 && input > 0.0 && stored > self.watchdog_energy_factor * input {
             return Err(unstable(format!(
                 "the stored energy {stored:.3e} J exceeds the energy put in {input:.3e} J (energy blow-up)"
             )));
