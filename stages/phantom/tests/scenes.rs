@@ -54,6 +54,12 @@ fn pack_generates_the_requested_grain_count() {
     p.grains = Some(12);
     let sc = scene::build(&p).unwrap();
     assert_eq!(sc.grains.len(), 12);
+    // Dropped grains do not float: each rests on the floor or on another grain.
+    for i in 0..12 {
+        let on_floor = sc.wall_contacts.iter().any(|w| w.grain == i && w.wall == "floor");
+        let on_grain = sc.contacts.iter().any(|c| c.a == i || c.b == i);
+        assert!(on_floor || on_grain, "grain {i} floats");
+    }
     let scan = ScanParams { supersample: 2, ..ScanParams::default() };
     let input = RenderInput { grains: &sc.grains, mold: None, grid: sc.grid };
     let r = render::render(&input, &scan, &|_| {}).unwrap();
