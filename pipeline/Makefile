@@ -24,6 +24,8 @@ BIN := $(ROOT)/target/release
 OUT := out
 CARGO ?= cargo
 THREADS ?= 2
+# BUILD=0 uses the binaries already in BIN (the cross-stage test points BIN at its own build).
+BUILD ?= 1
 
 PHANTOM := $(BIN)/bbm-phantom
 SEGMENT := $(BIN)/bbm-segment
@@ -42,7 +44,9 @@ help:
 # One cargo call builds every binary; cargo itself decides whether anything changed, and leaves
 # the files untouched when nothing did, so the stage rules below rerun only on real changes.
 tools:
+ifeq ($(BUILD),1)
 	@cd $(ROOT) && $(CARGO) build --release --quiet -p bbm-phantom -p bbm-segment -p bbm-mesh -p bbm-sim -p bbm-report
+endif
 $(TOOLS): tools ;
 
 include stages.mk

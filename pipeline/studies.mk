@@ -2,20 +2,22 @@
 
 # --- demo: column3, coarse blocks and density scaling so it finishes in minutes on 2 cores.
 DEMO_EDGE_UM ?= 150
-$(OUT)/demo/%: PHANTOM_ARGS = column3 --seed 1
+DEMO_PHANTOM_ARGS ?=
+DEMO_SCENE_ARGS ?=
+$(OUT)/demo/%: PHANTOM_ARGS = column3 --seed 1 $(DEMO_PHANTOM_ARGS)
 $(OUT)/demo/%: MESH_ARGS = --edge-um $(DEMO_EDGE_UM)
-$(OUT)/demo/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 80 --density-scaling 1e4
+$(OUT)/demo/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 80 --density-scaling 1e4 --overlap-tolerance-um 15 $(DEMO_SCENE_ARGS)
 demo: $(OUT)/demo/report.html
 
 # --- column3 / column3-spheres: the paper's three-grain columns at 60 um blocks (Fig. 6, Tables 3-4).
 $(OUT)/column3/%: PHANTOM_ARGS = column3 --seed 1
 $(OUT)/column3/%: MESH_ARGS = --edge-um 60
-$(OUT)/column3/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 120 --density-scaling 100
+$(OUT)/column3/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 120 --density-scaling 100 --overlap-tolerance-um 15
 column3: $(OUT)/column3/report.html
 
 $(OUT)/column3-spheres/%: PHANTOM_ARGS = column3 --seed 1
 $(OUT)/column3-spheres/%: MESH_ARGS = --edge-um 60 --shape sphere
-$(OUT)/column3-spheres/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 120 --density-scaling 100
+$(OUT)/column3-spheres/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 120 --density-scaling 100 --overlap-tolerance-um 15
 column3-spheres: $(OUT)/column3-spheres/report.html
 
 # --- grain: one rough grain between plates (Fig. 2b, Table 2).

@@ -66,6 +66,10 @@ struct Args {
     /// A history row every this many steps (100).
     #[arg(long, default_value_t = 100)]
     history_every: u64,
+    /// Largest initial overlap allowed between grains or a plate and a block, µm (default: the
+    /// simulator's, 1% of the smallest block radius). Segmented grains touch over a voxel or so.
+    #[arg(long)]
+    overlap_tolerance_um: Option<f64>,
     /// A frame every this many steps (0 = first and last only).
     #[arg(long, default_value_t = 0)]
     frame_every: u64,
@@ -121,7 +125,8 @@ fn run() -> anyhow::Result<()> {
         frame_every_steps: a.frame_every,
         ..SceneOptions::default()
     };
-    let scene = make_scene(&blocks, &opts).with_context(|| format!("{}", a.input.display()))?;
+    let mut scene = make_scene(&blocks, &opts).with_context(|| format!("{}", a.input.display()))?;
+    scene.initial_overlap_tolerance_m = a.overlap_tolerance_um.map(|t| t * 1e-6);
     let path = a.out.join("scene.json");
     bbm_volume::atomic::write_json_atomic(&path, &scene).with_context(|| format!("cannot write {}", path.display()))?;
     println!("scene: {}", path.display());
