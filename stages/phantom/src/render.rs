@@ -474,13 +474,18 @@ fn blur_across_rows(mut plane: ArrayViewMut2<f32>, k: &[f32]) {
     let (na, nx) = plane.dim();
     let r = (k.len() / 2) as i64;
     let buf: Vec<f32> = plane.iter().copied().collect(); // row-major (a, x)
+    let mut acc = vec![0.0f32; nx];
     for a in 0..na {
-        let mut out = plane.row_mut(a);
-        out.fill(0.0);
+        acc.fill(0.0);
         for (j, &w) in k.iter().enumerate() {
             let src = (a as i64 + j as i64 - r).clamp(0, na as i64 - 1) as usize;
             let src_row = &buf[src * nx..(src + 1) * nx];
-            out.iter_mut().zip(src_row).for_each(|(o, v)| *o += w * v);
+            acc.iter_mut().zip(src_row).for_each(|(o, v)| *o += w * v);
+        }
+        let mut out = plane.row_mut(a);
+        match out.as_slice_mut() {
+            Some(o) => o.copy_from_slice(&acc),
+            None => out.iter_mut().zip(&acc).for_each(|(o, v)| *o = *v),
         }
     }
 }
@@ -501,8 +506,10 @@ pub fn gaussian_blur(data: &mut Array3<f32>, sigma_vox: f64) {
 #[inline]
 fn normal_pair(rng: &mut ChaCha8Rng) -> (f64, f64) {
     loop {
-        let u: f64 = 2.0 * rng.gen::<f64>() - 1.0;
-        let v: f64 = 2.0 * rng.gen::<f64>() - 1.0;
+        // 32-bit uniforms are plenty for image noise and halve the ChaCha output needed.
+        const S: f64 = 2.0 / 4294967296.0;
+        let u = rng.gen::<u32>() as f64 * S - 1.0;
+        let v = rng.gen::<u32>() as f64 * S - 1.0;
         let s = u * u + v * v;
         if s > 0.0 && s < 1.0 {
             let f = (-2.0 * s.ln() / s).sqrt();
