@@ -97,19 +97,47 @@ pub fn penetration_cached(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> O
         }
     }
     let mut best = Penetration { depth: f64::INFINITY, normal: Vector3::zeros() };
-    let n_axes = a.normals.len() + b.normals.len() + a.edge_dirs.len() * b.edge_dirs.len();
-    for k in 0..n_axes {
-        let Some(ax) = axis(a, b, k) else { continue };
-        let (pos, neg) = overlaps_along(a, b, &ax);
+    let mut k = 0u32;
+    for n in a.normals.iter().chain(b.normals.iter()) {
+        let (pos, neg) = overlaps_along(a, b, n);
         if pos <= eps_m || neg <= eps_m {
-            *hint = k as u32;
+            *hint = k;
             return None;
         }
         if pos < best.depth {
-            best = Penetration { depth: pos, normal: ax };
+            best = Penetration { depth: pos, normal: *n };
         }
         if neg < best.depth {
-            best = Penetration { depth: neg, normal: -ax };
+            best = Penetration { depth: neg, normal: -n };
+        }
+        k += 1;
+    }
+    // edge pairs: test along the unnormalised cross product c; normalise only a new best
+    for ea in a.edge_dirs {
+        let la = ea.norm_squared();
+        for eb in b.edge_dirs {
+            let c = ea.cross(eb);
+            let n2 = c.norm_squared();
+            if n2 <= 1e-12 * la * eb.norm_squared() {
+                k += 1;
+                continue;
+            }
+            let (pos, neg) = overlaps_along(a, b, &c);
+            let eps2 = eps_m * eps_m * n2;
+            if pos <= 0.0 || neg <= 0.0 || pos * pos <= eps2 || neg * neg <= eps2 {
+                *hint = k;
+                return None;
+            }
+            let m = pos.min(neg);
+            if m * m < best.depth * best.depth * n2 {
+                let len = n2.sqrt();
+                best = if pos <= neg {
+                    Penetration { depth: pos / len, normal: c / len }
+                } else {
+                    Penetration { depth: neg / len, normal: -c / len }
+                };
+            }
+            k += 1;
         }
     }
     Some(best)
