@@ -36,6 +36,12 @@ fn column3_has_three_touching_grains_and_an_unlabelled_mold() {
     let r = render::render(&input, &scan, &|_| {}).unwrap();
     let labels: std::collections::BTreeSet<u32> = r.truth.data.iter().copied().collect();
     assert_eq!(labels.into_iter().collect::<Vec<_>>(), vec![0, 1, 2, 3]);
+    // Truth matches each grain's analytic volume (the small contact lenses aside).
+    let counts = output::label_counts(&r.truth, 3);
+    for (i, g) in sc.grains.iter().enumerate() {
+        let v = counts[i + 1] as f64 * sc.voxel_um.powi(3);
+        assert!((v / g.volume_um3() - 1.0).abs() < 0.01, "grain {}: {v} vs {}", i + 1, g.volume_um3());
+    }
     // Acrylic voxels (mold wall and pistons) are present in the grey image and are label 0.
     let mut acrylic = 0usize;
     for (g, l) in r.grey.data.iter().zip(r.truth.data.iter()) {
