@@ -17,6 +17,11 @@ use rayon::prelude::*;
 /// the integer-valued isotropic case are resolved exactly; samples stay f32.
 pub fn lower_envelope(f: &[f32], w2: f64, out: &mut [f32], v: &mut [usize], zb: &mut [f64]) {
     let n = f.len();
+    // all-air lines (the majority outside grains) need no envelope
+    if f.iter().all(|&x| x == 0.0) {
+        out[..n].fill(0.0);
+        return;
+    }
     let mut k: isize = -1;
     for q in 0..n {
         let fq = f[q];

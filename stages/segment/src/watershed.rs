@@ -4,6 +4,7 @@
 //! grains meet at the narrowest section (the neck) between their centres.
 
 use crate::grid::{Connectivity, Dims, Neighbours, Unravel};
+use crate::morphology::{for_each_run, label_runs, runs_where};
 
 /// Priority levels per unit of distance: voxels whose distances differ by less than
 /// 1/`LEVELS_PER_UNIT` are flooded in first-come order.
@@ -17,9 +18,23 @@ pub const LEVELS_PER_UNIT: f32 = 64.0;
 /// fixed order, so the result is deterministic (and independent of the thread count — the
 /// flood is sequential). A voxel is labelled when first reached, with the label of the voxel
 /// that reached it; a neighbour higher than the current level is queued at the current level.
-/// Returns the number of voxels labelled by the flood.
+///
+/// Shortcut with the same result: a foreground component (same connectivity) holding a
+/// single marker is entirely that marker's basin, so it is painted directly; only components
+/// with several markers are flooded. Returns the number of voxels labelled.
 pub fn watershed_from_markers(distance: &[f32], dims: Dims, labels: &mut [u32], conn: Connectivity) -> u64 {
     assert_eq!(distance.len(), labels.len());
+    let comps = label_runs(runs_where(distance, dims, |&d| d > 0.0), dims, conn);
+    // marker of each component: 0 none, u32::MAX several
+    let mut marker_of = vec![0u32; comps.count()];
+    for_each_run(&comps, dims, |l, x0, x1, c| {
+        let e = &mut marker_of[c as usize - 1];
+        for &m in &labels[l * dims.nx + x0..l * dims.nx + x1] {
+            if m != 0 && *e != m {
+                *e = if *e == 0 { m } else { u32::MAX };
+            }
+        }
+    });
     let dmax = distance.iter().cloned().filter(|v| v.is_finite()).fold(0f32, f32::max);
     let nlev = (dmax * LEVELS_PER_UNIT) as usize + 2;
     let level = |d: f32| -> usize {
@@ -27,11 +42,22 @@ pub fn watershed_from_markers(distance: &[f32], dims: Dims, labels: &mut [u32], 
         (((dmax - d) * LEVELS_PER_UNIT) as usize).min(nlev - 1)
     };
     let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); nlev];
-    for (i, &l) in labels.iter().enumerate() {
-        if l != 0 {
-            buckets[level(distance[i])].push(i as u32);
+    let mut painted = 0u64;
+    for_each_run(&comps, dims, |l, x0, x1, c| {
+        let m = marker_of[c as usize - 1];
+        let base = l * dims.nx;
+        if m == u32::MAX {
+            for i in base + x0..base + x1 {
+                if labels[i] != 0 {
+                    buckets[level(distance[i])].push(i as u32);
+                }
+            }
+        } else if m != 0 {
+            let run = &mut labels[base + x0..base + x1];
+            painted += run.iter().filter(|&&v| v == 0).count() as u64;
+            run.fill(m);
         }
-    }
+    });
     let nb = Neighbours::new(dims, conn);
     let un = Unravel::new(dims);
     let mut flooded = 0u64;
@@ -59,7 +85,7 @@ pub fn watershed_from_markers(distance: &[f32], dims: Dims, labels: &mut [u32], 
         }
         buckets[lv] = Vec::new();
     }
-    flooded
+    flooded + painted
 }
 
 #[cfg(test)]
@@ -81,6 +107,27 @@ mod tests {
         assert_eq!(lab[20], 0);
         assert!(lab[1..10].iter().all(|&l| l == 1), "{lab:?}");
         assert!(lab[11..20].iter().all(|&l| l == 2), "{lab:?}");
+    }
+
+    #[test]
+    fn single_marker_components_are_painted_unmarked_ones_stay_air_label() {
+        // three separate bars along x: one marker, two markers, none
+        let d = Dims::new(1, 5, 10);
+        let mut dist = vec![0f32; d.len()];
+        for y in [0usize, 2, 4] {
+            for x in 0..10 {
+                dist[d.idx(0, y, x)] = 1.0 + (x as f32 - 4.5).abs();
+            }
+        }
+        let mut lab = vec![0u32; d.len()];
+        lab[d.idx(0, 0, 3)] = 7;
+        lab[d.idx(0, 2, 0)] = 1;
+        lab[d.idx(0, 2, 9)] = 2;
+        let n = watershed_from_markers(&dist, d, &mut lab, Connectivity::Six);
+        assert_eq!(n, 9 + 8);
+        assert!((0..10).all(|x| lab[d.idx(0, 0, x)] == 7));
+        assert!((0..5).all(|x| lab[d.idx(0, 2, x)] == 1) && (5..10).all(|x| lab[d.idx(0, 2, x)] == 2), "{lab:?}");
+        assert!((0..10).all(|x| lab[d.idx(0, 4, x)] == 0));
     }
 
     #[test]
