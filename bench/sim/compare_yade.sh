@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Side-by-side: bbm-sim against YADE polyhedra on the same tetrahedral pack (docs/bench/sim.md).
 # Installs Debian's yade with apt-get (only here). Env: N (cubes per side, default 4 => 384 blocks),
-# STEPS (YADE steps, default 20; YADE polyhedra cost ~1 ms per contact-step), INFLATE (default 0.01).
+# STEPS (YADE steps, default 10; YADE polyhedra cost ~1 ms per contact-step), INFLATE (default 0.01).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-N=${N:-4}; STEPS=${STEPS:-20}; INFLATE=${INFLATE:-0.01}
+N=${N:-4}; STEPS=${STEPS:-10}; INFLATE=${INFLATE:-0.01}
 mkdir -p bench/out/sim
 if ! command -v yade >/dev/null 2>&1; then
   echo "== installing yade (apt-get)"
@@ -19,9 +19,15 @@ python3 - <<'PY'
 import re
 y = open("bench/out/sim/yade.txt").read()
 b = open("bench/out/sim/bbm.txt").read()
-yu = float(re.search(r"\(([0-9.e+-]+) us each\)", y).group(1))
+y_ms = float(re.search(r"([0-9.e+-]+) ms/step", y).group(1))
+y_real = int(re.search(r"(\d+) real interactions", y).group(1))
+print(f"YADE polyhedra (1 thread): {y_ms:.3f} ms/step, {1e3 * y_ms / y_real:.1f} us per real contact-step ({y_real} real)")
 for line in b.splitlines():
     t = re.search(r"threads=(\d+)", line).group(1)
-    bu = float(re.search(r"\(([0-9.e+-]+) us each\)", line).group(1))
-    print(f"threads={t}: bbm {bu:.3f} us per contact-step, YADE polyhedra {yu:.1f} us (1 thread): ratio {yu / bu:.0f}x")
+    ms = float(re.search(r"([0-9.e+-]+) ms/step", line).group(1))
+    act = int(re.search(r"\((\d+) active", line).group(1))
+    ev = float(re.search(r"([0-9.]+) contact evaluations/step", line).group(1))
+    print(f"bbm threads={t}: {ms:.3f} ms/step ({ev:.0f} evaluations, {act} active): "
+          f"{1e3 * ms / max(act, 1):.2f} us per active contact-step; step ratio YADE/bbm {y_ms / ms:.0f}x, "
+          f"per active contact {(1e3 * y_ms / y_real) / (1e3 * ms / max(act, 1)):.0f}x")
 PY
