@@ -44,6 +44,7 @@ pub fn pack(n: usize, grains: usize, seed: u64) -> Volume<u32> {
     Volume::new(labels, Spacing::isotropic(5.0))
 }
 
+#[allow(dead_code)]
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n: usize = args.first().and_then(|a| a.parse().ok()).unwrap_or(256);

@@ -24,11 +24,20 @@ pub struct RemeshOptions {
     pub restore_volume: bool,
     /// Relative volume tolerance of that restoration.
     pub volume_tolerance: f64,
+    /// Check the result for self-intersections; if it has some, remesh again with half the
+    /// allowed normal turn (twice at most), then give up with [`SurfaceError::InvalidMesh`].
+    pub check_self_intersections: bool,
 }
 
 impl Default for RemeshOptions {
     fn default() -> Self {
-        RemeshOptions { iterations: 6, max_normal_turn_deg: 60.0, restore_volume: true, volume_tolerance: 1e-4 }
+        RemeshOptions {
+            iterations: 6,
+            max_normal_turn_deg: 60.0,
+            restore_volume: true,
+            volume_tolerance: 1e-4,
+            check_self_intersections: true,
+        }
     }
 }
 
@@ -398,11 +407,28 @@ pub fn isotropic_remesh(mesh: &TriMesh, target_edge_um: f64, opts: &RemeshOption
             topo.boundary_edges, topo.nonmanifold_edges, topo.misoriented_edges, topo.nonmanifold_vertices
         )));
     }
-    let l = target_edge_um;
-    let (lo, hi) = (0.8 * l, 4.0 / 3.0 * l);
     let target = TriangleGrid::new(mesh, 0.0);
+    let mut turn = opts.max_normal_turn_deg;
+    for attempt in 0..3 {
+        let out = remesh_once(mesh, &target, target_edge_um, turn, opts);
+        if !opts.check_self_intersections || crate::spatial::self_intersections(&out).is_empty() {
+            return Ok(out);
+        }
+        if attempt == 2 {
+            break;
+        }
+        turn *= 0.5;
+    }
+    Err(SurfaceError::InvalidMesh(format!(
+        "the remeshed surface intersects itself even with normal turns limited to {turn:.0} degrees: the target \
+         edge {target_edge_um} um is too coarse for this grain's shape; use a smaller target edge"
+    )))
+}
+
+fn remesh_once(mesh: &TriMesh, target: &TriangleGrid, l: f64, turn_deg: f64, opts: &RemeshOptions) -> TriMesh {
+    let (lo, hi) = (0.8 * l, 4.0 / 3.0 * l);
     let v0 = mesh.signed_volume();
-    let mut w = Work::new(mesh, opts.max_normal_turn_deg.to_radians().cos(), l);
+    let mut w = Work::new(mesh, turn_deg.to_radians().cos(), l);
     let (mut b1, mut b2) = (Vec::new(), Vec::new());
     for _ in 0..opts.iterations {
         for _ in 0..8 {
@@ -441,13 +467,13 @@ pub fn isotropic_remesh(mesh: &TriMesh, target_edge_um: f64, opts: &RemeshOption
                 break;
             }
         }
-        w.relax_project(&target);
+        w.relax_project(target);
     }
     let mut out = w.to_mesh();
     if opts.restore_volume {
         restore_volume(&mut out, v0, opts.volume_tolerance);
     }
-    Ok(out)
+    out
 }
 
 /// Offset every vertex along its area-weighted normal so the enclosed volume becomes `v0`

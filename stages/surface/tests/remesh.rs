@@ -92,3 +92,21 @@ mod prop {
         }
     }
 }
+
+#[path = "../examples/pack.rs"]
+#[allow(dead_code)]
+mod pack;
+
+#[test]
+fn coarse_remesh_of_a_border_capped_grain_does_not_self_intersect() {
+    // Grain 19 of this pack touches the border; remeshed to 12-voxel edges (68 triangles) it
+    // folded over its flat cap until results were checked and redone with smaller normal turns.
+    let v = pack::pack(128, 20, 11);
+    let g = grain_surface(&v, 19, &SurfaceOptions::default()).unwrap();
+    assert!(g.touches_border);
+    let r = isotropic_remesh(&g.mesh, 12.0 * v.spacing.x_um, &RemeshOptions::default()).unwrap();
+    let t = r.topology();
+    assert!(t.is_watertight() && t.is_manifold(), "{t:?}");
+    assert!(self_intersections(&r).is_empty());
+    assert!((r.signed_volume() / g.enclosed_volume_um3 - 1.0).abs() <= 0.005);
+}
