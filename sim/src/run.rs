@@ -108,13 +108,21 @@ pub fn run_scene(
     let faces = built.faces;
     let mut history = vec![HistoryRow::of(&model, 0.0)];
     let mut frames: Vec<(f64, String)> = Vec::new();
+    let bonded = built.bonds.is_some();
     let write_frame = |m: &Model, frames: &mut Vec<(f64, String)>| -> Result<(), SimError> {
         let name = frame_name(frames.len());
-        staging.write(&name, frame_vtu(m, &faces, None).as_bytes())?;
+        // blocks coloured by fragment (connected components over intact bonds) when bonds exist
+        let frag = if bonded { Some(crate::fracture::model_fragments(m)) } else { None };
+        staging.write(&name, frame_vtu(m, &faces, frag.as_deref()).as_bytes())?;
         frames.push((m.time_s, name));
         Ok(())
     };
     write_frame(&model, &mut frames)?;
+    // fracture log (breaks, energy samples) for the breakage energy, synced at every history row
+    let mut fracture_log = crate::fracture::FractureLog::new();
+    if bonded {
+        fracture_log.sync(&model);
+    }
     let every = scene.output.history_every_steps;
     let frame_every = scene.output.frame_every_steps;
     let top = model.wall_index(WallRole::TopPlate);
@@ -182,6 +190,9 @@ pub fn run_scene(
             let done = end_reason != "max_steps";
             if model.step.is_multiple_of(every) || done {
                 history.push(HistoryRow::of(&model, plate_disp));
+                if bonded {
+                    fracture_log.sync(&model);
+                }
             }
             if frame_every > 0 && model.step.is_multiple_of(frame_every) {
                 write_frame(&model, &mut frames)?;
@@ -208,6 +219,9 @@ pub fn run_scene(
         }
         if history.last().map(|r| r.step) != Some(model.step) {
             history.push(HistoryRow::of(&model, plate_disp));
+            if bonded {
+                fracture_log.sync(&model);
+            }
         }
         stages.push(StageSummary { kind: kind.into(), steps: s, end_time_s: model.time_s, end_reason });
     }
@@ -238,6 +252,15 @@ pub fn run_scene(
         b.broken_tension = model.breaks.iter().filter(|r| r.mode == crate::bond::BreakMode::Tension).count();
         b.broken_shear = model.breaks.iter().filter(|r| r.mode == crate::bond::BreakMode::Shear).count();
     }
+    let fracture = if bonded {
+        let fs = fracture_log.summary_of_model(&model, crate::fracture::DEFAULT_MIN_FRAGMENT_FRACTION);
+        Some(
+            serde_json::to_value(&fs)
+                .map_err(|e| SimError::Output { path: "summary.json".into(), reason: e.to_string() })?,
+        )
+    } else {
+        None
+    };
     let wall_time_s = t0.elapsed().as_secs_f64();
     let summary = SummaryFile {
         tool: "bbm-simulate".into(),
@@ -278,7 +301,7 @@ pub fn run_scene(
         energy_balance_error: e.balance_error(),
         stages,
         bonds,
-        fracture: None,
+        fracture,
         scene,
     };
     let json = serde_json::to_string_pretty(&summary)

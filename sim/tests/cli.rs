@@ -202,3 +202,35 @@ fn plate_inside_blocks_is_named() {
     s["walls"] = json!({"top_plate": {"point_m": [0.0, 0.0, 0.5e-3], "normal": [0.0, 0.0, -1.0]}});
     bad_case(bf, s, &["top_plate", "block 0"]);
 }
+
+/// A bonded Kuhn cube (six tetrahedra of one grain, bonds on their shared faces) crushed between
+/// plates: bonds are reported, frames carry fragments, the summary carries fracture results.
+#[test]
+fn bonded_cube_run_reports_bonds_and_fracture() {
+    let dir = tempfile::tempdir().unwrap();
+    let blocks = cube_tets(0, 0, [0.0, 0.0, 0.0], 100.0);
+    let faces = tet_shared_faces(&blocks);
+    assert_eq!(faces.len(), 6);
+    let bf = blocks_file(blocks, "um", faces);
+    let scene = json!({
+        "materials": {"density_kg_per_m3": 2650.0, "bond": {}, "wall": {"normal_stiffness_n_per_m": 1e6}},
+        "gravity_m_per_s2": [0.0, 0.0, 0.0],
+        "walls": {"bottom_plate": {"point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
+                  "top_plate": {"point_m": [0.0, 0.0, 101e-6], "normal": [0.0, 0.0, -1.0]}},
+        "stages": [{"kind": "load", "plate_speed_m_per_s": 0.035, "max_steps": 300}],
+        "output": {"history_every_steps": 50}
+    });
+    let p = write_case(dir.path(), &bf, scene);
+    let out = dir.path().join("out");
+    let (code, err) = run(&p, &out, &[]);
+    assert_eq!(code, 0, "{err}");
+    let s: bbm_contracts::summary::SummaryFile =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let b = s.bonds.expect("bond summary");
+    assert_eq!((b.shared_faces, b.bonds_created), (6, 6), "{:?}", b.not_bonded);
+    let f = s.fracture.expect("fracture summary");
+    assert!(f.get("bonds_broken").is_some(), "{f}");
+    assert!(s.peak_load_n > 0.0);
+    let vtu = std::fs::read_to_string(out.join("frames/00000.vtu")).unwrap();
+    assert!(vtu.contains("Name=\"fragment\"") && vtu.contains("Name=\"intact_bonds\""));
+}

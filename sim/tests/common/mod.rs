@@ -94,3 +94,39 @@ pub fn build_model(dir: &Path, blocks: &BlocksFile, scene: serde_json::Value, th
     let f = sc.timestep.dt_factor;
     bbm_sim::setup::build(&sc, dir, f, threads).unwrap().model
 }
+
+/// Shared faces of tetrahedra of one grain that have three vertices in common (unit as the blocks').
+pub fn tet_shared_faces(blocks: &[BlockRecord]) -> Vec<SharedFace> {
+    let mut out = Vec::new();
+    for (i, a) in blocks.iter().enumerate() {
+        for b in &blocks[i + 1..] {
+            if a.grain != b.grain {
+                continue;
+            }
+            let common: Vec<[f64; 3]> = a.vertices.iter().filter(|v| b.vertices.contains(v)).copied().collect();
+            if common.len() != 3 {
+                continue;
+            }
+            let (p, q, r) = (common[0], common[1], common[2]);
+            let u = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+            let w = [r[0] - p[0], r[1] - p[1], r[2] - p[2]];
+            let mut n = [u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]];
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            let c = [(p[0] + q[0] + r[0]) / 3.0, (p[1] + q[1] + r[1]) / 3.0, (p[2] + q[2] + r[2]) / 3.0];
+            // orient from a into b: away from a's vertex not on the face
+            let apex = a.vertices.iter().find(|v| !common.contains(v)).unwrap();
+            let d = (c[0] - apex[0]) * n[0] + (c[1] - apex[1]) * n[1] + (c[2] - apex[2]) * n[2];
+            if d < 0.0 {
+                n = [-n[0], -n[1], -n[2]];
+            }
+            out.push(SharedFace {
+                a: a.id,
+                b: b.id,
+                area: 0.5 * len,
+                centroid: c,
+                normal: [n[0] / len, n[1] / len, n[2] / len],
+            });
+        }
+    }
+    out
+}
