@@ -146,9 +146,12 @@ pub fn linear_update(
         du_slip = dus + (s_new - s_rot) / ks;
         slip_j = (-0.5 * (s_rot + s_new).dot(&du_slip)).max(0.0);
     }
-    // elastic work: normal (trapezoid over the overlap change) + shear (over the elastic part of Δu_s)
+    // elastic work done on the contact by the relative motion of the bodies at the contact point:
+    // normal −½(N_old + N)Δu_n (Δu_n > 0 opening) + shear over the elastic part of Δu_s. It is the
+    // work the contact forces take from the bodies, so the balance closes whatever the geometry does.
     let energy_j = if was_active {
-        st.energy_j + 0.5 * (st.normal_force_n + n_force) * (depth_m - st.overlap_m)
+        st.energy_j
+            - 0.5 * (st.normal_force_n + n_force) * normal.dot(&du)
             - 0.5 * (s_rot + s_new).dot(&(dus - du_slip))
     } else {
         0.5 * n_force * depth_m.max(0.0) - 0.5 * s_new.dot(&(dus - du_slip))
