@@ -48,8 +48,8 @@ from skimage.segmentation import watershed
 scan, ours5_path, ours_path = sys.argv[1:4]
 vol = tifffile.imread(scan)
 print(f"volume {vol.shape} {vol.dtype}; python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-      f"scikit-image {skimage.__version__}, SimpleITK {sitk.Version_VersionString()}, edt {getattr(edt, '__version__', '?')}, "
-      f"cc3d {getattr(cc3d, '__version__', '?')}")
+      f"scikit-image {skimage.__version__}, SimpleITK {sitk.Version_VersionString()}, edt {__import__('importlib.metadata').metadata.version('edt')}, "
+      f"cc3d {__import__('importlib.metadata').metadata.version('connected-components-3d')}")
 peer = {}
 def timed(name, tool, f, *a, **k):
     c0, w0 = time.process_time(), time.perf_counter()
