@@ -25,10 +25,17 @@ fn tet_faces(v: &[Point3<f64>; 4]) -> Vec<Vec<u32>> {
 }
 
 pub fn pack_model(n: usize, inflate: f64, threads: usize) -> Model {
+    pack_model_with(n, inflate, threads, false)
+}
+
+/// The pack; with `bonded`, all cubes touch (no gap) and form one grain whose tetrahedra are
+/// bonded on every shared face (the Kuhn triangulation is conforming across cubes).
+pub fn pack_model_with(n: usize, inflate: f64, threads: usize, bonded: bool) -> Model {
     let h = 100e-6;
-    let gap = 2e-6;
+    let gap = if bonded { 0.0 } else { 2e-6 };
     let paths = [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]];
     let (mut shapes, mut poses, mut ids, mut grains) = (vec![], vec![], vec![], vec![]);
+    let mut tets: Vec<[Point3<f64>; 4]> = vec![];
     let mut g = 0u32;
     for i in 0..n {
         for j in 0..n {
@@ -47,7 +54,8 @@ pub fn pack_model(n: usize, inflate: f64, threads: usize) -> Model {
                     shapes.push(s);
                     poses.push((c, q));
                     ids.push(ids.len() as u32);
-                    grains.push(g);
+                    grains.push(if bonded { 0 } else { g });
+                    tets.push(v);
                 }
                 g += 1;
             }
@@ -72,7 +80,41 @@ pub fn pack_model(n: usize, inflate: f64, threads: usize) -> Model {
         density_scaling: 1.0,
         bond: None,
     };
-    Model::new(shapes, poses, ids, grains, 2650.0, vec![Fix::Free; n], vec![wall], vec![], params, threads).unwrap()
+    let mut contacts = vec![];
+    if bonded {
+        // shared faces: triangles with the same (quantised) vertex set
+        let key =
+            |p: &Point3<f64>| [(p.x * 1e9).round() as i64, (p.y * 1e9).round() as i64, (p.z * 1e9).round() as i64];
+        let mut faces: std::collections::HashMap<[[i64; 3]; 3], Vec<(usize, [Point3<f64>; 3])>> = Default::default();
+        for (t, v) in tets.iter().enumerate() {
+            for skip in 0..4 {
+                let tri: Vec<Point3<f64>> = (0..4).filter(|&k| k != skip).map(|k| v[k]).collect();
+                let mut k3 = [key(&tri[0]), key(&tri[1]), key(&tri[2])];
+                k3.sort();
+                faces.entry(k3).or_default().push((t, [tri[0], tri[1], tri[2]]));
+            }
+        }
+        let mut pairs: Vec<(usize, usize, [Point3<f64>; 3])> =
+            faces.values().filter(|f| f.len() == 2).map(|f| (f[0].0.min(f[1].0), f[0].0.max(f[1].0), f[0].1)).collect();
+        pairs.sort_by_key(|p| (p.0, p.1));
+        let bp = bbm_sim::bond::BondParams::default();
+        let pose =
+            |i: usize| nalgebra::Isometry3::from_parts(nalgebra::Translation3::from(poses[i].0.coords), poses[i].1);
+        for (a, b, tri) in pairs {
+            let c = Point3::from((tri[0].coords + tri[1].coords + tri[2].coords) / 3.0);
+            let mut nrm = (tri[1] - tri[0]).cross(&(tri[2] - tri[0]));
+            let area = 0.5 * nrm.norm();
+            if nrm.dot(&(poses[b].0 - poses[a].0)) < 0.0 {
+                nrm = -nrm;
+            }
+            let bond =
+                bbm_sim::bond::Bond::new(c, nrm, area, shapes[a].enclosing_radius_m, shapes[b].enclosing_radius_m, &bp);
+            let mut ct = bbm_sim::contact::Contact::new(a as u32, b as u32);
+            ct.bond = Some(bond.attached(&pose(a), &pose(b)));
+            contacts.push(ct);
+        }
+    }
+    Model::new(shapes, poses, ids, grains, 2650.0, vec![Fix::Free; n], vec![wall], contacts, params, threads).unwrap()
 }
 
 fn bench(c: &mut Criterion) {
@@ -111,6 +153,38 @@ fn bench(c: &mut Criterion) {
             1e3 * el / steps,
             cs / el,
             1e6 * el / cs,
+            m.bodies.len() as f64 * steps / el
+        );
+        group.bench_function(format!("step/threads={threads}"), |b| b.iter(|| m.step().unwrap()));
+    }
+    group.finish();
+    // the bonded pack: one grain, every shared face bonded
+    let name = format!("bonded{}", 6 * n * n * n);
+    let mut group = c.benchmark_group(&name);
+    group.sample_size(10);
+    for threads in [1usize, 2] {
+        let mut m = pack_model_with(n, 0.0, threads, true);
+        for _ in 0..50 {
+            m.step().unwrap();
+        }
+        let (s0, c0, t0) = (m.step, m.contact_steps, Instant::now());
+        for _ in 0..200 {
+            m.step().unwrap();
+        }
+        let el = t0.elapsed().as_secs_f64();
+        let steps = (m.step - s0) as f64;
+        let cs = (m.contact_steps - c0) as f64;
+        let counts = m.counts();
+        eprintln!(
+            "{name} threads={threads}: {} blocks, {} intact bonds, {:.0} contact evaluations/step, {:.3} ms/step, \
+             {:.3e} contact-steps/s ({:.3} us each), {:.3e} bond-steps/s, {:.3e} body-steps/s",
+            m.bodies.len(),
+            counts.intact_bonds,
+            cs / steps,
+            1e3 * el / steps,
+            cs / el,
+            1e6 * el / cs,
+            counts.intact_bonds as f64 * steps / el,
             m.bodies.len() as f64 * steps / el
         );
         group.bench_function(format!("step/threads={threads}"), |b| b.iter(|| m.step().unwrap()));

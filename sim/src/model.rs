@@ -397,26 +397,51 @@ impl Model {
                 })
                 .collect()
         });
+        // status per contact: 0 = not evaluated or found separated while dead (nothing to scatter,
+        // its record untouched but for the cached axis), 1 = evaluated, dead after, 3 = evaluated, live
+        let mut status = vec![0u8; self.contacts.len()];
+        for &i in &touched {
+            status[i as usize] = 1;
+        }
+        let eps_rel = 1e-12;
         self.pool.install(|| {
-            let mut flags = vec![false; self.contacts.len()];
-            for &i in &touched {
-                flags[i as usize] = true;
-            }
-            self.contacts.par_iter_mut().zip(flags.par_iter()).with_min_len(64).filter(|(_, f)| **f).for_each(
-                |(c, _)| {
+            self.contacts
+                .par_iter_mut()
+                .zip(status.par_iter_mut())
+                .with_min_len(64)
+                .filter(|(_, st)| **st != 0)
+                .for_each(|(c, st)| {
                     let (a, b) = (c.a as usize, c.b as usize);
-                    if c.bond.as_ref().is_none_or(|b| !b.is_intact()) && !tight[a].overlaps(&tight[b]) {
+                    let bonded_intact = c.bond.as_ref().is_some_and(|b| b.is_intact());
+                    if !bonded_intact && !c.linear.active {
+                        // dead pair: only a separation test, no writes unless it now penetrates
+                        let eps = eps_rel * shapes[a].enclosing_radius_m.min(shapes[b].enclosing_radius_m);
+                        let separated = !tight[a].overlaps(&tight[b])
+                            || crate::geom::penetration_cached(
+                                &posed[a].posed(),
+                                &posed[b].posed(),
+                                eps,
+                                &mut c.sep_axis,
+                            )
+                            .is_none();
+                        if separated {
+                            *st = 0;
+                            return;
+                        }
+                    } else if !bonded_intact && !tight[a].overlaps(&tight[b]) {
                         c.out = Default::default();
                         c.out.residual_j = c.linear.deactivate();
+                        *st = if c.bond.is_some() { 3 } else { 1 };
                         return;
                     }
                     with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
-                },
-            );
+                    *st = if c.bond.is_some() || c.linear.active { 3 } else { 1 };
+                });
         });
+        let evaluated_all = touched.len() as u64;
+        let touched: Vec<u32> = touched.into_iter().filter(|&i| status[i as usize] != 0).collect();
         for &i in &touched {
-            let c = &self.contacts[i as usize];
-            self.live[i as usize] = c.bond.is_some() || c.linear.active;
+            self.live[i as usize] = status[i as usize] == 3;
         }
         self.touched = touched;
         let nw = self.walls.len();
@@ -454,7 +479,6 @@ impl Model {
         let mut bond_strain = 0.0;
         let mut slip = 0.0;
         let mut residual = 0.0;
-        let mut evaluated = 0u64;
         let gersh = |n: &Vector3<f64>, kn: f64, ks: f64| n.map(|x| kn * x * x + ks * (1.0 - x * x));
         let rot_k = |r: &Vector3<f64>, k: f64| {
             Vector3::new(r.y * r.y + r.z * r.z, r.x * r.x + r.z * r.z, r.x * r.x + r.y * r.y) * k
@@ -462,7 +486,6 @@ impl Model {
         for &ci in &self.touched {
             let c = &self.contacts[ci as usize];
             let o = &c.out;
-            evaluated += o.evaluated as u64;
             slip += o.slip_j;
             residual += o.residual_j;
             strain += c.linear.strain_energy_j();
@@ -531,7 +554,7 @@ impl Model {
                 });
             }
         }
-        self.contact_steps += evaluated;
+        self.contact_steps += evaluated_all;
         self.energy.strain_j = strain;
         self.energy.bond_strain_j = bond_strain;
         self.energy.slip_j += slip;
