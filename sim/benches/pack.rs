@@ -24,6 +24,9 @@ fn tet_faces(v: &[Point3<f64>; 4]) -> Vec<Vec<u32>> {
     }
 }
 
+/// A tetrahedron's face: (tetrahedron index, its three vertices).
+type FaceOf = (usize, [Point3<f64>; 3]);
+
 pub fn pack_model(n: usize, inflate: f64, threads: usize) -> Model {
     pack_model_with(n, inflate, threads, false)
 }
@@ -85,7 +88,7 @@ pub fn pack_model_with(n: usize, inflate: f64, threads: usize, bonded: bool) -> 
         // shared faces: triangles with the same (quantised) vertex set
         let key =
             |p: &Point3<f64>| [(p.x * 1e9).round() as i64, (p.y * 1e9).round() as i64, (p.z * 1e9).round() as i64];
-        let mut faces: std::collections::HashMap<[[i64; 3]; 3], Vec<(usize, [Point3<f64>; 3])>> = Default::default();
+        let mut faces: std::collections::HashMap<[[i64; 3]; 3], Vec<FaceOf>> = Default::default();
         for (t, v) in tets.iter().enumerate() {
             for skip in 0..4 {
                 let tri: Vec<Point3<f64>> = (0..4).filter(|&k| k != skip).map(|k| v[k]).collect();
