@@ -474,10 +474,21 @@ fn build(
         stats.removed_interior_points += before - interior.len();
         splits.sort_unstable();
         splits.dedup();
+        // One edge map per round, patched after each split: rebuilding it per split made
+        // recovery quadratic and coarse grains (few, long surface edges) took minutes.
+        let mut e = directed_edges(surf);
         for (u, v) in splits {
-            let e = directed_edges(surf);
             if let (Some(&t1), Some(&t2)) = (e.get(&(u, v)), e.get(&(v, u))) {
                 split_edge(surf, t1 as usize, t2 as usize, u, v);
+                e.remove(&(u, v));
+                e.remove(&(v, u));
+                let n = surf.triangles.len();
+                for t in [t1 as usize, t2 as usize, n - 2, n - 1] {
+                    let tr = surf.triangles[t];
+                    for k in 0..3 {
+                        e.insert((tr[k], tr[(k + 1) % 3]), t as u32);
+                    }
+                }
                 stats.steiner_points += 1;
             }
         }
