@@ -182,6 +182,12 @@ pub struct Model {
     pub contact_steps: u64,
     pub broadphase_rebuilds: u64,
     needs_rebuild: bool,
+    /// Pairs that carry a bond record (intact or broken), `(min, max)` body indices; fixed at setup.
+    bonded_pairs: std::collections::HashSet<(u32, u32)>,
+    /// Fragment of each body over intact bonds ([`crate::fracture::fragments`]), and how many
+    /// breaks it accounts for. Unbonded pairs inside one fragment never reach the contact list.
+    fragment: Vec<u32>,
+    fragment_breaks: usize,
     initial_recorded: bool,
     /// Largest energy input seen so far (watchdog reference), J.
     input_peak_j: f64,
@@ -305,6 +311,9 @@ impl Model {
             contact_steps: 0,
             broadphase_rebuilds: 0,
             needs_rebuild: true,
+            bonded_pairs: Default::default(),
+            fragment: Vec::new(),
+            fragment_breaks: usize::MAX,
             initial_recorded: false,
             input_peak_j: 0.0,
             pool,
@@ -312,6 +321,7 @@ impl Model {
             linear_on_bonded_faces: false,
             watchdog_energy_factor: 1.5,
         };
+        m.bonded_pairs = m.contacts.iter().filter(|c| c.bond.is_some()).map(|c| (c.a.min(c.b), c.a.max(c.b))).collect();
         m.update_caches();
         m.compute_forces();
         m.choose_dt();
@@ -347,11 +357,23 @@ impl Model {
         for (inf, t) in self.inflated.iter_mut().zip(&self.tight) {
             *inf = t.inflate(margin);
         }
+        if self.fragment_breaks != self.breaks.len() {
+            let intact = self.contacts.iter().filter(|c| c.bond.as_ref().is_some_and(|b| b.is_intact()));
+            self.fragment = crate::fracture::fragments(self.bodies.len(), intact.map(|c| (c.a, c.b)));
+            self.fragment_breaks = self.breaks.len();
+        }
         let bodies = &self.bodies;
         let inflated = &self.inflated;
+        let fragment = &self.fragment;
+        let bonded_pairs = &self.bonded_pairs;
+        // Blocks of one intact fragment move together up to elastic bond strains, so their
+        // edge- and vertex-touching unbonded neighbours carry no contact: skipping them removes
+        // ~95% of the narrow phase of a tetrahedral grain (docs/sim.md, "Contacts inside a
+        // fragment"). A break regroups the fragments and rebuilds this list.
         let pairs = self.pool.install(|| {
             candidate_pairs(inflated, |i, j| {
-                bodies[i as usize].fix == Fix::Fixed && bodies[j as usize].fix == Fix::Fixed
+                (bodies[i as usize].fix == Fix::Fixed && bodies[j as usize].fix == Fix::Fixed)
+                    || (fragment[i as usize] == fragment[j as usize] && !bonded_pairs.contains(&(i.min(j), i.max(j))))
             })
         });
         let old = std::mem::take(&mut self.contacts);
@@ -539,6 +561,7 @@ impl Model {
         for &ci in &self.touched {
             let c = &self.contacts[ci as usize];
             if let Some(ev) = c.out.broke {
+                self.needs_rebuild = true;
                 let area = c.bond.as_ref().map(|b| b.face_area_m2()).unwrap_or(0.0);
                 self.energy.broken_bond_j += ev.released_energy_j;
                 self.breaks.push(BreakRecord {
