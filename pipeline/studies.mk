@@ -1,12 +1,14 @@
 # The studies: each sets the parameters of its stage chain.
 
-# --- demo: column3, coarse blocks and density scaling so it finishes in minutes on 2 cores.
+# --- demo: column3, coarse blocks, density scaling 1e4 and a 0.5 m/s plate so it finishes in
+# about a minute on 2 cores (the paper's 0.035 m/s with real density is the column3 target).
 DEMO_EDGE_UM ?= 150
 DEMO_PHANTOM_ARGS ?=
 DEMO_SCENE_ARGS ?=
 $(OUT)/demo/%: PHANTOM_ARGS = column3 --seed 1 $(DEMO_PHANTOM_ARGS)
 $(OUT)/demo/%: MESH_ARGS = --edge-um $(DEMO_EDGE_UM)
-$(OUT)/demo/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 80 --density-scaling 1e4 --overlap-tolerance-um 15 $(DEMO_SCENE_ARGS)
+$(OUT)/demo/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 150 --density-scaling 1e4 --plate-speed-m-per-s 0.5 \
+	--settle-steps 200 --overlap-tolerance-um 40 $(DEMO_SCENE_ARGS)
 demo: $(OUT)/demo/report.html
 
 # --- column3 / column3-spheres: the paper's three-grain columns at 60 um blocks (Fig. 6, Tables 3-4).

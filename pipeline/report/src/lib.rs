@@ -108,15 +108,20 @@ fn num(v: &Option<Value>, keys: &[&str]) -> Option<f64> {
     keys.iter().find_map(|k| find_key(v, k).and_then(Value::as_f64))
 }
 
-fn text(v: &Option<Value>, keys: &[&str]) -> Option<String> {
-    let v = v.as_ref()?;
-    keys.iter().find_map(|k| {
-        find_key(v, k).and_then(|x| match x {
-            Value::String(s) => Some(s.clone()),
-            Value::Number(n) => Some(n.to_string()),
-            _ => None,
-        })
-    })
+/// The first grain to split into two large fragments; "none" when the run reported that no grain did.
+fn first_fracture(summary: &Option<Value>) -> Option<String> {
+    let v = find_key(summary.as_ref()?, "first_fractured_grain")?;
+    match v {
+        Value::Null => Some("none (no grain split into two large fragments)".to_string()),
+        Value::Object(o) => Some(
+            ["grain", "label", "time_s"]
+                .iter()
+                .filter_map(|k| o.get(*k).map(|x| format!("{k} {x}")))
+                .collect::<Vec<_>>()
+                .join(", "),
+        ),
+        other => Some(other.to_string()),
+    }
 }
 
 /// One line of the headline table: what, our value, the unit, the paper's value if any.
@@ -136,7 +141,13 @@ pub fn headlines(run: &Run) -> Vec<Headline> {
     let true_grains = num(&run.segment, &["grains_true"]).or_else(|| {
         run.phantom.as_ref().and_then(|p| find_key(p, "grains")).and_then(Value::as_array).map(|a| a.len() as f64)
     });
-    let blocks = num(&run.mesh, &["total_blocks", "blocks_total", "block_count"]);
+    let blocks = run
+        .mesh
+        .as_ref()
+        .and_then(|m| m.get("totals"))
+        .and_then(|t| t.get("blocks"))
+        .and_then(Value::as_f64)
+        .or_else(|| num(&run.mesh, &["total_blocks", "block_count"]));
     let m_to_mm = |x: Option<f64>| x.map(|x| x * 1e3);
     vec![
         Headline { what: "grains in the phantom (truth)", value: fmt(true_grains, 0), unit: "" },
@@ -155,11 +166,7 @@ pub fn headlines(run: &Run) -> Vec<Headline> {
             value: fmt(m_to_mm(num(&run.summary, &["displacement_at_peak_m"])), 5),
             unit: "mm",
         },
-        Headline {
-            what: "first grain to fracture",
-            value: text(&run.summary, &["first_fractured_grain", "first_fracture_grain"]),
-            unit: "",
-        },
+        Headline { what: "first grain to fracture", value: first_fracture(&run.summary), unit: "" },
         Headline {
             what: "breakage energy",
             value: fmt(num(&run.summary, &["breakage_energy_n_per_m"]), 2),
