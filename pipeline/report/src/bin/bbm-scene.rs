@@ -7,8 +7,9 @@ use clap::Parser;
 use std::path::PathBuf;
 
 /// Make a bbm-simulate scene file (1D compression between plates) for a blocks file.
+/// An option given twice takes its last value, so pipeline defaults can be overridden.
 #[derive(Parser)]
-#[command(version)]
+#[command(version, args_override_self = true)]
 struct Args {
     /// blocks.json written by bbm-mesh.
     input: PathBuf,
