@@ -45,6 +45,7 @@ help:
 # the files untouched when nothing did, so the stage rules below rerun only on real changes.
 tools:
 ifeq ($(BUILD),1)
+	@echo "building the release binaries (the first time takes several minutes)..."
 	@cd $(ROOT) && $(CARGO) build --release --quiet -p bbm-phantom -p bbm-segment -p bbm-mesh -p bbm-sim -p bbm-report
 endif
 $(TOOLS): tools ;

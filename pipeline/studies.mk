@@ -11,21 +11,25 @@ $(OUT)/demo/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 150 --den
 	--settle-steps 200 --overlap-tolerance-um 40 $(DEMO_SCENE_ARGS)
 demo: $(OUT)/demo/report.html
 
-# --- column3 / column3-spheres: the paper's three-grain columns at 60 um blocks (Fig. 6, Tables 3-4).
+# --- column3 / column3-spheres: the paper's three-grain columns (Fig. 6, Tables 3-4). The paper used
+# 60 um blocks at 0.035 m/s with real density; that is ~10^5 steps of ~10^4 blocks, hours here, so the
+# default is 100 um blocks, density scaling 1e4 and a 0.5 m/s plate (override COLUMN3_* to go finer).
+COLUMN3_EDGE_UM ?= 100
+COLUMN3_SCENE_ARGS ?= --density-scaling 1e4 --plate-speed-m-per-s 0.5 --settle-steps 200
 $(OUT)/column3/%: PHANTOM_ARGS = column3 --seed 1
-$(OUT)/column3/%: MESH_ARGS = --edge-um 60
-$(OUT)/column3/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 120 --density-scaling 100 --overlap-tolerance-um 15
+$(OUT)/column3/%: MESH_ARGS = --edge-um $(COLUMN3_EDGE_UM)
+$(OUT)/column3/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 150 --overlap-tolerance-um 40 $(COLUMN3_SCENE_ARGS)
 column3: $(OUT)/column3/report.html
 
 $(OUT)/column3-spheres/%: PHANTOM_ARGS = column3 --seed 1
-$(OUT)/column3-spheres/%: MESH_ARGS = --edge-um 60 --shape sphere
-$(OUT)/column3-spheres/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 120 --density-scaling 100 --overlap-tolerance-um 15
+$(OUT)/column3-spheres/%: MESH_ARGS = --edge-um $(COLUMN3_EDGE_UM) --shape sphere
+$(OUT)/column3-spheres/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 150 --overlap-tolerance-um 40 $(COLUMN3_SCENE_ARGS)
 column3-spheres: $(OUT)/column3-spheres/report.html
 
 # --- grain: one rough grain between plates (Fig. 2b, Table 2).
 $(OUT)/grain/%: PHANTOM_ARGS = grain --seed 1
-$(OUT)/grain/%: MESH_ARGS = --edge-um 60
-$(OUT)/grain/%: SCENE_ARGS = --max-displacement-um 120 --density-scaling 100
+$(OUT)/grain/%: MESH_ARGS = --edge-um 80
+$(OUT)/grain/%: SCENE_ARGS = --max-displacement-um 120 --density-scaling 1e4 --plate-speed-m-per-s 0.5 --settle-steps 200
 grain: $(OUT)/grain/report.html
 
 # --- cube: the calibration cube is filled from its exact surface, not a scan (Fig. 2a, Table 2).
