@@ -158,9 +158,8 @@ fn bonded_tet_cluster_spins_as_one_rigid_body() {
 }
 
 #[test]
-#[ignore = "fails on the engine as of this commit: imbalance 12 % of the work at the peak (accounted > input), from \
-            the linear-law strain energy ½N²/kn of edge/vertex contacts whose kn grows with the overlap; \
-            docs/sim-bond.md integration note 7"]
+// Was #[ignore]d at 12 % imbalance while the strain energy was ½N²/kn; passes since the engine
+// accumulates the contacts' elastic work (docs/sim.md).
 fn bonded_tet_cube_crushed_between_plates_balances_energy_to_peak() {
     // The Kuhn cube of six bonded tets between a fixed bottom plate and a top plate moving down
     // at the paper's 0.035 m/s: the bonds on the inclined internal faces fail; up to the peak
@@ -200,4 +199,34 @@ fn bonded_tet_cube_crushed_between_plates_balances_energy_to_peak() {
         worst_to_peak < 0.01 * work_at_peak,
         "energy imbalance {worst_to_peak:e} J up to the peak, work {work_at_peak:e} J"
     );
+}
+
+/// Regression (the column3 demo ran at 15 steps/s): the unbonded, edge-touching neighbours of an
+/// intact bonded grain must not reach the contact list, while the same blocks unbonded must.
+#[test]
+fn edge_touching_neighbours_inside_an_intact_fragment_are_left_out_of_the_contact_list() {
+    let blocks = cube_tets(0, 0, [0.0; 3], H_UM);
+    let faces = shared_faces(&blocks);
+    let dir = tempfile::tempdir().unwrap();
+    let p = write_case(dir.path(), &blocks_file(blocks.clone(), "um", faces), scene());
+    let sc = read_scene(&p).unwrap();
+    let bonded = build(&sc, dir.path(), sc.timestep.dt_factor, 1).unwrap().model;
+    assert_eq!(bonded.contacts.iter().filter(|c| c.bond.is_some()).count(), 6);
+    assert!(
+        bonded.contacts.iter().all(|c| c.bond.is_some()),
+        "an unbonded pair inside the intact cube reached the contact list"
+    );
+
+    let mut unbonded_scene = scene();
+    unbonded_scene["materials"].as_object_mut().unwrap().remove("bond");
+    let dir2 = tempfile::tempdir().unwrap();
+    let p2 = write_case(
+        dir2.path(),
+        &blocks_file(blocks, "um", shared_faces(&cube_tets(0, 0, [0.0; 3], H_UM))),
+        unbonded_scene,
+    );
+    let sc2 = read_scene(&p2).unwrap();
+    let loose = build(&sc2, dir2.path(), sc2.timestep.dt_factor, 1).unwrap().model;
+    // Six Kuhn tetrahedra: every pair touches (all share the main diagonal), none is bonded.
+    assert_eq!(loose.contacts.len(), 15, "unbonded blocks must all be candidates");
 }
