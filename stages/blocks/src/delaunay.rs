@@ -116,8 +116,10 @@ pub fn brio_order(points: &[[f64; 3]], seed: u64) -> Vec<u32> {
     }
     bounds.push(0);
     bounds.reverse();
+    // Keys computed once per point (not per comparison: that was ~13 % of a column3 run).
+    let keys: Vec<u64> = (0..n as u32).map(key).collect();
     for w in bounds.windows(2) {
-        order[w[0]..w[1]].sort_by_key(|&i| (key(i), i));
+        order[w[0]..w[1]].sort_unstable_by_key(|&i| (keys[i as usize], i));
     }
     order
 }
