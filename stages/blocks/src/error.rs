@@ -15,6 +15,10 @@ pub enum BlocksError {
     #[error("bad size: {detail}")]
     BadSize { detail: String },
 
+    /// The surface has edges shorter than the minimum block edge.
+    #[error("surface has {short} edges shorter than --min-edge-um {min_um} um (shortest {shortest_um:.3} um); blocks take the surface's edges, so remesh the surface coarser (--surface-edge-um) or lower --min-edge-um")]
+    ShortSurfaceEdge { short: usize, shortest_um: f64, min_um: f64 },
+
     /// Boundary recovery did not converge.
     #[error("could not recover {missing} surface triangles as block faces after {rounds} rounds; remesh the surface more isotropically (--surface-edge-um) or use a smaller --edge-um")]
     Recovery { missing: usize, rounds: usize },

@@ -50,6 +50,9 @@ pub struct FillOptions {
     pub grade_depth: f64,
     /// Sliver-perturbation rounds.
     pub perturb_rounds: usize,
+    /// Refuse a surface (after refinement) with an edge shorter than this, µm; 0 = no check.
+    /// Blocks inherit the surface's edges, so a shorter surface edge means shorter blocks.
+    pub min_surface_edge_um: f64,
 }
 
 impl FillOptions {
@@ -65,6 +68,7 @@ impl FillOptions {
             grade: false,
             grade_depth: 2.0,
             perturb_rounds: 8,
+            min_surface_edge_um: 0.0,
         }
     }
 }
@@ -97,6 +101,28 @@ pub struct TetMesh {
     /// The refined surface (vertices = `points[..n_surface]`).
     pub surface: TriMesh,
     pub stats: FillStats,
+}
+
+/// Refuse a surface with edges shorter than `min_um` (counted once per undirected edge).
+pub fn check_min_edge(m: &TriMesh, min_um: f64) -> Result<(), BlocksError> {
+    let mut short = 0usize;
+    let mut shortest = f64::INFINITY;
+    for t in &m.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if a < b {
+                let l = dist(&m.vertices[a as usize], &m.vertices[b as usize]);
+                shortest = shortest.min(l);
+                if l < min_um {
+                    short += 1;
+                }
+            }
+        }
+    }
+    if short > 0 {
+        return Err(BlocksError::ShortSurfaceEdge { short, shortest_um: shortest, min_um });
+    }
+    Ok(())
 }
 
 /// Check a surface is closed and consistently oriented: every directed edge once, with its
@@ -514,6 +540,9 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
     refine_surface(&mut surf, 1.25 * o.surface_edge_um);
     jitter_flat_patches(&mut surf, 0.15, &mut rng);
     delaunay_flip_flat(&mut surf);
+    if o.min_surface_edge_um > 0.0 {
+        check_min_edge(&surf, o.min_surface_edge_um)?;
+    }
     stats.surface_volume_um3 = surf.signed_volume();
     let idx_tris = surf.triangles.clone();
     let idx_verts = surf.vertices.clone();

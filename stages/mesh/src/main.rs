@@ -32,7 +32,9 @@ struct Args {
     /// Target maximum block edge, µm.
     #[arg(long, default_value_t = 60.0)]
     edge_um: f64,
-    /// Minimum block edge for the in-bounds report, µm (default: edge / 3).
+    /// Minimum block edge, µm (default: edge / 3, then only reported). Given explicitly, a grain
+    /// whose prepared surface (remeshed, refined) has a shorter edge is refused; interior and
+    /// boundary-recovery edges are still only reported (edges_in_bounds_fraction in mesh.json).
     #[arg(long)]
     min_edge_um: Option<f64>,
     /// Target block count per grain instead of --edge-um (sized by mean block volume).
@@ -235,6 +237,7 @@ fn run(args: Args) -> Result<()> {
     let mut base = FillOptions::for_edge(args.edge_um);
     base.seed = args.seed;
     base.grade = args.grade;
+    base.min_surface_edge_um = args.min_edge_um.unwrap_or(0.0);
     if let Some(s) = args.surface_edge_um {
         if s.is_nan() || s <= 0.0 {
             bail!("--surface-edge-um {s} must be positive");
@@ -325,6 +328,7 @@ fn run(args: Args) -> Result<()> {
             "input": args.input.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
             "edge_um": args.edge_um,
             "min_edge_um": min_edge,
+            "min_edge_enforced_on_surface": args.min_edge_um.is_some(),
             "blocks": args.blocks,
             "surface_edge_um": base.surface_edge_um,
             "grade": args.grade,

@@ -103,6 +103,8 @@ fn bad_input_is_refused_without_outputs() {
     assert_refused(&["--edge-um", "2000"], &good, &out, "edge larger than the grain");
     assert_refused(&["--edge-um", "-5"], &good, &out, "negative edge");
     assert_refused(&["--merge"], &good, &out, "merge");
+    // The refined 500 µm cube at 100 µm has surface edges near 62.5-125 µm: 90 is refused.
+    assert_refused(&["--edge-um", "100", "--min-edge-um", "90"], &good, &out, "surface edges below --min-edge-um");
     let mut open = cube(500.0, [0.0; 3]);
     open.triangles.pop();
     let hole = d.path().join("open.stl");
@@ -111,6 +113,35 @@ fn bad_input_is_refused_without_outputs() {
     let txt = d.path().join("x.obj");
     std::fs::write(&txt, "nope").unwrap();
     assert_refused(&[], &txt, &out, "unknown format");
+}
+
+#[test]
+fn min_edge_um_is_enforced_on_the_surface() {
+    let d = tempfile::tempdir().unwrap();
+    let stl = d.path().join("cube.stl");
+    write_stl(&cube(500.0, [0.0; 3]), &stl);
+    let run = |min: &str, out: &Path| {
+        bin()
+            .arg(&stl)
+            .arg("--out")
+            .arg(out)
+            .args(["--edge-um", "100", "--min-edge-um", min, "--quiet"])
+            .output()
+            .unwrap()
+    };
+    let bad = d.path().join("bad");
+    let r = run("90", &bad);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("shorter than --min-edge-um 90"), "{err}");
+    assert!(!bad.exists());
+    // Below the shortest refined surface edge it passes, and mesh.json says it was enforced.
+    let ok = d.path().join("ok");
+    let r = run("30", &ok);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let rep: MeshReport = serde_json::from_slice(&std::fs::read(ok.join("mesh.json")).unwrap()).unwrap();
+    assert_eq!(rep.parameters["min_edge_enforced_on_surface"], true);
+    let surf = bbm_surface::io::read_stl(&ok.join("surfaces/grain-1.stl"), &Default::default()).unwrap();
+    assert!(!surf.triangles.is_empty());
 }
 
 #[test]
