@@ -62,3 +62,63 @@ convergence: $(OUT)/convergence/convergence.json
 
 report:
 	@for d in $(OUT)/*/; do [ -d "$$d" ] && $(REPORT) "$$d" --out "$$d" --quiet && echo "report: $$d/report.html" || true; done
+
+# --- sensitivity: the paper's Fig. 3, one parameter at a time on a coarse cube. One specimen
+# (cube.stl filled with SENS_BLOCKS blocks) is copied into every variant folder
+# out/sensitivity/<name>/mesh/, so each variant only redoes scene and sim. A variant is the base
+# scene with one flag changed, named <parameter>-<value>; each parameter gets one chart
+# out/sensitivity/<parameter>.svg (base, low and high force–displacement curves, via bbm-curves).
+# The plate stiffness default is modulus-based (kn = A·E/R per block, about 2e7 N/m for one face
+# of a 600-block cube's tetrahedron flat on the plate), so its variants bracket that.
+CURVES ?= $(BIN)/bbm-curves
+$(CURVES): tools ;
+SENS_BLOCKS ?= 600
+SENS_SCENE_ARGS ?= --density-scaling 1e4 --plate-speed-m-per-s 0.5 --settle-steps 100 --max-displacement-um 40 \
+	--history-every 10
+SENS_PARAMS := bond-strength bond-kappa bond-modulus friction radius plate-kn
+SENS_bond-strength := 200 400
+SENS_bond-strength_FLAG := --bond-strength-mpa
+SENS_bond-strength_TITLE := bond strength (MPa; base 290)
+SENS_bond-kappa := 1.5 3
+SENS_bond-kappa_FLAG := --bond-kappa
+SENS_bond-kappa_TITLE := bond normal-to-shear stiffness ratio (base 2)
+SENS_bond-modulus := 50 90
+SENS_bond-modulus_FLAG := --bond-modulus-gpa
+SENS_bond-modulus_TITLE := bond modulus (GPa; base 70)
+SENS_friction := 0.3 0.7
+SENS_friction_FLAG := --friction
+SENS_friction_TITLE := friction coefficient (base 0.5)
+SENS_radius := 0.8 1.0
+SENS_radius_FLAG := --bond-radius-multiplier
+SENS_radius_TITLE := bond radius multiplier (base 1)
+SENS_plate-kn := 1e7 5e7
+SENS_plate-kn_FLAG := --plate-stiffness-n-per-m
+SENS_plate-kn_TITLE := plate stiffness (N/m; base modulus-based)
+sens := $(OUT)/sensitivity
+$(sens)/specimen/cube.stl: $(PHANTOM)
+	@mkdir -p $(@D)
+	$(PHANTOM) cube --out $(@D) --quiet
+$(sens)/specimen/mesh/blocks.json: $(sens)/specimen/cube.stl $(MESH)
+	@mkdir -p $(@D)
+	$(MESH) $< --out $(@D) --blocks $(SENS_BLOCKS) --threads $(THREADS) --quiet
+$(sens)/%/mesh/blocks.json: $(sens)/specimen/mesh/blocks.json
+	@mkdir -p $(@D)
+	cp $< $@
+$(sens)/base/%: SCENE_ARGS = $(SENS_SCENE_ARGS)
+# sens_param,PARAM: the variants' scene flags and the chart rule of one parameter.
+define sens_param
+$(foreach v,$(SENS_$(1)),$(eval $(sens)/$(1)-$(v)/%: SCENE_ARGS = $(SENS_SCENE_ARGS) $(SENS_$(1)_FLAG) $(v)))
+$(sens)/$(1).svg: $(sens)/base/sim/summary.json $(foreach v,$(SENS_$(1)),$(sens)/$(1)-$(v)/sim/summary.json) $(CURVES)
+	$(CURVES) $(sens)/base $(foreach v,$(SENS_$(1)),$(sens)/$(1)-$(v)) --out $$@ --title "$(SENS_$(1)_TITLE)"
+endef
+$(foreach p,$(SENS_PARAMS),$(eval $(call sens_param,$(p))))
+sens_runs := base $(foreach p,$(SENS_PARAMS),$(foreach v,$(SENS_$(p)),$(p)-$(v)))
+.PHONY: sensitivity
+sensitivity: $(foreach p,$(SENS_PARAMS),$(sens)/$(p).svg)
+	@for r in $(sens_runs); do printf '%-20s %s\n' "$$r" "$$(grep -m1 '"peak_load_n"' $(sens)/$$r/sim/summary.json | tr -d ' ,')"; done
+	@echo "charts: $(foreach p,$(SENS_PARAMS),$(sens)/$(p).svg)"
+
+# convergence, final step: peak load against block edge, and the coarsest edge within 2% of the finest.
+$(OUT)/convergence/peaks.svg: $(conv_summaries) $(CURVES)
+	$(CURVES) $(foreach e,$(CONV_EDGES_UM),$(OUT)/convergence/e$(e)) --out $@ --peaks-against "block edge (µm)"
+convergence: $(OUT)/convergence/peaks.svg

@@ -168,7 +168,7 @@ pub fn coarsest_within(points: &[PeakPoint], tolerance: f64) -> Option<&PeakPoin
 }
 
 /// Peak load against the number in the folder names, each point labelled by its folder, with the
-/// ±tolerance band of the finest run drawn as two dashed-free lines.
+/// ±tolerance band of the finest run drawn as two horizontal lines.
 pub fn peaks_chart(points: &[PeakPoint], x_name: &str, tolerance: f64, title: &str) -> Chart {
     let mut chart = Chart::new(title, x_name, "peak load (N)").with_series(Series::new(
         "peak load",
