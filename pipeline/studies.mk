@@ -40,7 +40,7 @@ $(OUT)/cube/phantom/cube.stl: $(PHANTOM)
 $(OUT)/cube/mesh/blocks.json: $(OUT)/cube/phantom/cube.stl $(MESH)
 	@mkdir -p $(@D)
 	$(MESH) $< --out $(@D) --blocks $(CUBE_BLOCKS) --threads $(THREADS) --quiet
-$(OUT)/cube/%: SCENE_ARGS = --max-displacement-um 40 --density-scaling 100
+$(OUT)/cube/%: SCENE_ARGS = --max-displacement-um 40 --density-scaling 1e4 --plate-speed-m-per-s 0.5 --settle-steps 100
 $(OUT)/cube/report.html: $(OUT)/cube/sim/summary.json $(REPORT)
 	$(REPORT) $(OUT)/cube --out $(OUT)/cube
 cube: $(OUT)/cube/report.html
