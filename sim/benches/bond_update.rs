@@ -88,18 +88,7 @@ criterion_group!(benches, bench);
 
 /// Vertices and outward faces of an axis-aligned cube of edge `h` at corner `o`.
 fn cube(o: Vector3<f64>, h: f64) -> (Vec<Point3<f64>>, Vec<Vec<u32>>) {
-    let verts: Vec<Point3<f64>> = (0..8)
-        .map(|v| Point3::from(o + Vector3::new((v & 1) as f64, ((v >> 1) & 1) as f64, ((v >> 2) & 1) as f64) * h))
-        .collect();
-    let faces = vec![
-        vec![0, 2, 3, 1],
-        vec![4, 5, 7, 6],
-        vec![0, 1, 5, 4],
-        vec![2, 6, 7, 3],
-        vec![0, 4, 6, 2],
-        vec![1, 3, 7, 5],
-    ];
-    (verts, faces)
+    bbm_sim::body::box_polyhedron(Point3::from(o), Point3::from(o + Vector3::repeat(h)))
 }
 
 /// A free-floating n³ cube of bonded cubic blocks (edge 50 µm, Table 1 bonds), given a small

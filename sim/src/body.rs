@@ -313,30 +313,30 @@ pub fn build_shape(
     Ok((shape, mp.centroid, UnitQuaternion::from_rotation_matrix(&rot)))
 }
 
+/// An axis-aligned box from `min` to `max` as block vertices and outward faces (vertex `i` takes
+/// `max` on the axes whose bit is set in `i`: x = 1, y = 2, z = 4). Handy for tests, benches and
+/// hand-made scenes.
+pub fn box_polyhedron(min: Point3<f64>, max: Point3<f64>) -> (Vec<Point3<f64>>, Vec<Vec<u32>>) {
+    let pick = |i: usize, bit: usize, k: usize| if i & bit == bit { max[k] } else { min[k] };
+    let v = (0..8).map(|i| Point3::new(pick(i, 1, 0), pick(i, 2, 1), pick(i, 4, 2))).collect();
+    let f = vec![
+        vec![0, 2, 3, 1],
+        vec![4, 5, 7, 6],
+        vec![0, 1, 5, 4],
+        vec![2, 6, 7, 3],
+        vec![0, 4, 6, 2],
+        vec![1, 3, 7, 5],
+    ];
+    (v, f)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
 
     pub(crate) fn box_mesh(lx: f64, ly: f64, lz: f64) -> (Vec<Point3<f64>>, Vec<Vec<u32>>) {
-        let v = (0..8)
-            .map(|i| {
-                Point3::new(
-                    if i & 1 == 1 { lx } else { 0.0 },
-                    if i & 2 == 2 { ly } else { 0.0 },
-                    if i & 4 == 4 { lz } else { 0.0 },
-                )
-            })
-            .collect();
-        let f = vec![
-            vec![0, 2, 3, 1],
-            vec![4, 5, 7, 6],
-            vec![0, 1, 5, 4],
-            vec![2, 6, 7, 3],
-            vec![0, 4, 6, 2],
-            vec![1, 3, 7, 5],
-        ];
-        (v, f)
+        box_polyhedron(Point3::origin(), Point3::new(lx, ly, lz))
     }
 
     #[test]

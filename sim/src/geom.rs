@@ -325,23 +325,7 @@ mod tests {
 
     fn cube(side: f64) -> Placed {
         let h = 0.5 * side;
-        let v: Vec<Point3<f64>> = (0..8)
-            .map(|i| {
-                Point3::new(
-                    if i & 1 == 1 { h } else { -h },
-                    if i & 2 == 2 { h } else { -h },
-                    if i & 4 == 4 { h } else { -h },
-                )
-            })
-            .collect();
-        let f = vec![
-            vec![0, 2, 3, 1],
-            vec![4, 5, 7, 6],
-            vec![0, 1, 5, 4],
-            vec![2, 6, 7, 3],
-            vec![0, 4, 6, 2],
-            vec![1, 3, 7, 5],
-        ];
+        let (v, f) = crate::body::box_polyhedron(Point3::new(-h, -h, -h), Point3::new(h, h, h));
         place(&v, &f)
     }
 
