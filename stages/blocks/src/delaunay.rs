@@ -17,6 +17,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
+use crate::geom::bbox;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -122,18 +123,6 @@ pub fn brio_order(points: &[[f64; 3]], seed: u64) -> Vec<u32> {
         order[w[0]..w[1]].sort_unstable_by_key(|&i| (keys[i as usize], i));
     }
     order
-}
-
-fn bbox(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    (lo, hi)
 }
 
 /// A Delaunay tetrahedralisation of a point set.

@@ -349,13 +349,7 @@ pub fn delaunay_flip_flat(m: &mut TriMesh) {
 
 /// Interior points: jittered BCC lattice inside the surface, `gap` spacings from it.
 fn interior_points(surf: &TriMesh, idx: &SurfaceIndex, o: &FillOptions, rng: &mut ChaCha8Rng) -> Vec<P3> {
-    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-    for p in &surf.vertices {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
+    let (lo, hi) = crate::geom::bbox(&surf.vertices);
     let mut out = Vec::new();
     let lattice = |a: f64, keep: &dyn Fn(&P3) -> bool, out: &mut Vec<P3>, rng: &mut ChaCha8Rng| {
         let n = [0, 1, 2].map(|k| ((hi[k] - lo[k]) / a).ceil() as i64 + 1);

@@ -8,6 +8,19 @@ use robust::Coord;
 
 pub type P3 = [f64; 3];
 
+/// Axis-aligned bounds (min, max) of a point set; (+inf, -inf) when it is empty.
+pub fn bbox(points: &[P3]) -> (P3, P3) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
 #[inline]
 pub fn sub(a: &P3, b: &P3) -> P3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
@@ -176,14 +189,7 @@ pub struct SurfaceIndex<'a> {
 
 impl<'a> SurfaceIndex<'a> {
     pub fn new(v: &'a [P3], t: &'a [[u32; 3]], cell: f64) -> Self {
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for p in v {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
+        let (lo, hi) = bbox(v);
         let ext = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max).max(1e-9);
         let cell = cell.max(ext / 200.0);
         let dims = [0, 1, 2].map(|k| (((hi[k] - lo[k]) / cell) as usize + 1).max(1));
@@ -299,14 +305,7 @@ pub struct PointGrid {
 
 impl PointGrid {
     pub fn new(points: &[P3], cell: f64) -> Self {
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for p in points {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
+        let (mut lo, mut hi) = bbox(points);
         if points.is_empty() {
             lo = [0.0; 3];
             hi = [1.0; 3];
