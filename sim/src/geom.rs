@@ -214,6 +214,7 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
     let r = *reference;
     let mut vol = 0.0;
     let mut mom = Vector3::zeros();
+    let mut bb = BoxAcc::new();
     for (x, y, skip_coplanar) in [(a, b, false), (b, a, true)] {
         'faces: for (fi, f) in x.faces.iter().enumerate() {
             if skip_coplanar {
@@ -232,30 +233,87 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
                     continue 'faces;
                 }
             }
+            bb.add(&s.p);
             fan(s, &r, &mut vol, &mut mom);
         }
     }
-    let centroid = if vol > 0.0 { r + mom / vol } else { r };
+    let centroid = if vol > 0.0 { bb.clamp(r + mom / vol) } else { r };
     OverlapVolume { volume: vol.max(0.0), centroid }
 }
 
 /// Volume and centroid of the part of a convex polyhedron on the negative side of the plane
 /// n·(x − p) ≤ 0 (the part inside a wall whose normal n points into the domain).
+///
+/// The fan reference is the mean of the points where the block's edges cross the plane: it lies
+/// in the cap polygon, hence on the clipped solid, so every fan tetrahedron has a volume ≥ 0 and
+/// the centroid is a convex combination of points of the overlap. (A reference off the overlap,
+/// such as the block centroid's projection, makes a sliver overlap's centroid a difference of
+/// large cancelling moments: for depths ~1e-18 m it landed 0.1 m from the block, and the
+/// rotational stiffness k·|r|² of that wall contact collapsed the time step. docs/sim.md.)
 pub fn halfspace_overlap(x: &Posed, p: &Point3<f64>, n: &Vector3<f64>, s: &mut Scratch) -> OverlapVolume {
-    // reference on the plane: the cap face then contributes nothing to the fan
-    let c = x.verts.iter().fold(Vector3::zeros(), |acc, v| acc + v.coords) / x.verts.len() as f64;
-    let r = Point3::from(c - n * n.dot(&(c - p.coords)));
     let d = n.dot(&p.coords);
+    let mut cap = Vector3::zeros();
+    let mut ncap = 0usize;
+    for f in x.faces {
+        let len = f.len();
+        for i in 0..len {
+            let a = x.verts[f[i] as usize];
+            let b = x.verts[f[(i + 1) % len] as usize];
+            let (da, db) = (n.dot(&a.coords) - d, n.dot(&b.coords) - d);
+            if (da < 0.0 && db > 0.0) || (da > 0.0 && db < 0.0) {
+                cap += (a + (b - a) * (da / (da - db))).coords;
+                ncap += 1;
+            } else if da == 0.0 {
+                cap += a.coords;
+                ncap += 1;
+            }
+        }
+    }
+    let r = if ncap > 0 {
+        Point3::from(cap / ncap as f64)
+    } else {
+        // the whole block is below the plane: any point works, the centroid of the vertices is inside
+        let c = x.verts.iter().fold(Vector3::zeros(), |acc, v| acc + v.coords) / x.verts.len() as f64;
+        Point3::from(c)
+    };
     let mut vol = 0.0;
     let mut mom = Vector3::zeros();
+    let mut bb = BoxAcc::new();
     for f in x.faces {
         s.p.clear();
         s.p.extend(f.iter().map(|&v| x.verts[v as usize]));
         clip(s, n, d);
+        bb.add(&s.p);
         fan(s, &r, &mut vol, &mut mom);
     }
-    let centroid = if vol > 0.0 { r + mom / vol } else { r };
+    let centroid = if vol > 0.0 { bb.clamp(r + mom / vol) } else { r };
     OverlapVolume { volume: vol.max(0.0), centroid }
+}
+
+/// Bounding box of the clipped polygons' points: the centroid of a convex solid lies inside its
+/// vertices' box, so a centroid outside it is rounding and is clamped back.
+struct BoxAcc {
+    min: Vector3<f64>,
+    max: Vector3<f64>,
+}
+
+impl BoxAcc {
+    fn new() -> Self {
+        BoxAcc { min: Vector3::repeat(f64::INFINITY), max: Vector3::repeat(f64::NEG_INFINITY) }
+    }
+    #[inline]
+    fn add(&mut self, pts: &[Point3<f64>]) {
+        for q in pts {
+            self.min = self.min.inf(&q.coords);
+            self.max = self.max.sup(&q.coords);
+        }
+    }
+    fn clamp(&self, c: Point3<f64>) -> Point3<f64> {
+        if self.min.x > self.max.x {
+            return c;
+        }
+        Point3::from(c.coords.sup(&self.min).inf(&self.max))
+    }
 }
 
 /// Owned world-frame copy of a shape (tests and setup; the simulator keeps these per body).
@@ -378,6 +436,39 @@ mod tests {
         let a = posed(&c, Isometry3::translation(0.0, 0.0, 0.5)); // z in [0, 1]
         let ov = with_scratch(|s| halfspace_overlap(&a.posed(), &Point3::new(0.0, 0.0, 0.2), &Vector3::z(), s));
         assert!((ov.volume - 0.2).abs() < 1e-12 && (ov.centroid.z - 0.1).abs() < 1e-12);
+    }
+
+    /// Regression (the dt collapse with a constant plate stiffness): a block resting on a plane
+    /// with a sliver overlap (1e-18 of its size) must get a contact point on the overlap, not a
+    /// cancellation residue far from the block.
+    #[test]
+    fn sliver_halfspace_overlap_centroid_stays_on_the_overlap() {
+        let t = tet();
+        for (k, tilt) in [0.0, 1e-9, 0.3].iter().enumerate() {
+            let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), *tilt)
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.7 * k as f64);
+            let iso = Isometry3::from_parts(Translation3::new(3e-5, -2e-5, 1e-4), rot);
+            let mut a = posed(&t, iso);
+            // scale to a 50 µm block
+            for v in &mut a.verts {
+                *v = Point3::from(v.coords * 5e-5);
+            }
+            let zmin = a.verts.iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
+            for depth in [1e-22, 1e-18, 1e-12] {
+                let p = Point3::new(0.0, 0.0, zmin + depth);
+                let ov = with_scratch(|s| halfspace_overlap(&a.posed(), &p, &Vector3::z(), s));
+                let lo = a.verts.iter().fold(Vector3::repeat(f64::INFINITY), |m, v| m.inf(&v.coords));
+                let hi = a.verts.iter().fold(Vector3::repeat(f64::NEG_INFINITY), |m, v| m.sup(&v.coords));
+                let c = ov.centroid.coords;
+                let tol = 1e-9 * 5e-5;
+                assert!(
+                    (0..3).all(|i| c[i] >= lo[i] - tol && c[i] <= hi[i] + tol)
+                        && c.z <= zmin + depth + tol
+                        && c.z >= zmin - tol,
+                    "tilt {tilt} depth {depth:e}: centroid {c:?} outside the overlap (block box {lo:?}..{hi:?})"
+                );
+            }
+        }
     }
 
     fn to_parry(p: &PosedBuf) -> parry3d_f64::shape::ConvexPolyhedron {

@@ -502,7 +502,12 @@ impl Model {
         let mut slip = 0.0;
         let mut residual = 0.0;
         let gersh = |n: &Vector3<f64>, kn: f64, ks: f64| n.map(|x| kn * x * x + ks * (1.0 - x * x));
-        let rot_k = |r: &Vector3<f64>, k: f64| {
+        // k·|r × e_i|² with the lever arm capped at the block's bounding radius: a contact point
+        // lies in the block, so a longer arm is rounding in a sliver overlap's centroid (the dt
+        // collapse with a constant plate stiffness, docs/sim.md "Time step").
+        let rot_k = |r: &Vector3<f64>, k: f64, rmax: f64| {
+            let l2 = r.norm_squared();
+            let r = if l2 > rmax * rmax { r * (rmax / l2.sqrt()) } else { *r };
             Vector3::new(r.y * r.y + r.z * r.z, r.x * r.x + r.z * r.z, r.x * r.x + r.y * r.y) * k
         };
         for &ci in &self.touched {
@@ -527,12 +532,12 @@ impl Model {
             ba.force -= o.force_on_b;
             ba.torque += o.torque_on_a;
             ba.k_tr += kt;
-            ba.k_rot += rot_k(&ra, kmax) + Vector3::repeat(o.k_rot);
+            ba.k_rot += rot_k(&ra, kmax, self.shapes[a].bounding_radius_m) + Vector3::repeat(o.k_rot);
             let bb = &mut self.bodies[b];
             bb.force += o.force_on_b;
             bb.torque += o.torque_on_b;
             bb.k_tr += kt;
-            bb.k_rot += rot_k(&rb, kmax) + Vector3::repeat(o.k_rot);
+            bb.k_rot += rot_k(&rb, kmax, self.shapes[b].bounding_radius_m) + Vector3::repeat(o.k_rot);
         }
         for w in self.wall_force.iter_mut() {
             *w = Vector3::zeros();
@@ -553,7 +558,7 @@ impl Model {
                     b.torque += o.torque_on_block;
                     b.k_tr += gersh(&st[k].normal, o.k_normal, o.k_shear);
                     let r = st[k].point - b.pose.translation.vector;
-                    b.k_rot += rot_k(&r.coords, o.k_normal.max(o.k_shear));
+                    b.k_rot += rot_k(&r.coords, o.k_normal.max(o.k_shear), self.shapes[i].bounding_radius_m);
                 }
             }
         }
@@ -734,6 +739,12 @@ impl Model {
             )));
         }
         Ok(())
+    }
+
+    /// Stiffness sums of body `i` used by the time step (translational N/m per world axis,
+    /// rotational N m/rad per world axis), as gathered by the last force evaluation.
+    pub fn stiffness_sums(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        (self.bodies[i].k_tr, self.bodies[i].k_rot)
     }
 
     /// Contact counts at the current step.
