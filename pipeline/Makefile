@@ -6,6 +6,8 @@
 #   make column3         three grains in the frictionless mold (real shapes)
 #   make column3-spheres the same with equal-volume spheres
 #   make convergence     peak load against block edge length (paper Fig. 5)
+#   make sensitivity     one parameter at a time on a coarse cube (paper Fig. 3)
+#   make calibrate       fit plate modulus, bond modulus and strength to the cube experiment (Fig. 4)
 #   make report          HTML pages of every run present under out/
 #
 # Outputs go to out/<target>/{phantom,segment,mesh,scene,sim}/ and out/<target>/report.html.
@@ -39,7 +41,7 @@ TOOLS := $(PHANTOM) $(SEGMENT) $(MESH) $(SIMULATE) $(SCENE) $(REPORT)
 all: demo
 
 help:
-	@sed -n '3,13p' Makefile
+	@sed -n '3,15p' Makefile
 
 # One cargo call builds every binary; cargo itself decides whether anything changed, and leaves
 # the files untouched when nothing did, so the stage rules below rerun only on real changes.

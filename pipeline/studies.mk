@@ -125,3 +125,35 @@ sensitivity: $(foreach p,$(SENS_PARAMS),$(sens)/$(p).svg)
 $(OUT)/convergence/peaks.svg: $(conv_summaries) $(CURVES)
 	$(CURVES) $(foreach e,$(CONV_EDGES_UM),$(OUT)/convergence/e$(e)) --out $@ --peaks-against "block edge (µm)"
 convergence: $(OUT)/convergence/peaks.svg
+
+# --- calibrate: the paper's Fig. 4 as one command (bbm-calibrate). Fits the plate modulus, the bond
+# modulus and the bond strength of a coarse cube (CAL_BLOCKS blocks from the exact cube.stl) to the
+# experiment's peak load and average stiffness (CAL_TARGET, row CAL_ROW), in at most CAL_MAX_RUNS
+# simulations, and reports the calibrated run against the paper's BBM too. Quasi-static enough to
+# mean something: the plate's impact force ρ·c·v·A (density scaling s multiplies ρ, c ∝ 1/√s) is
+# about 70 N (4% of the target peak) at s = 1e4 and 0.05 m/s; at the other targets' 0.5 m/s it is
+# ~700 N, which is most of their "peak". Outputs: out/calibrate/calibrate.json, calibrate.svg,
+# scene-args.txt (the calibrated parameters as bbm-scene flags) and run-N/ per simulation.
+CALIBRATE := $(BIN)/bbm-calibrate
+$(CALIBRATE): tools ;
+CAL_BLOCKS ?= 600
+CAL_TARGET ?= $(ROOT)/fixtures/calibration/cube.csv
+CAL_ROW ?= experiment
+CAL_MAX_RUNS ?= 5
+CAL_PLATE_KNOB ?= modulus
+CAL_SCENE_ARGS ?= --density-scaling 1e4 --plate-speed-m-per-s 0.05 --settle-steps 100 --max-displacement-um 66 \
+	--stop-fraction 0.8 --history-every 20
+CAL_ARGS ?=
+cal := $(OUT)/calibrate
+$(cal)/phantom/cube.stl: $(PHANTOM)
+	@mkdir -p $(@D)
+	$(PHANTOM) cube --out $(@D) --quiet
+$(cal)/mesh/blocks.json: $(cal)/phantom/cube.stl $(MESH)
+	@mkdir -p $(@D)
+	$(MESH) $< --out $(@D) --blocks $(CAL_BLOCKS) --threads $(THREADS) --quiet
+$(cal)/%: SCENE_ARGS = $(CAL_SCENE_ARGS)
+$(cal)/calibrate.json: $(cal)/scene/scene.json $(CAL_TARGET) $(CALIBRATE) $(SIMULATE)
+	$(CALIBRATE) $< --target $(CAL_TARGET) --target-row $(CAL_ROW) --compare-row paper-bbm --simulate $(SIMULATE) \
+		--out $(@D) --max-runs $(CAL_MAX_RUNS) --plate-knob $(CAL_PLATE_KNOB) --threads $(THREADS) $(CAL_ARGS)
+.PHONY: calibrate
+calibrate: $(cal)/calibrate.json

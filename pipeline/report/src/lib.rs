@@ -6,6 +6,7 @@
 //! Reports are read as untyped JSON on purpose: the page must still render when a stage's
 //! contract grows, and a missing figure is shown as missing, never invented.
 
+pub mod calibrate;
 pub mod curves;
 pub mod scene;
 

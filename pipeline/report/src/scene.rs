@@ -34,7 +34,7 @@ pub struct SceneOptions {
     pub mold_radius_m: Option<f64>,
     /// Stop loading at this plate displacement, m (as a fraction of the specimen height when negative is not allowed).
     pub max_displacement_m: f64,
-    /// Stop loading when the force has dropped to this fraction of its peak.
+    /// Stop loading when the force has dropped to this fraction of its peak (0 = never).
     pub stop_at_fraction_of_peak: f64,
     pub plate_speed_m_per_s: f64,
     pub settle_steps: u64,
@@ -123,7 +123,7 @@ pub fn make_scene(blocks: &BlocksFile, opts: &SceneOptions) -> Result<SceneFile,
     stages.push(Stage::Load {
         plate_speed_m_per_s: opts.plate_speed_m_per_s,
         max_displacement_m: Some(opts.max_displacement_m),
-        stop_at_fraction_of_peak: Some(opts.stop_at_fraction_of_peak),
+        stop_at_fraction_of_peak: (opts.stop_at_fraction_of_peak > 0.0).then_some(opts.stop_at_fraction_of_peak),
         max_steps: opts.max_load_steps,
         start_at_contact: true,
     });

@@ -41,12 +41,15 @@ struct Args {
     #[arg(long, default_value_t = 0.5)]
     friction: f64,
     /// Plate–block normal stiffness, N/m (default: modulus-based, kn = A·E/R).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "plate_modulus_gpa")]
     plate_stiffness_n_per_m: Option<f64>,
+    /// Plate–block effective modulus, GPa: kn = A·E_w/R_block (default 70, the block modulus).
+    #[arg(long)]
+    plate_modulus_gpa: Option<f64>,
     /// Stop loading at this plate displacement, µm (100).
     #[arg(long, default_value_t = 100.0)]
     max_displacement_um: f64,
-    /// Stop loading once the force has dropped to this fraction of its peak (0.5).
+    /// Stop loading once the force has dropped to this fraction of its peak (0.5; 0 = never).
     #[arg(long, default_value_t = 0.5)]
     stop_fraction: f64,
     /// Plate speed, m/s (0.035, the paper's rate).
@@ -97,6 +100,7 @@ fn run() -> anyhow::Result<()> {
     let rel = relative(&in_abs, &out_abs);
     let mut wall = bbm_contracts::scene::WallGroup { plate_friction: a.friction, ..Default::default() };
     wall.normal_stiffness_n_per_m = a.plate_stiffness_n_per_m;
+    wall.modulus_pa = a.plate_modulus_gpa.map(|e| e * 1e9);
     let linear = bbm_contracts::scene::LinearGroup {
         modulus_pa: a.linear_modulus_gpa * 1e9,
         friction: a.friction,
