@@ -19,9 +19,13 @@ pub enum BlocksError {
     #[error("surface has {short} edges shorter than --min-edge-um {min_um} um (shortest {shortest_um:.3} um); blocks take the surface's edges, so remesh the surface coarser (--surface-edge-um) or lower --min-edge-um")]
     ShortSurfaceEdge { short: usize, shortest_um: f64, min_um: f64 },
 
-    /// Boundary recovery did not converge.
-    #[error("could not recover {missing} surface triangles as block faces after {rounds} rounds; remesh the surface more isotropically (--surface-edge-um) or use a smaller --edge-um")]
-    Recovery { missing: usize, rounds: usize },
+    /// The surface crosses itself (or has zero-area triangles), so it bounds no solid.
+    #[error("surface intersects itself: {crossings} crossing triangle pairs{more}, {degenerate} zero-area triangles; first: {first}; blocks can only tile a surface that bounds a solid: repair it there (or remesh the grain with another --surface-edge-um so the fold disappears) and retry")]
+    SelfIntersecting { crossings: usize, degenerate: usize, more: &'static str, first: String },
+
+    /// Boundary recovery did not converge, or gave up at its work budget.
+    #[error("could not recover {missing} surface triangles as block faces after {rounds} rounds and {steiner} surface Steiner points (budget {budget}); first missing: {first}; the surface is nearly self-touching there or badly shaped: remesh it more isotropically (--surface-edge-um) or use a smaller --edge-um")]
+    Recovery { missing: usize, rounds: usize, steiner: usize, budget: usize, first: String },
 
     /// Writing an output failed.
     #[error("{path}: {detail}")]

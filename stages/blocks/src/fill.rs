@@ -86,6 +86,12 @@ pub struct FillStats {
     pub steiner_points: usize,
     pub perturbed_vertices: usize,
     pub slivers_before_perturbation: usize,
+    /// Blocks under the dihedral target left by perturbation, before the flips.
+    pub slivers_before_flips: usize,
+    pub flip_edge_removals: usize,
+    pub flips23: usize,
+    /// Interior Steiner points inserted into slivers no flip could fix.
+    pub sliver_insertions: usize,
     pub surface_volume_um3: f64,
     pub union_volume_um3: f64,
 }
@@ -161,6 +167,36 @@ pub fn check_closed(m: &TriMesh) -> Result<(), BlocksError> {
         return Err(BlocksError::EmptyVolume { volume_um3: v });
     }
     Ok(())
+}
+
+/// Refuse a surface that crosses itself or has zero-area triangles (see [`crate::intersect`]),
+/// naming the first offending triangles and where they are.
+pub fn check_self_intersection(m: &TriMesh) -> Result<(), BlocksError> {
+    use crate::intersect::{surface_defects, Defect};
+    const LIMIT: usize = 1000;
+    let d = surface_defects(m, LIMIT);
+    if d.is_empty() {
+        return Ok(());
+    }
+    let at = |t: u32| {
+        let tr = m.triangles[t as usize];
+        let c = scale(
+            &add(&add(&m.vertices[tr[0] as usize], &m.vertices[tr[1] as usize]), &m.vertices[tr[2] as usize]),
+            1.0 / 3.0,
+        );
+        format!("triangle {t} {tr:?} at ({:.3}, {:.3}, {:.3})", c[0], c[1], c[2])
+    };
+    let crossings = d.iter().filter(|x| matches!(x, Defect::Crossing(..))).count();
+    let first = match &d[0] {
+        Defect::Degenerate(t) => format!("{} has zero area", at(*t)),
+        Defect::Crossing(a, b) => format!("{} crosses {}", at(*a), at(*b)),
+    };
+    Err(BlocksError::SelfIntersecting {
+        crossings,
+        degenerate: d.len() - crossings,
+        more: if d.len() >= LIMIT { " (at least; counting stopped)" } else { "" },
+        first,
+    })
 }
 
 fn directed_edges(m: &TriMesh) -> HashMap<(u32, u32), u32> {
@@ -430,6 +466,7 @@ fn build(
     stats: &mut FillStats,
     seed: u64,
     spacing: f64,
+    steiner_budget: usize,
 ) -> Result<Built, BlocksError> {
     const MAX_ROUNDS: usize = 40;
     for round in 0..MAX_ROUNDS {
@@ -460,8 +497,19 @@ fn build(
             let inside = classify(&dt, &surf_faces);
             return Ok(Built { dt, inside });
         }
-        if round + 1 == MAX_ROUNDS {
-            return Err(BlocksError::Recovery { missing: missing.len(), rounds: MAX_ROUNDS });
+        if round + 1 == MAX_ROUNDS || stats.steiner_points > steiner_budget {
+            let t = surf.triangles[missing[0]];
+            let c = scale(
+                &add(&add(&surf.vertices[t[0] as usize], &surf.vertices[t[1] as usize]), &surf.vertices[t[2] as usize]),
+                1.0 / 3.0,
+            );
+            return Err(BlocksError::Recovery {
+                missing: missing.len(),
+                rounds: round + 1,
+                steiner: stats.steiner_points,
+                budget: steiner_budget,
+                first: format!("triangle near ({:.3}, {:.3}, {:.3})", c[0], c[1], c[2]),
+            });
         }
         let grid = PointGrid::new(interior, spacing);
         let mut remove = vec![false; interior.len()];
@@ -523,6 +571,7 @@ fn tet_points(points: &[P3], t: &[u32; 4]) -> [P3; 4] {
 /// Fill a closed surface with tetrahedral blocks.
 pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> {
     check_closed(surface)?;
+    check_self_intersection(surface)?;
     if !(o.spacing_um > 0.0 && o.surface_edge_um > 0.0) {
         return Err(BlocksError::BadSize { detail: "edge lengths must be positive".into() });
     }
@@ -542,7 +591,10 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
     let idx_verts = surf.vertices.clone();
     let idx = SurfaceIndex::new(&idx_verts, &idx_tris, o.spacing_um);
     let mut interior = interior_points(&surf, &idx, o, &mut rng);
-    let mut built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um)?;
+    // Recovery work budget: surface Steiner points, relative to the prepared surface. A good
+    // surface needs a few per cent; one that keeps splitting is nearly self-touching.
+    let steiner_budget = surf.triangles.len() / 2 + 64;
+    let mut built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)?;
 
     // Sliver removal by perturbing interior vertices.
     let mut first = true;
@@ -568,7 +620,7 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
         for (v, q) in moved {
             interior[v - ns] = q;
         }
-        built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um)?;
+        built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)?;
     }
 
     let ns = surf.vertices.len();
@@ -584,6 +636,14 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
             }
         }
     }
+    // Slivers perturbation could not fix (typically all four vertices on the surface): flips
+    // that keep every surface triangle.
+    let surf_faces: HashSet<[u32; 3]> = surf.triangles.iter().map(|t| face_key(t[0], t[1], t[2])).collect();
+    let fs = crate::improve::flip_slivers(&mut pts, &mut tets, &surf_faces, o.min_dihedral_deg);
+    stats.slivers_before_flips = fs.slivers_before;
+    stats.flip_edge_removals = fs.edge_removals;
+    stats.flips23 = fs.flips23;
+    stats.sliver_insertions = fs.insertions;
     // Drop points used by no block (interior points cut off by recovery cannot be; keep all
     // surface points so the surface indexing stays valid).
     let mut used = vec![false; pts.len()];

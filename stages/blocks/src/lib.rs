@@ -5,6 +5,8 @@ pub mod delaunay;
 pub mod error;
 pub mod fill;
 pub mod geom;
+pub mod improve;
+pub mod intersect;
 pub mod quality;
 
 pub use error::BlocksError;

@@ -1,0 +1,55 @@
+//! Bad surfaces are refused upfront with a typed error that says what is wrong.
+
+use bbm_blocks::{fill_sized, BlocksError, FillOptions, Sizing};
+use bbm_surface::TriMesh;
+
+/// Closed, outward (side µm)³ box at `o`, 12 triangles.
+fn cube_at(o: [f64; 3], side: f64) -> TriMesh {
+    let v: Vec<[f64; 3]> = (0..8)
+        .map(|i| {
+            [o[0] + (i & 1) as f64 * side, o[1] + ((i >> 1) & 1) as f64 * side, o[2] + ((i >> 2) & 1) as f64 * side]
+        })
+        .collect();
+    let q = |a: u32, b: u32, c: u32, d: u32| [[a, b, c], [a, c, d]];
+    let mut t = Vec::new();
+    for f in [q(0, 2, 3, 1), q(4, 5, 7, 6), q(0, 1, 5, 4), q(2, 6, 7, 3), q(0, 4, 6, 2), q(1, 3, 7, 5)] {
+        t.extend(f);
+    }
+    TriMesh { vertices: v, triangles: t }
+}
+
+/// Regression: boundary recovery ran > 10 minutes on a self-intersecting surface. A closed,
+/// consistently oriented surface made of two interpenetrating boxes (every edge in exactly two
+/// triangles, positive volume, so it passes the closedness check) must be refused before any
+/// meshing, naming crossing triangles.
+#[test]
+fn self_intersecting_surface_is_refused_before_recovery() {
+    let mut m = cube_at([0.0; 3], 300.0);
+    let b = cube_at([150.0, 100.0, 120.0], 300.0);
+    let n = m.vertices.len() as u32;
+    m.vertices.extend(b.vertices);
+    m.triangles.extend(b.triangles.iter().map(|t| t.map(|v| v + n)));
+    bbm_blocks::fill::check_closed(&m).expect("the test surface is closed and oriented");
+    let e = fill_sized(&m, Sizing::EdgeUm(40.0), &FillOptions::for_edge(40.0)).unwrap_err();
+    match &e {
+        BlocksError::SelfIntersecting { crossings, first, .. } => {
+            assert!(*crossings > 0);
+            assert!(first.contains("crosses"), "{first}");
+        }
+        other => panic!("expected SelfIntersecting, got {other}"),
+    }
+    eprintln!("{e}");
+    assert!(e.to_string().contains("intersects itself"), "{e}");
+
+    // Pushing one vertex of a box through the opposite face folds the surface.
+    let mut f = cube_at([0.0; 3], 300.0);
+    f.vertices[7] = [150.0, 150.0, -100.0];
+    assert!(f.signed_volume() > 0.0);
+    bbm_blocks::fill::check_closed(&f).expect("still closed and of positive volume");
+    let e = fill_sized(&f, Sizing::EdgeUm(40.0), &FillOptions::for_edge(40.0)).unwrap_err();
+    eprintln!("{e}");
+    assert!(matches!(e, BlocksError::SelfIntersecting { .. }), "{e}");
+    // The same boxes apart are fine.
+    let ok = cube_at([0.0; 3], 300.0);
+    assert!(bbm_blocks::fill::check_self_intersection(&ok).is_ok());
+}
