@@ -412,13 +412,28 @@ pub fn candidate_pairs(boxes: &[Aabb], skip: impl Fn(u32, u32) -> bool + Sync) -
 /// Merge the new candidate pairs into the contact list, keeping the state of pairs that
 /// persist and every bonded pair. Both lists are sorted by (a, b); so is the result.
 pub fn merge_contacts(old: Vec<Contact>, pairs: &[(u32, u32)]) -> Vec<Contact> {
-    let mut out = Vec::with_capacity(pairs.len() + 16);
+    merge_contacts_outside_fragments(old, pairs, &[])
+}
+
+/// [`merge_contacts`], dropping the pairs of one fragment (`fragment[a] == fragment[b]`) that
+/// carry no bond record; an old unbonded contact of such a pair is kept while it is active.
+/// An empty `fragment` drops nothing.
+pub fn merge_contacts_outside_fragments(old: Vec<Contact>, pairs: &[(u32, u32)], fragment: &[u32]) -> Vec<Contact> {
+    let mut out = Vec::with_capacity(old.len().max(pairs.len()) + 16);
     let mut it = old.into_iter().peekable();
     for &(a, b) in pairs {
         while let Some(c) = it.next_if(|c| (c.a, c.b) < (a, b)) {
             if c.bond.is_some() || c.linear.active {
                 out.push(c);
             }
+        }
+        let inside = !fragment.is_empty() && fragment[a as usize] == fragment[b as usize];
+        if inside {
+            // kept only with a bond record (else left to the flush above: kept while active)
+            if let Some(c) = it.next_if(|c| (c.a, c.b) == (a, b) && c.bond.is_some()) {
+                out.push(c);
+            }
+            continue;
         }
         match it.next_if(|c| (c.a, c.b) == (a, b)) {
             Some(c) => out.push(c),

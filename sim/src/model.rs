@@ -8,7 +8,9 @@
 
 use crate::body::Shape;
 use crate::bond::{BondParams, BreakMode};
-use crate::contact::{candidate_pairs, evaluate, merge_contacts, Aabb, BodyView, Contact, LinearParams, LinearState};
+use crate::contact::{
+    candidate_pairs, evaluate, merge_contacts_outside_fragments, Aabb, BodyView, Contact, LinearParams, LinearState,
+};
 use crate::error::SimError;
 use crate::geom::{with_scratch, PosedBuf};
 use crate::integrate::{free_rotation, local_damping};
@@ -181,9 +183,11 @@ pub struct Model {
     /// Block–block contact evaluations so far (narrow phase or bond update).
     pub contact_steps: u64,
     pub broadphase_rebuilds: u64,
+    /// A new sweep is due (set at start and by `translate_wall`-like edits).
     needs_rebuild: bool,
-    /// Pairs that carry a bond record (intact or broken), `(min, max)` body indices; fixed at setup.
-    bonded_pairs: std::collections::HashSet<(u32, u32)>,
+    /// Every candidate pair of the last sweep (boxes overlap, not both fixed), before the
+    /// fragment filter: a break that splits a fragment re-filters these without a new sweep.
+    all_pairs: Vec<(u32, u32)>,
     /// Fragment of each body over intact bonds ([`crate::fracture::fragments`]), and how many
     /// breaks it accounts for. Unbonded pairs inside one fragment never reach the contact list.
     fragment: Vec<u32>,
@@ -311,7 +315,7 @@ impl Model {
             contact_steps: 0,
             broadphase_rebuilds: 0,
             needs_rebuild: true,
-            bonded_pairs: Default::default(),
+            all_pairs: Vec::new(),
             fragment: Vec::new(),
             fragment_breaks: usize::MAX,
             initial_recorded: false,
@@ -321,7 +325,6 @@ impl Model {
             linear_on_bonded_faces: false,
             watchdog_energy_factor: 1.5,
         };
-        m.bonded_pairs = m.contacts.iter().filter(|c| c.bond.is_some()).map(|c| (c.a.min(c.b), c.a.max(c.b))).collect();
         m.update_caches();
         m.compute_forces();
         m.choose_dt();
@@ -349,39 +352,86 @@ impl Model {
         });
         if any_out || self.needs_rebuild {
             self.rebuild_broadphase();
+        } else if self.fragment_breaks != self.breaks.len() {
+            let before = self.fragment.clone();
+            if self.update_fragments() {
+                self.add_split_pairs(&before);
+            }
         }
     }
 
+    /// Recompute the fragments over intact bonds after breaks; true when the partition changed
+    /// (most breaks do not split a fragment).
+    fn update_fragments(&mut self) -> bool {
+        let intact = self.contacts.iter().filter(|c| c.bond.as_ref().is_some_and(|b| b.is_intact()));
+        let f = crate::fracture::fragments(self.bodies.len(), intact.map(|c| (c.a, c.b)));
+        self.fragment_breaks = self.breaks.len();
+        let changed = f != self.fragment;
+        self.fragment = f;
+        changed
+    }
+
+    /// After a fragment split: append contacts for the swept pairs that were inside one fragment
+    /// and are not any more (fragments only split, bonds never re-form). Appending keeps the
+    /// list's order deterministic; it is sorted again at the next sweep.
+    fn add_split_pairs(&mut self, before: &[u32]) {
+        let f = &self.fragment;
+        let fresh: Vec<(u32, u32)> = self
+            .all_pairs
+            .iter()
+            .copied()
+            .filter(|&(a, b)| {
+                let (a, b) = (a as usize, b as usize);
+                before[a] == before[b] && f[a] != f[b]
+            })
+            .collect();
+        if fresh.is_empty() {
+            return;
+        }
+        // bonded pairs and still-active ones are already listed
+        let listed: std::collections::HashSet<(u32, u32)> = self.contacts.iter().map(|c| (c.a, c.b)).collect();
+        for (a, b) in fresh {
+            if !listed.contains(&(a, b)) {
+                self.contacts.push(Contact::new(a, b));
+                self.keys.push((a, b));
+                self.live.push(false);
+            }
+        }
+    }
+
+    /// Sort-and-sweep over the inflated boxes, then the fragment filter.
     fn rebuild_broadphase(&mut self) {
         let margin = self.margin_m;
         for (inf, t) in self.inflated.iter_mut().zip(&self.tight) {
             *inf = t.inflate(margin);
         }
         if self.fragment_breaks != self.breaks.len() {
-            let intact = self.contacts.iter().filter(|c| c.bond.as_ref().is_some_and(|b| b.is_intact()));
-            self.fragment = crate::fracture::fragments(self.bodies.len(), intact.map(|c| (c.a, c.b)));
-            self.fragment_breaks = self.breaks.len();
+            self.update_fragments();
         }
         let bodies = &self.bodies;
         let inflated = &self.inflated;
-        let fragment = &self.fragment;
-        let bonded_pairs = &self.bonded_pairs;
-        // Blocks of one intact fragment move together up to elastic bond strains, so their
-        // edge- and vertex-touching unbonded neighbours carry no contact: skipping them removes
-        // ~95% of the narrow phase of a tetrahedral grain (docs/sim.md, "Contacts inside a
-        // fragment"). A break regroups the fragments and rebuilds this list.
-        let pairs = self.pool.install(|| {
+        self.all_pairs = self.pool.install(|| {
             candidate_pairs(inflated, |i, j| {
-                (bodies[i as usize].fix == Fix::Fixed && bodies[j as usize].fix == Fix::Fixed)
-                    || (fragment[i as usize] == fragment[j as usize] && !bonded_pairs.contains(&(i.min(j), i.max(j))))
+                bodies[i as usize].fix == Fix::Fixed && bodies[j as usize].fix == Fix::Fixed
             })
         });
-        let old = std::mem::take(&mut self.contacts);
-        self.contacts = merge_contacts(old, &pairs);
-        self.keys = self.contacts.iter().map(|c| (c.a, c.b)).collect();
-        self.live = self.contacts.iter().map(|c| c.bond.is_some() || c.linear.active).collect();
+        self.filter_contacts();
         self.needs_rebuild = false;
         self.broadphase_rebuilds += 1;
+    }
+
+    /// The contact list from the last sweep's pairs: blocks of one intact fragment move together
+    /// up to elastic bond strains, so their edge- and vertex-touching unbonded neighbours carry
+    /// no contact; skipping them removes ~95% of the narrow phase of a tetrahedral grain
+    /// (docs/sim.md, "Contacts inside a fragment"). Bonded pairs are always kept.
+    fn filter_contacts(&mut self) {
+        let mut old = std::mem::take(&mut self.contacts);
+        if !old.is_sorted_by_key(|c| (c.a, c.b)) {
+            old.sort_unstable_by_key(|c| (c.a, c.b));
+        }
+        self.contacts = merge_contacts_outside_fragments(old, &self.all_pairs, &self.fragment);
+        self.keys = self.contacts.iter().map(|c| (c.a, c.b)).collect();
+        self.live = self.contacts.iter().map(|c| c.bond.is_some() || c.linear.active).collect();
     }
 
     /// Evaluate every contact and wall contact at the current poses and gather forces,
@@ -566,7 +616,6 @@ impl Model {
         for &ci in &self.touched {
             let c = &self.contacts[ci as usize];
             if let Some(ev) = c.out.broke {
-                self.needs_rebuild = true;
                 let area = c.bond.as_ref().map(|b| b.face_area_m2()).unwrap_or(0.0);
                 self.energy.broken_bond_j += ev.released_energy_j;
                 self.breaks.push(BreakRecord {
