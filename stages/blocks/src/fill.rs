@@ -53,13 +53,15 @@ pub struct FillOptions {
     /// Refuse a surface (after refinement) with an edge shorter than this, µm; 0 = no check.
     /// Blocks inherit the surface's edges, so a shorter surface edge means shorter blocks.
     pub min_surface_edge_um: f64,
+    /// Split boundary-layer edges longer than this, µm (0 = never).
+    pub max_edge_um: f64,
 }
 
 impl FillOptions {
     /// Defaults for a target block edge of `edge_um`.
     pub fn for_edge(edge_um: f64) -> Self {
         FillOptions {
-            spacing_um: 0.95 * edge_um,
+            spacing_um: 0.9 * edge_um,
             surface_edge_um: edge_um,
             seed: 1,
             min_dihedral_deg: 10.0,
@@ -69,6 +71,7 @@ impl FillOptions {
             grade_depth: 2.0,
             perturb_rounds: 8,
             min_surface_edge_um: 0.0,
+            max_edge_um: edge_um,
         }
     }
 }
@@ -84,6 +87,8 @@ pub struct FillStats {
     pub recovery_rounds: usize,
     pub removed_interior_points: usize,
     pub steiner_points: usize,
+    /// Interior points added at midpoints of long boundary-layer edges.
+    pub boundary_layer_points: usize,
     pub perturbed_vertices: usize,
     pub slivers_before_perturbation: usize,
     /// Blocks under the dihedral target left by perturbation, before the flips.
@@ -595,6 +600,66 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
     // surface needs a few per cent; one that keeps splitting is nearly self-touching.
     let steiner_budget = surf.triangles.len() / 2 + 64;
     let mut built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)?;
+
+    // Boundary layer: interior points keep `gap` from the surface, so blocks between the
+    // surface and the first lattice layer get edges longer than the target. Split such edges
+    // (at least one surface end, not a surface edge) at their midpoint where that point is
+    // inside, clear of the surface and of other points, then re-triangulate.
+    if o.max_edge_um > 0.0 {
+        for _ in 0..2 {
+            let ns = surf.vertices.len();
+            let mut pts = surf.vertices.clone();
+            pts.extend_from_slice(&interior);
+            let surf_edges: HashSet<(u32, u32)> = surf
+                .triangles
+                .iter()
+                .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+                .map(|(a, b)| (a.min(b), a.max(b)))
+                .collect();
+            let mut long: Vec<(u32, u32)> = Vec::new();
+            for t in 0..built.dt.tets.len() {
+                if !built.inside[t] {
+                    continue;
+                }
+                let tv = built.dt.tets[t];
+                for i in 0..4 {
+                    for j in i + 1..4 {
+                        let (a, b) = (tv[i].min(tv[j]), tv[i].max(tv[j]));
+                        if (a as usize) < ns
+                            && !surf_edges.contains(&(a, b))
+                            && dist(&pts[a as usize], &pts[b as usize]) > o.max_edge_um
+                        {
+                            long.push((a, b));
+                        }
+                    }
+                }
+            }
+            long.sort_unstable();
+            long.dedup();
+            let grid = PointGrid::new(&pts, 0.5 * o.spacing_um);
+            let mut added: Vec<P3> = Vec::new();
+            let mut near = Vec::new();
+            for (a, b) in long {
+                let m = scale(&add(&pts[a as usize], &pts[b as usize]), 0.5);
+                near.clear();
+                grid.within(&pts, &m, 0.5 * o.max_edge_um, &mut near);
+                if !near.is_empty()
+                    || added.iter().any(|q| dist(q, &m) < 0.5 * o.max_edge_um)
+                    || idx.closer_than(&m, 0.3 * o.spacing_um)
+                    || !idx.inside(&m)
+                {
+                    continue;
+                }
+                added.push(m);
+            }
+            if added.is_empty() {
+                break;
+            }
+            stats.boundary_layer_points += added.len();
+            interior.extend(added);
+            built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)?;
+        }
+    }
 
     // Sliver removal by perturbing interior vertices.
     let mut first = true;

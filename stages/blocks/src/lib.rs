@@ -36,6 +36,7 @@ pub fn fill_sized(surface: &TriMesh, sizing: Sizing, base: &FillOptions) -> Resu
             let mut o = base.clone();
             let f = FillOptions::for_edge(e);
             o.spacing_um = f.spacing_um;
+            o.max_edge_um = e;
             if o.surface_edge_um <= 0.0 {
                 o.surface_edge_um = f.surface_edge_um;
             }
@@ -52,6 +53,7 @@ pub fn fill_sized(surface: &TriMesh, sizing: Sizing, base: &FillOptions) -> Resu
                 let mut o = base.clone();
                 o.spacing_um = spacing;
                 o.surface_edge_um = spacing / 0.95;
+                o.max_edge_um = spacing / 0.9;
                 let m = fill(surface, &o)?;
                 let got = m.tets.len().max(1);
                 let err = (got as f64 / n as f64 - 1.0).abs();

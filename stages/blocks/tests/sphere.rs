@@ -62,6 +62,7 @@ fn check(m: &TriMesh, edge: f64, name: &str) -> usize {
         t.stats.union_volume_um3
     );
     assert!(q.min_dihedral_deg >= 10.0, "{name}: min dihedral {}", q.min_dihedral_deg);
+    assert!(q.edges_in_bounds_fraction >= 0.95, "{name}: {} of edges in [edge/3, edge]", q.edges_in_bounds_fraction);
     check_tiling(&t);
     q.blocks
 }
@@ -92,14 +93,17 @@ fn surface_vertex_slivers_are_removed() {
 
 #[test]
 fn sphere_fills_to_its_volume() {
-    check(&scaled(icosphere(3), |_| 400.0), 60.0, "sphere");
+    // r = 340 µm: the icosphere's edges (47-56 µm) are within the bounds, as a surface remeshed
+    // to the block size is; edges of blocks must then stay within [edge/3, edge] (95 %).
+    check(&scaled(icosphere(3), |_| 340.0), 60.0, "sphere");
 }
 
 #[test]
 fn rough_grain_fills_to_its_volume() {
     // A lumpy closed surface: radius modulated by low-order harmonics.
     let m = scaled(icosphere(3), |p| {
-        400.0 * (1.0 + 0.15 * (3.0 * p[0]).sin() * (2.0 * p[1]).cos() + 0.1 * (4.0 * p[2]).sin())
+        // 13 % of this surface's edges are above 60 µm (the lumps stretch it).
+        340.0 * (1.0 + 0.15 * (3.0 * p[0]).sin() * (2.0 * p[1]).cos() + 0.1 * (4.0 * p[2]).sin())
     });
     check(&m, 60.0, "rough");
 }

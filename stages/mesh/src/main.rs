@@ -40,7 +40,9 @@ struct Args {
     /// Target block count per grain instead of --edge-um (sized by mean block volume).
     #[arg(long)]
     blocks: Option<usize>,
-    /// Longest surface edge after refinement, µm (default: the block edge).
+    /// Surface edge target, µm: labels input is remeshed to it (default 0.85 × --edge-um, so
+    /// remeshed edges stay under the max), and any surface is refined by bisection to at most
+    /// 1.25 × it (default: 1.25 × --edge-um).
     #[arg(long)]
     surface_edge_um: Option<f64>,
     /// Grade: fine blocks within two edges of the surface, double-size lattice deeper inside.
@@ -192,7 +194,9 @@ fn run(args: Args) -> Result<()> {
             grains.par_iter_mut().filter(|g| g.voxel_um.is_some()).try_for_each(|g| -> Result<()> {
                 let target = match (args.surface_edge_um, args.blocks) {
                     (Some(s), _) => s,
-                    (None, None) => args.edge_um,
+                    // Remeshed edges spread about ±20 % around the target: aim below the max
+                    // edge so that the blocks' surface edges stay within it.
+                    (None, None) => 0.85 * args.edge_um,
                     // Mean edge of a regular tetrahedron of the mean block volume.
                     (None, Some(n)) => (g.mesh.signed_volume() / n as f64 * 6.0 * std::f64::consts::SQRT_2).cbrt(),
                 };
