@@ -157,3 +157,107 @@ $(cal)/calibrate.json: $(cal)/scene/scene.json $(CAL_TARGET) $(CALIBRATE) $(SIMU
 		--out $(@D) --max-runs $(CAL_MAX_RUNS) --plate-knob $(CAL_PLATE_KNOB) --threads $(THREADS) $(CAL_ARGS)
 .PHONY: calibrate
 calibrate: $(cal)/calibrate.json
+
+# --- tradeoff: what each setting costs in wall time against what it buys in accuracy, one chart per
+# stage (out/tradeoff/<stage>.svg + .json, via bbm-tradeoff: labelled points, Pareto front) and one for
+# the whole chain. Every point is a run folder out/tradeoff/<stage>/<setting>/ made by the stage rules.
+#   segment  column3 phantom: voxel size (phantom voxel) × diffusion iterations; 1 − Dice vs truth
+#   surface  column3 at 10 µm, 150 µm blocks: surface edge; volume/area vs the analytic grains
+#   blocks   grain at 10 µm: block edge and grading; peak load and breakage energy vs the finest (e100)
+#   sim      grain e150 blocks: density scaling × dt factor; peak and breakage energy vs ds1e3-dt0.8
+#   pipeline grain: voxel, iterations and block edge together; vs the finest chain
+TRADEOFF := $(BIN)/bbm-tradeoff
+$(TRADEOFF): tools ;
+trade := $(OUT)/tradeoff
+TRADE_SEG ?= vox10-it10 vox15-it10 vox20-it10 vox10-it0 vox10-it3 vox10-it20
+# se70 is left out: bbm-mesh fails on grain 2 there ("point 384 duplicates another vertex"; reported)
+TRADE_SURF ?= se150 se100 se80 se60 se50
+TRADE_BLOCKS ?= e100 e120 e150 e120-grade
+TRADE_SIMS ?= ds1e3-dt0.8 ds3e3-dt0.8 ds1e4-dt0.8 ds1e4-dt0.4
+TRADE_CHAINS ?= vox10-it10-e100 vox15-it10-e120 vox20-it3-e150
+TRADE_SIM_ARGS ?= --max-displacement-um 100 --density-scaling 1e4 --plate-speed-m-per-s 0.5 --settle-steps 100 --history-every 20
+# field N of a dash-separated setting name without its letter prefix: vox15-it10 -> 15, 10
+tfield = $(shell echo '$(word $(2),$(subst -, ,$(1)))' | sed 's/^[a-z]*//')
+
+define trade_seg
+$(trade)/segment/$(1)/%: PHANTOM_ARGS = column3 --seed 1 --voxel-um $(call tfield,$(1),1)
+$(trade)/segment/$(1)/%: SEGMENT_ARGS = --iterations $(call tfield,$(1),2)
+endef
+$(foreach s,$(TRADE_SEG),$(eval $(call trade_seg,$(s))))
+$(trade)/segment.svg: $(foreach s,$(TRADE_SEG),$(trade)/segment/$(s)/segment/labels.tif) $(TRADEOFF)
+	$(TRADEOFF) --stage segment $(foreach s,$(TRADE_SEG),$(trade)/segment/$(s)) --out $@ \
+		--title "segmentation (column3): 1 − Dice against wall time"
+
+# surface: one segmentation (the segment grid's vox10-it10), copied with its phantom.json.
+$(trade)/surface/%/segment/labels.tif: $(trade)/segment/vox10-it10/segment/labels.tif
+	@mkdir -p $(@D) $(@D)/../phantom
+	cp $< $@
+	cp $(trade)/segment/vox10-it10/phantom/phantom.json $(@D)/../phantom/phantom.json
+$(foreach s,$(TRADE_SURF),$(eval $(trade)/surface/$(s)/%: MESH_ARGS = --edge-um 150 --surface-edge-um $(call tfield,$(s),1)))
+$(trade)/surface.svg: $(foreach s,$(TRADE_SURF),$(trade)/surface/$(s)/mesh/blocks.json) $(TRADEOFF)
+	$(TRADEOFF) --stage surface $(foreach s,$(TRADE_SURF),$(trade)/surface/$(s)) --out $@ \
+		--title "surface (column3, 150 µm blocks): volume error against wall time"
+
+# blocks: one grain segmentation, copied; each edge (and grading) meshed and simulated.
+$(trade)/grain/%: PHANTOM_ARGS = grain --seed 1 --voxel-um 10
+$(trade)/blocks/%/segment/labels.tif: $(trade)/grain/segment/labels.tif
+	@mkdir -p $(@D)
+	cp $< $@
+$(foreach s,$(TRADE_BLOCKS),$(eval $(trade)/blocks/$(s)/%: MESH_ARGS = --edge-um $(call tfield,$(s),1) $(if $(findstring grade,$(s)),--grade)))
+$(trade)/blocks/%: SCENE_ARGS = $(TRADE_SIM_ARGS)
+$(trade)/blocks.svg: $(foreach s,$(TRADE_BLOCKS),$(trade)/blocks/$(s)/sim/summary.json) $(TRADEOFF)
+	$(TRADEOFF) --stage blocks $(foreach s,$(TRADE_BLOCKS),$(trade)/blocks/$(s)) --out $@ \
+		--title "blocks (grain): peak load error against wall time, vs $(firstword $(TRADE_BLOCKS))"
+
+# sim: the e150 grain blocks, copied; density scaling and dt factor.
+$(trade)/sim/%/mesh/blocks.json: $(trade)/blocks/e150/mesh/blocks.json
+	@mkdir -p $(@D)
+	cp $< $@
+$(foreach s,$(TRADE_SIMS),$(eval $(trade)/sim/$(s)/%: SCENE_ARGS = $(TRADE_SIM_ARGS) --density-scaling $(call tfield,$(s),1) --dt-factor $(call tfield,$(s),2)))
+$(trade)/sim.svg: $(foreach s,$(TRADE_SIMS),$(trade)/sim/$(s)/sim/summary.json) $(TRADEOFF)
+	$(TRADEOFF) --stage sim $(foreach s,$(TRADE_SIMS),$(trade)/sim/$(s)) --out $@ \
+		--title "simulation (grain, e150): peak load error against wall time, vs $(firstword $(TRADE_SIMS))"
+
+# pipeline: whole chains on the grain.
+define trade_chain
+$(trade)/pipeline/$(1)/%: PHANTOM_ARGS = grain --seed 1 --voxel-um $(call tfield,$(1),1)
+$(trade)/pipeline/$(1)/%: SEGMENT_ARGS = --iterations $(call tfield,$(1),2)
+$(trade)/pipeline/$(1)/%: MESH_ARGS = --edge-um $(call tfield,$(1),3)
+$(trade)/pipeline/$(1)/%: SCENE_ARGS = $(TRADE_SIM_ARGS)
+endef
+$(foreach s,$(TRADE_CHAINS),$(eval $(call trade_chain,$(s))))
+$(trade)/pipeline.svg: $(foreach s,$(TRADE_CHAINS),$(trade)/pipeline/$(s)/sim/summary.json) $(TRADEOFF)
+	$(TRADEOFF) --stage pipeline $(foreach s,$(TRADE_CHAINS),$(trade)/pipeline/$(s)) --out $@ \
+		--title "whole pipeline (grain): peak load error against wall time, vs $(firstword $(TRADE_CHAINS))"
+
+.PHONY: tradeoff
+tradeoff: $(foreach s,segment surface blocks sim pipeline,$(trade)/$(s).svg)
+	@echo "charts: $^" | sed 's| [^ ]*bbm-tradeoff||'
+
+# --- stability: one page of failure maps (out/stability/stability.html, via bbm-stability). The
+# segmentation (noise × contact width) and surface (resolution) maps are the ones kept in docs/
+# (their examples take minutes: the page says how to regenerate them); the DEM map is run here, a
+# sweep of dt factor × density scaling on the sensitivity cube (SENS_BLOCKS blocks), 20 µm at
+# 0.5 m/s, each run classified stable / inaccurate (energy balance or peak off by more than 5% of
+# the most accurate run) / unstable (the simulator's watchdog stopped it).
+STABILITY := $(BIN)/bbm-stability
+$(STABILITY): tools ;
+stab := $(OUT)/stability
+STAB_DTS ?= 0.4 0.8 1.2 1.6 2.4
+STAB_DSS ?= 1e3 1e4
+STAB_SCENE_ARGS ?= --plate-speed-m-per-s 0.5 --settle-steps 50 --max-displacement-um 20 --history-every 10
+stab_runs := $(foreach s,$(STAB_DSS),$(foreach d,$(STAB_DTS),ds$(s)-dt$(d)))
+$(stab)/dem/%/mesh/blocks.json: $(sens)/specimen/mesh/blocks.json
+	@mkdir -p $(@D)
+	cp $< $@
+$(foreach r,$(stab_runs),$(eval $(stab)/dem/$(r)/%: SCENE_ARGS = $(STAB_SCENE_ARGS) --density-scaling $(call tfield,$(r),1) --dt-factor $(call tfield,$(r),2)))
+# A run that fails is a result here: its error output is kept as sim.err.
+$(stab)/dem/%/sim.done: $(stab)/dem/%/scene/scene.json $(SIMULATE)
+	rm -rf $(@D)/sim $(@D)/sim.err
+	$(SIMULATE) $< --out $(@D)/sim --threads $(THREADS) --quiet 2> $(@D)/sim.err.tmp && rm -f $(@D)/sim.err.tmp || mv $(@D)/sim.err.tmp $(@D)/sim.err
+	touch $@
+$(stab)/stability.html: $(foreach r,$(stab_runs),$(stab)/dem/$(r)/sim.done) $(STABILITY)
+	$(STABILITY) --docs $(ROOT)/docs --out $@ --dem-runs $(foreach r,$(stab_runs),$(stab)/dem/$(r)) \
+		--dem-specimen "the $(SENS_BLOCKS)-block cube, $(STAB_SCENE_ARGS)"
+.PHONY: stability
+stability: $(stab)/stability.html

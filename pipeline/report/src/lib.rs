@@ -9,6 +9,8 @@
 pub mod calibrate;
 pub mod curves;
 pub mod scene;
+pub mod stability;
+pub mod tradeoff;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -123,7 +123,6 @@ fn run(a: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("{}: blocks file {} not found", a.scene.display(), base_scene.blocks_file))?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let out = std::fs::canonicalize(&a.out)?;
-    let mut max_d = calibrate::max_displacement_m(&base_scene);
     let settings = FitSettings {
         max_runs: a.max_runs,
         peak_tolerance: a.peak_tolerance,
@@ -134,10 +133,7 @@ fn run(a: &Args) -> anyhow::Result<()> {
     let mut simulate = |run: usize, p: &Params| -> anyhow::Result<Measured> {
         let dir = out.join(format!("run-{run}"));
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let mut scene = calibrate::scene_with(&base_scene, p, knob, &target, relative(&blocks, &dir));
-        if let Some(d) = max_d {
-            calibrate::set_max_displacement_m(&mut scene, d);
-        }
+        let scene = calibrate::scene_with(&base_scene, p, knob, &target, relative(&blocks, &dir));
         let scene_path = dir.join("scene.json");
         bbm_volume::atomic::write_json_atomic(&scene_path, &scene)
             .with_context(|| format!("cannot write {}", scene_path.display()))?;
@@ -166,12 +162,9 @@ fn run(a: &Args) -> anyhow::Result<()> {
             m.peak_load_n,
             m.displacement_at_peak_m * 1e3,
             m.stiffness_n_per_m / 1e3,
-            if m.peak_reached { "" } else { ", peak not reached: doubling the displacement" },
+            if m.peak_reached { "" } else { ", peak not reached by the maximum displacement" },
             t0.elapsed().as_secs_f64()
         );
-        if !m.peak_reached {
-            max_d = max_d.map(|d| d * 2.0);
-        }
         Ok(m)
     };
     let cal = calibrate::calibrate(&base, &target, &settings, &mut simulate)?;

@@ -37,6 +37,10 @@ struct Args {
     /// Linear contact effective modulus, GPa (70).
     #[arg(long, default_value_t = 70.0)]
     linear_modulus_gpa: f64,
+    /// Also evaluate the linear contact on intact bonded faces (PFC's linearpbond keeps it in
+    /// parallel with the bond; default: inactive until the bond breaks, docs/sim.md).
+    #[arg(long)]
+    linear_on_bonded_faces: bool,
     /// Linear contact friction coefficient (0.5).
     #[arg(long, default_value_t = 0.5)]
     friction: f64,
@@ -104,6 +108,7 @@ fn run() -> anyhow::Result<()> {
     let linear = bbm_contracts::scene::LinearGroup {
         modulus_pa: a.linear_modulus_gpa * 1e9,
         friction: a.friction,
+        active_on_bonded_faces: a.linear_on_bonded_faces,
         ..Default::default()
     };
     let opts = SceneOptions {
