@@ -6,10 +6,18 @@
 //! Every collapse and flip is checked first: the link condition (so the mesh stays a
 //! 2-manifold of the same topology), no vertex below valence 3, no new edge above 4/3 L, and
 //! no triangle whose normal turns by more than [`RemeshOptions::max_normal_turn_deg`] or
-//! becomes degenerate. A relaxation step that would flip a triangle is undone for its
-//! vertices. A final offset along the vertex normals restores the enclosed volume.
+//! becomes degenerate. A relaxation move that would turn a triangle that far is refused. A
+//! final offset along the vertex normals restores the enclosed volume.
+//!
+//! No self-intersection: at coarse targets (a few edges across a grain, thin parts, necks)
+//! those rules alone can fold the surface through itself. Each round therefore runs fast and
+//! unchecked, and when its result crosses itself it is redone from the state before with every
+//! collapse, flip and vertex move tested against the triangles near it (a hash grid of faces;
+//! the exact predicate of [`crate::spatial::self_intersections`]) and refused if it would
+//! cross one. Where a coarse edge does not fit, the surface thus stays locally finer: the
+//! target is capped by the local feature size implicitly, and the result is always valid.
 
-use crate::spatial::TriangleGrid;
+use crate::spatial::{triangles_cross, TriangleGrid};
 use crate::{SurfaceError, TriMesh};
 use rayon::prelude::*;
 
@@ -24,9 +32,15 @@ pub struct RemeshOptions {
     pub restore_volume: bool,
     /// Relative volume tolerance of that restoration.
     pub volume_tolerance: f64,
-    /// Check the result for self-intersections; if it has some, remesh again with half the
-    /// allowed normal turn (twice at most), then give up with [`SurfaceError::InvalidMesh`].
+    /// Keep the surface free of self-intersections: each round runs unchecked first and, if
+    /// its result crosses itself, is redone with every collapse, flip and vertex move checked
+    /// against the nearby triangles (refused when it would cross one). The result is checked
+    /// once more at the end ([`SurfaceError::InvalidMesh`] if it still crosses itself, which
+    /// only an input that already does can cause). False: no checks at all.
     pub check_self_intersections: bool,
+    /// Check every operation from the start instead of only redoing rounds that went wrong
+    /// (same guarantee, slower; for tests of the checked path).
+    pub check_every_operation: bool,
 }
 
 impl Default for RemeshOptions {
@@ -37,6 +51,7 @@ impl Default for RemeshOptions {
             restore_volume: true,
             volume_tolerance: 1e-4,
             check_self_intersections: true,
+            check_every_operation: false,
         }
     }
 }
@@ -64,7 +79,127 @@ fn tri_n(a: V3, b: V3, c: V3) -> V3 {
     cross(sub(b, a), sub(c, a))
 }
 
+/// Faces bucketed by the cells of a uniform grid that their bounding boxes overlap, for the
+/// local self-intersection checks. Cells hash into a table of chained entries (no storage per
+/// cell; a collision only adds candidates, which the box test drops). A changed face is
+/// inserted again and its old entries go stale; queries filter them, `rebuild` drops them.
+#[derive(Clone)]
+struct FaceHash {
+    inv_cell: f64,
+    /// Chain heads per bucket (`u32::MAX`: empty); length a power of two.
+    head: Vec<u32>,
+    /// (face, next entry) chains.
+    entry: Vec<(u32, u32)>,
+    /// Faces spanning too many cells to bucket: tested by every query.
+    big: Vec<u32>,
+}
+
+/// A face or query box spanning more cells than this goes to [`FaceHash::big`] / scans them all.
+const MAX_CELLS: i64 = 512;
+
+impl FaceHash {
+    fn clear(&mut self, inv_cell: f64, faces: usize) {
+        self.inv_cell = inv_cell;
+        let n = (8 * faces).next_power_of_two().max(64);
+        self.head.clear();
+        self.head.resize(n, u32::MAX);
+        self.entry.clear();
+        self.big.clear();
+    }
+
+    fn cells(&self, lo: V3, hi: V3) -> ([i64; 3], [i64; 3], i64) {
+        let a: [i64; 3] = std::array::from_fn(|k| (lo[k] * self.inv_cell).floor() as i64);
+        let b: [i64; 3] = std::array::from_fn(|k| (hi[k] * self.inv_cell).floor() as i64);
+        let n = (0..3).map(|k| b[k] - a[k] + 1).product();
+        (a, b, n)
+    }
+
+    fn bucket(&self, x: i64, y: i64, z: i64) -> usize {
+        let h = (x as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            ^ (y as u64).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
+            ^ (z as u64).wrapping_mul(0x1656_67b1_9e37_79f9);
+        ((h ^ (h >> 29)) as usize) & (self.head.len() - 1)
+    }
+
+    fn insert(&mut self, f: u32, lo: V3, hi: V3) {
+        let (a, b, n) = self.cells(lo, hi);
+        if n > MAX_CELLS {
+            self.big.push(f);
+            return;
+        }
+        for z in a[2]..=b[2] {
+            for y in a[1]..=b[1] {
+                for x in a[0]..=b[0] {
+                    let h = self.bucket(x, y, z);
+                    self.entry.push((f, self.head[h]));
+                    self.head[h] = (self.entry.len() - 1) as u32;
+                }
+            }
+        }
+    }
+}
+
+fn tri_box(t: &[V3; 3]) -> (V3, V3) {
+    let lo = std::array::from_fn(|k| t[0][k].min(t[1][k]).min(t[2][k]));
+    let hi = std::array::from_fn(|k| t[0][k].max(t[1][k]).max(t[2][k]));
+    (lo, hi)
+}
+
+fn boxes_overlap(a: &(V3, V3), b: &(V3, V3)) -> bool {
+    (0..3).all(|k| a.0[k] <= b.1[k] && b.0[k] <= a.1[k])
+}
+
+fn shared(a: &[u32; 3], b: &[u32; 3]) -> usize {
+    a.iter().filter(|v| b.contains(v)).count()
+}
+
+/// A triangle's plane in floating point, for a quick separation test whose answer is certain
+/// (distances far above their rounding error); undecided cases go to the exact predicates.
+struct Plane {
+    a: V3,
+    n: V3,
+    /// Rounding-error bound per unit of |p - a| + scale.
+    err: f64,
+    /// Largest coordinate magnitude.
+    scale: f64,
+}
+
+impl Plane {
+    fn new(t: &[V3; 3]) -> Self {
+        let n = tri_n(t[0], t[1], t[2]);
+        let scale = t.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+        // Generous (~90 ulps) over the rounding of the differences, cross and dot products.
+        Plane { a: t[0], n, err: 1e-14 * (len(n) + scale * scale), scale }
+    }
+
+    /// Whether the triangle `tj` (corners `pj`) lies strictly on one side of this plane, its
+    /// corners shared with `ti` (which touch it there) left out: then they cannot cross.
+    fn separates(&self, ti: &[u32; 3], tj: &[u32; 3], pj: &[V3; 3]) -> bool {
+        let (mut pos, mut neg) = (false, false);
+        for k in 0..3 {
+            if ti.contains(&tj[k]) {
+                continue;
+            }
+            let d = sub(pj[k], self.a);
+            let s = dot(self.n, d);
+            let e = self.err * (len(d) + self.scale);
+            if s > e {
+                pos = true;
+            } else if s < -e {
+                neg = true;
+            } else {
+                return false;
+            }
+        }
+        !(pos && neg)
+    }
+}
+
+/// A triangle an operation would create: its corners and their positions.
+type NewTri = ([u32; 3], [V3; 3]);
+
 /// A mutable triangle mesh with vertex-to-face lists.
+#[derive(Clone)]
 struct Work {
     p: Vec<V3>,
     tri: Vec<[u32; 3]>,
@@ -74,6 +209,18 @@ struct Work {
     cos_turn: f64,
     /// Smallest allowed doubled triangle area, µm².
     min_n: f64,
+    hash: FaceHash,
+    /// Query stamps per face (dedup of hash candidates).
+    fmark: Vec<u32>,
+    qid: u32,
+    /// Collapse pass in which each vertex was last merged: one collapse per vertex and pass,
+    /// so faces grow at most a few-fold between hash rebuilds.
+    vlock: Vec<u32>,
+    pass: u32,
+    cand: Vec<u32>,
+    newt: Vec<NewTri>,
+    /// Check every operation for crossings (the hash is kept only then).
+    checked: bool,
 }
 
 impl Work {
@@ -84,14 +231,170 @@ impl Work {
                 vf[v as usize].push(f as u32);
             }
         }
-        Work {
+        let mut w = Work {
             p: m.vertices.clone(),
             tri: m.triangles.clone(),
             alive: vec![true; m.triangles.len()],
             vf,
             cos_turn,
             min_n: 1e-8 * l * l,
+            hash: FaceHash { inv_cell: 1.0, head: Vec::new(), entry: Vec::new(), big: Vec::new() },
+            fmark: Vec::new(),
+            qid: 0,
+            vlock: vec![0; m.vertices.len()],
+            pass: 0,
+            cand: Vec::new(),
+            newt: Vec::new(),
+            checked: false,
+        };
+        w.rebuild_hash();
+        w
+    }
+
+    fn face_pos(&self, f: u32) -> [V3; 3] {
+        self.tri[f as usize].map(|v| self.p[v as usize])
+    }
+
+    /// Re-bucket every live face, cells one mean edge long.
+    fn rebuild_hash(&mut self) {
+        if !self.checked {
+            return;
         }
+        let (mut sum, mut n) = (0.0, 0usize);
+        for (f, t) in self.tri.iter().enumerate() {
+            if self.alive[f] {
+                for j in 0..3 {
+                    sum += len(sub(self.p[t[j] as usize], self.p[t[(j + 1) % 3] as usize]));
+                }
+                n += 3;
+            }
+        }
+        let cell = if n > 0 && sum > 0.0 { sum / n as f64 } else { 1.0 };
+        self.hash.clear(1.0 / cell, n / 3);
+        for f in 0..self.tri.len() {
+            if self.alive[f] {
+                let b = tri_box(&self.face_pos(f as u32));
+                self.hash.insert(f as u32, b.0, b.1);
+            }
+        }
+        self.fmark.clear();
+        self.fmark.resize(self.tri.len(), 0);
+        self.qid = 0;
+    }
+
+    /// Put the (changed) faces of `v` in the hash again.
+    fn rehash_faces_of(&mut self, v: u32) {
+        if !self.checked {
+            return;
+        }
+        for i in 0..self.vf[v as usize].len() {
+            let f = self.vf[v as usize][i];
+            let b = tri_box(&self.face_pos(f));
+            self.hash.insert(f, b.0, b.1);
+        }
+    }
+
+    /// Live faces whose buckets the box overlaps, each once, into `self.cand`.
+    fn query(&mut self, lo: V3, hi: V3) {
+        self.cand.clear();
+        if self.fmark.len() < self.tri.len() {
+            self.fmark.resize(self.tri.len(), 0);
+        }
+        self.qid = self.qid.wrapping_add(1);
+        if self.qid == 0 {
+            self.fmark.iter_mut().for_each(|m| *m = 0);
+            self.qid = 1;
+        }
+        let q = self.qid;
+        let (a, b, n) = self.hash.cells(lo, hi);
+        if n > MAX_CELLS {
+            for f in 0..self.tri.len() {
+                if self.alive[f] {
+                    self.cand.push(f as u32);
+                }
+            }
+            return;
+        }
+        let push = |f: u32, cand: &mut Vec<u32>, fmark: &mut Vec<u32>| {
+            if fmark[f as usize] != q {
+                fmark[f as usize] = q;
+                cand.push(f);
+            }
+        };
+        for &f in &self.hash.big {
+            push(f, &mut self.cand, &mut self.fmark);
+        }
+        for z in a[2]..=b[2] {
+            for y in a[1]..=b[1] {
+                for x in a[0]..=b[0] {
+                    let mut e = self.hash.head[self.hash.bucket(x, y, z)];
+                    while e != u32::MAX {
+                        let (f, next) = self.hash.entry[e as usize];
+                        push(f, &mut self.cand, &mut self.fmark);
+                        e = next;
+                    }
+                }
+            }
+        }
+        let alive = &self.alive;
+        self.cand.retain(|&f| alive[f as usize]);
+    }
+
+    /// Whether the triangles in `self.newt` would cross each other or any live face that is
+    /// neither in `skip_f` nor has a corner in `skip_v` (those are the faces they replace).
+    /// Same predicate as the final [`crate::spatial::self_intersections`] check, so a mesh that
+    /// starts clean stays clean, operation by operation.
+    fn newt_cross(&mut self, skip_v: &[u32], skip_f: &[u32]) -> bool {
+        if !self.checked {
+            return false;
+        }
+        let newt = std::mem::take(&mut self.newt);
+        let hit = self.newt_cross_in(&newt, skip_v, skip_f);
+        self.newt = newt;
+        hit
+    }
+
+    fn newt_cross_in(&mut self, newt: &[NewTri], skip_v: &[u32], skip_f: &[u32]) -> bool {
+        let boxes: Vec<(V3, V3)> = newt.iter().map(|t| tri_box(&t.1)).collect();
+        let mut all = match boxes.first() {
+            Some(&b) => b,
+            None => return false,
+        };
+        for b in &boxes[1..] {
+            for k in 0..3 {
+                all.0[k] = all.0[k].min(b.0[k]);
+                all.1[k] = all.1[k].max(b.1[k]);
+            }
+        }
+        for (k, (ti, pi)) in newt.iter().enumerate() {
+            for (l, (tj, pj)) in newt.iter().enumerate().skip(k + 1) {
+                if shared(ti, tj) < 2 && boxes_overlap(&boxes[k], &boxes[l]) && triangles_cross(pi, pj) {
+                    return true;
+                }
+            }
+        }
+        // One query for the whole operation; each candidate is then tested against the new
+        // triangles its box overlaps.
+        self.query(all.0, all.1);
+        let planes: Vec<Plane> = newt.iter().map(|t| Plane::new(&t.1)).collect();
+        for &f in &self.cand {
+            let tj = self.tri[f as usize];
+            let pj = tj.map(|v| self.p[v as usize]);
+            let bj = tri_box(&pj);
+            if !boxes_overlap(&all, &bj) || skip_f.contains(&f) || tj.iter().any(|v| skip_v.contains(v)) {
+                continue;
+            }
+            for (k, (ti, pi)) in newt.iter().enumerate() {
+                if !boxes_overlap(&boxes[k], &bj) || shared(ti, &tj) >= 2 || planes[k].separates(ti, &tj, &pj) {
+                    continue;
+                }
+                if Plane::new(&pj).separates(&tj, ti, pi) || !triangles_cross(pi, &pj) {
+                    continue;
+                }
+                return true;
+            }
+        }
+        false
     }
 
     fn normal(&self, f: u32) -> V3 {
@@ -167,11 +470,14 @@ impl Work {
         }
     }
 
+    /// Split at the midpoint: the four new triangles lie in the two old ones' planes, so no
+    /// crossing can appear (the hash is rebuilt before the next checked pass).
     fn split(&mut self, a: u32, b: u32) -> bool {
         let Some((f1, f2, c, d)) = self.edge(a, b) else { return false };
         let m = self.p.len() as u32;
         self.p.push(scale(add(self.p[a as usize], self.p[b as usize]), 0.5));
         self.vf.push(Vec::new());
+        self.vlock.push(0);
         let f3 = self.tri.len() as u32;
         let f4 = f3 + 1;
         self.tri[f1 as usize] = [a, m, c];
@@ -226,6 +532,9 @@ impl Work {
     }
 
     fn collapse(&mut self, a: u32, b: u32, hi: f64, na: &mut Vec<u32>, nb: &mut Vec<u32>) -> bool {
+        if self.vlock[a as usize] == self.pass || self.vlock[b as usize] == self.pass {
+            return false;
+        }
         let Some((f1, f2, c, d)) = self.edge(a, b) else { return false };
         if c == d || self.vf[c as usize].len() <= 3 || self.vf[d as usize].len() <= 3 {
             return false;
@@ -245,6 +554,21 @@ impl Work {
         if !self.faces_ok(&[a, b], &[f1, f2], &subst) {
             return false;
         }
+        // The fan around the merged vertex must not cross the rest of the surface (thin parts,
+        // necks, folds at coarse targets).
+        let mut newt = std::mem::take(&mut self.newt);
+        newt.clear();
+        for &f in self.vf[a as usize].iter().chain(&self.vf[b as usize]) {
+            if f == f1 || f == f2 {
+                continue;
+            }
+            let t = self.tri[f as usize].map(|v| if v == a { b } else { v });
+            newt.push((t, t.map(subst)));
+        }
+        self.newt = newt;
+        if self.newt_cross(&[a, b], &[]) {
+            return false;
+        }
         // Apply: a disappears into b, which moves to the midpoint.
         self.alive[f1 as usize] = false;
         self.alive[f2 as usize] = false;
@@ -262,6 +586,8 @@ impl Work {
         }
         self.vf[b as usize].extend_from_slice(&fa);
         self.p[b as usize] = m;
+        self.rehash_faces_of(b);
+        self.vlock[b as usize] = self.pass;
         true
     }
 
@@ -303,12 +629,24 @@ impl Work {
         if dot(n1, n2) < self.cos_turn * len(n1) * len(n2) {
             return false;
         }
+        self.newt.clear();
+        self.newt.push(([a, d, c], [pa, pd, pc]));
+        self.newt.push(([d, b, c], [pd, pb, pc]));
+        if self.newt_cross(&[], &[f1, f2]) {
+            return false;
+        }
         self.tri[f1 as usize] = [a, d, c];
         self.tri[f2 as usize] = [d, b, c];
         self.remove_face_from(b, f1);
         self.vf[d as usize].push(f1);
         self.remove_face_from(a, f2);
         self.vf[c as usize].push(f2);
+        if self.checked {
+            for f in [f1, f2] {
+                let bx = tri_box(&self.face_pos(f));
+                self.hash.insert(f, bx.0, bx.1);
+            }
+        }
         true
     }
 
@@ -325,15 +663,46 @@ impl Work {
         }
     }
 
-    /// Tangential relaxation towards the neighbour centroid, then projection onto `target`.
+    /// Move vertex `v` to `q` unless a face of it would turn by more than the allowed angle
+    /// from `ref_n` (normals per face before this round), become degenerate, or cross another
+    /// face. Returns whether it moved.
+    fn try_move(&mut self, v: u32, q: V3, ref_n: &[V3]) -> bool {
+        let mut newt = std::mem::take(&mut self.newt);
+        newt.clear();
+        let mut ok = true;
+        for &f in &self.vf[v as usize] {
+            let t = self.tri[f as usize];
+            let pos = t.map(|x| if x == v { q } else { self.p[x as usize] });
+            let nn = tri_n(pos[0], pos[1], pos[2]);
+            let on = ref_n[f as usize];
+            if len(nn) <= self.min_n || dot(on, nn) < self.cos_turn * len(on) * len(nn) {
+                ok = false;
+                break;
+            }
+            newt.push((t, pos));
+        }
+        self.newt = newt;
+        if !ok || self.newt_cross(&[v], &[]) {
+            return false;
+        }
+        self.p[v as usize] = q;
+        self.rehash_faces_of(v);
+        true
+    }
+
+    fn face_normals(&self) -> Vec<V3> {
+        (0..self.tri.len() as u32).map(|f| if self.alive[f as usize] { self.normal(f) } else { [0.0; 3] }).collect()
+    }
+
+    /// Tangential relaxation towards the neighbour centroid, then projection onto `target`;
+    /// targets are found in parallel, moves applied one vertex at a time, each checked.
     fn relax_project(&mut self, target: &TriangleGrid) {
         let nv = self.p.len();
-        let live: Vec<bool> = (0..nv).map(|v| !self.vf[v].is_empty()).collect();
-        let newp: Vec<V3> = (0..nv)
+        let newp: Vec<Option<V3>> = (0..nv)
             .into_par_iter()
             .map(|v| {
-                if !live[v] {
-                    return self.p[v];
+                if self.vf[v].is_empty() {
+                    return None;
                 }
                 let mut nb = Vec::new();
                 self.neighbours(v as u32, &mut nb);
@@ -346,28 +715,50 @@ impl Work {
                 let p = self.p[v];
                 let d = sub(q, p);
                 let t = add(p, sub(d, scale(n, dot(n, d))));
-                target.closest_point(t).map_or(t, |c| c.0)
+                Some(target.closest_point(t).map_or(t, |c| c.0))
             })
             .collect();
-        let old = std::mem::replace(&mut self.p, newp);
-        // Undo the move of the corners of any triangle that turned too far.
-        for _ in 0..10 {
-            let mut bad = Vec::new();
-            for (f, t) in self.tri.iter().enumerate() {
-                if !self.alive[f] {
+        let ref_n = self.face_normals();
+        self.rebuild_hash();
+        for (v, q) in newp.into_iter().enumerate() {
+            if let Some(q) = q {
+                if q != self.p[v] {
+                    self.try_move(v as u32, q, &ref_n);
+                }
+            }
+        }
+    }
+
+    fn volume_area(&self) -> (f64, f64) {
+        let (mut vol, mut area) = (0.0, 0.0);
+        for (f, t) in self.tri.iter().enumerate() {
+            if self.alive[f] {
+                let [a, b, c] = t.map(|v| self.p[v as usize]);
+                vol += dot(a, cross(b, c)) / 6.0;
+                area += 0.5 * len(tri_n(a, b, c));
+            }
+        }
+        (vol, area)
+    }
+
+    /// Offset the vertices along their normals so the enclosed volume becomes `v0` (first
+    /// order: δ = ΔV / A, a few rounds), each move checked like a relaxation move.
+    fn restore_volume(&mut self, v0: f64, tol: f64) {
+        for _ in 0..6 {
+            let (v, a) = self.volume_area();
+            if (v - v0).abs() <= tol * v0.abs() || a <= 0.0 {
+                return;
+            }
+            let delta = (v0 - v) / a;
+            let ref_n = self.face_normals();
+            self.rebuild_hash();
+            for u in 0..self.p.len() as u32 {
+                if self.vf[u as usize].is_empty() {
                     continue;
                 }
-                let on = tri_n(old[t[0] as usize], old[t[1] as usize], old[t[2] as usize]);
-                let nn = self.normal(f as u32);
-                if len(nn) <= self.min_n || dot(on, nn) < self.cos_turn * len(on) * len(nn) {
-                    bad.extend_from_slice(t);
-                }
-            }
-            if bad.is_empty() {
-                break;
-            }
-            for v in bad {
-                self.p[v as usize] = old[v as usize];
+                let n = self.vertex_normal(u);
+                let q = add(self.p[u as usize], scale(n, delta));
+                self.try_move(u, q, &ref_n);
             }
         }
     }
@@ -408,72 +799,113 @@ pub fn isotropic_remesh(mesh: &TriMesh, target_edge_um: f64, opts: &RemeshOption
         )));
     }
     let target = TriangleGrid::new(mesh, 0.0);
-    let mut turn = opts.max_normal_turn_deg;
-    for attempt in 0..3 {
-        let out = remesh_once(mesh, &target, target_edge_um, turn, opts);
-        if !opts.check_self_intersections || crate::spatial::self_intersections(&out).is_empty() {
-            return Ok(out);
+    let out = remesh_once(mesh, &target, target_edge_um, opts.max_normal_turn_deg, opts);
+    if !opts.check_self_intersections {
+        return Ok(out);
+    }
+    let crossings = crate::spatial::self_intersections(&out).len();
+    if crossings == 0 {
+        return Ok(out);
+    }
+    // Every operation keeps a clean surface clean, so the input must have crossed itself.
+    let input = crate::spatial::self_intersections(mesh).len();
+    Err(SurfaceError::InvalidMesh(if input > 0 {
+        format!(
+            "the input surface intersects itself ({input} crossing triangle pairs); remeshing keeps such crossings; \
+             repair the surface first"
+        )
+    } else {
+        format!(
+            "the remeshed surface intersects itself ({crossings} crossing triangle pairs) although the input does \
+             not: a bug in bbm-surface's remesher, please report it with the input surface"
+        )
+    }))
+}
+
+/// One split / collapse / flip / relax round.
+fn iteration(w: &mut Work, target: &TriangleGrid, lo: f64, hi: f64) {
+    let (mut b1, mut b2) = (Vec::new(), Vec::new());
+    for _ in 0..8 {
+        let mut n = 0;
+        for (a, b) in w.edges() {
+            if w.elen(a, b) > hi && w.split(a, b) {
+                n += 1;
+            }
         }
-        if attempt == 2 {
+        if n == 0 {
             break;
         }
-        turn *= 0.5;
     }
-    Err(SurfaceError::InvalidMesh(format!(
-        "the remeshed surface intersects itself even with normal turns limited to {turn:.0} degrees: the target \
-         edge {target_edge_um} um is too coarse for this grain's shape; use a smaller target edge"
-    )))
+    // One collapse per vertex and pass (vertex locks), so more passes than splits.
+    for _ in 0..16 {
+        w.pass += 1;
+        w.rebuild_hash();
+        let mut n = 0;
+        for (a, b) in w.edges() {
+            if w.vf[a as usize].is_empty() || w.vf[b as usize].is_empty() {
+                continue;
+            }
+            if w.elen(a, b) < lo && w.collapse(a, b, hi, &mut b1, &mut b2) {
+                n += 1;
+            }
+        }
+        if n == 0 {
+            break;
+        }
+    }
+    w.rebuild_hash();
+    for _ in 0..2 {
+        let mut n = 0;
+        for (a, b) in w.edges() {
+            if w.flip(a, b, &mut b1) {
+                n += 1;
+            }
+        }
+        if n == 0 {
+            break;
+        }
+    }
+    w.relax_project(target);
+}
+
+/// Run `step` on `w` unchecked (fast); if that leaves crossings, redo it from the state before
+/// with every operation checked (no crossing can appear then).
+fn optimistic(w: &mut Work, checks: bool, always: bool, step: &dyn Fn(&mut Work)) {
+    if !checks {
+        step(w);
+        return;
+    }
+    if always {
+        w.checked = true;
+        w.rebuild_hash();
+        step(w);
+        return;
+    }
+    let before = w.clone();
+    w.checked = false;
+    step(w);
+    if crate::spatial::self_intersections(&w.to_mesh()).is_empty() {
+        return;
+    }
+    *w = before;
+    w.checked = true;
+    w.rebuild_hash();
+    step(w);
+    w.checked = false;
 }
 
 fn remesh_once(mesh: &TriMesh, target: &TriangleGrid, l: f64, turn_deg: f64, opts: &RemeshOptions) -> TriMesh {
     let (lo, hi) = (0.8 * l, 4.0 / 3.0 * l);
     let v0 = mesh.signed_volume();
     let mut w = Work::new(mesh, turn_deg.to_radians().cos(), l);
-    let (mut b1, mut b2) = (Vec::new(), Vec::new());
+    let (checks, always) = (opts.check_self_intersections, opts.check_every_operation);
     for _ in 0..opts.iterations {
-        for _ in 0..8 {
-            let mut n = 0;
-            for (a, b) in w.edges() {
-                if w.elen(a, b) > hi && w.split(a, b) {
-                    n += 1;
-                }
-            }
-            if n == 0 {
-                break;
-            }
-        }
-        for _ in 0..8 {
-            let mut n = 0;
-            for (a, b) in w.edges() {
-                if w.vf[a as usize].is_empty() || w.vf[b as usize].is_empty() {
-                    continue;
-                }
-                if w.elen(a, b) < lo && w.collapse(a, b, hi, &mut b1, &mut b2) {
-                    n += 1;
-                }
-            }
-            if n == 0 {
-                break;
-            }
-        }
-        for _ in 0..2 {
-            let mut n = 0;
-            for (a, b) in w.edges() {
-                if w.flip(a, b, &mut b1) {
-                    n += 1;
-                }
-            }
-            if n == 0 {
-                break;
-            }
-        }
-        w.relax_project(target);
+        optimistic(&mut w, checks, always, &|w| iteration(w, target, lo, hi));
     }
-    let mut out = w.to_mesh();
     if opts.restore_volume {
-        restore_volume(&mut out, v0, opts.volume_tolerance);
+        optimistic(&mut w, checks, always, &|w| w.restore_volume(v0, opts.volume_tolerance));
     }
-    out
+    w.to_mesh()
 }
 
 /// Offset every vertex along its area-weighted normal so the enclosed volume becomes `v0`

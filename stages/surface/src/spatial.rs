@@ -194,18 +194,58 @@ fn c3(p: [f64; 3]) -> Coord3D<f64> {
     Coord3D { x: p[0], y: p[1], z: p[2] }
 }
 
+/// `orient3d`, with the exact zero of a repeated point found without the adaptive stage
+/// (neighbouring triangles share corners; that case dominated the remesher's checks).
+fn o3(a: [f64; 3], b: [f64; 3], c: [f64; 3], d: [f64; 3]) -> f64 {
+    if a == b || a == c || a == d || b == c || b == d || c == d {
+        return 0.0;
+    }
+    orient3d(c3(a), c3(b), c3(c), c3(d))
+}
+
 /// Whether the open segment (p, q) crosses the interior of triangle (a, b, c) (strictly:
 /// touching at an endpoint, edge or vertex does not count; coplanar overlaps are missed).
 fn segment_crosses_triangle(p: [f64; 3], q: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> bool {
-    let sp = orient3d(c3(a), c3(b), c3(c), c3(p));
-    let sq = orient3d(c3(a), c3(b), c3(c), c3(q));
+    let sp = o3(a, b, c, p);
+    let sq = o3(a, b, c, q);
     if sp == 0.0 || sq == 0.0 || (sp > 0.0) == (sq > 0.0) {
         return false;
     }
-    let s1 = orient3d(c3(p), c3(q), c3(a), c3(b));
-    let s2 = orient3d(c3(p), c3(q), c3(b), c3(c));
-    let s3 = orient3d(c3(p), c3(q), c3(c), c3(a));
+    let s1 = o3(p, q, a, b);
+    let s2 = o3(p, q, b, c);
+    let s3 = o3(p, q, c, a);
     (s1 > 0.0 && s2 > 0.0 && s3 > 0.0) || (s1 < 0.0 && s2 < 0.0 && s3 < 0.0)
+}
+
+/// Whether triangles `a` and `b` cross: an edge of one passes strictly through the interior of
+/// the other (exact predicates; contacts and coplanar overlaps do not count). The predicate of
+/// [`self_intersections`], shared with the remesher's local checks so both agree exactly.
+pub fn triangles_cross(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> bool {
+    // Exact side test first: a triangle strictly on one side of the other's plane cannot cross it.
+    let side = |t: &[[f64; 3]; 3], p: [f64; 3]| o3(t[0], t[1], t[2], p);
+    // Corners shared with t touch it only there, so they are left out of the side test.
+    let one_side = |t: &[[f64; 3]; 3], u: &[[f64; 3]; 3]| {
+        let (mut pos, mut neg, mut zero) = (0, 0, 0);
+        for &p in u {
+            if t.contains(&p) {
+                continue;
+            }
+            let x = side(t, p);
+            if x > 0.0 {
+                pos += 1;
+            } else if x < 0.0 {
+                neg += 1;
+            } else {
+                zero += 1;
+            }
+        }
+        zero == 0 && (pos == 0 || neg == 0)
+    };
+    if one_side(a, b) || one_side(b, a) {
+        return false;
+    }
+    (0..3).any(|e| segment_crosses_triangle(a[e], a[(e + 1) % 3], b[0], b[1], b[2]))
+        || (0..3).any(|e| segment_crosses_triangle(b[e], b[(e + 1) % 3], a[0], a[1], a[2]))
 }
 
 /// Pairs of triangles (i < j) that cross each other, excluding contacts at shared vertices
@@ -230,10 +270,7 @@ pub fn self_intersections(mesh: &TriMesh) -> Vec<(u32, u32)> {
             if shared >= 2 {
                 continue;
             }
-            let pj = mesh.triangle(j);
-            let hit = (0..3).any(|e| segment_crosses_triangle(pi[e], pi[(e + 1) % 3], pj[0], pj[1], pj[2]))
-                || (0..3).any(|e| segment_crosses_triangle(pj[e], pj[(e + 1) % 3], pi[0], pi[1], pi[2]));
-            if hit {
+            if triangles_cross(&pi, &mesh.triangle(j)) {
                 out.push((i as u32, j as u32));
             }
         }

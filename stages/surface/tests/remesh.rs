@@ -2,8 +2,8 @@
 
 mod common;
 use bbm_surface::remesh::{isotropic_remesh, RemeshOptions};
-use bbm_surface::spatial::self_intersections;
-use bbm_surface::{grain_surface, SurfaceOptions};
+use bbm_surface::spatial::{self_intersections, TriangleGrid};
+use bbm_surface::{grain_surface, SurfaceOptions, TriMesh};
 use common::*;
 
 fn check(shape: &dyn Shape, n: usize, h: f64, edge_vox: f64, name: &str) {
@@ -66,37 +66,111 @@ fn remesh_refuses_an_open_mesh() {
 
 mod prop {
     use bbm_surface::remesh::{isotropic_remesh, RemeshOptions};
+    use bbm_surface::spatial::self_intersections;
     use bbm_surface::{grain_surfaces, SurfaceOptions};
     use bbm_volume::{Spacing, Volume};
     use ndarray::Array3;
     use proptest::prelude::*;
 
     proptest! {
-        // Fixed seed so CI is reproducible: random seeds found inputs where the remesh refuses with
-        // InvalidMesh (self-intersection at coarse edges), a known open bug noted for issue 4.
-        #![proptest_config(ProptestConfig {
-            cases: 16,
-            rng_seed: proptest::test_runner::RngSeed::Fixed(20261212),
-            ..ProptestConfig::default()
-        })]
+        // Random seeds again: the remesh no longer refuses coarse edges (it was pinned while
+        // coarse targets could fold the surface through itself).
+        #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
         #[test]
         fn remeshing_random_grains_keeps_them_closed_manifold_and_outward(
             cells in proptest::collection::vec(0u32..3, 7 * 7 * 7),
             edge in 0.8f64..2.5,
+            every in any::<bool>(),
         ) {
             let v = Volume::new(Array3::from_shape_vec((7, 7, 7), cells).unwrap(), Spacing::isotropic(2.0));
             let o = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+            let ro = RemeshOptions { check_every_operation: every, ..RemeshOptions::default() };
             for (l, g) in grain_surfaces(&v, None, &o).unwrap() {
                 let g = g.unwrap();
-                let r = isotropic_remesh(&g.mesh, edge * 2.0, &RemeshOptions::default()).unwrap();
+                let r = isotropic_remesh(&g.mesh, edge * 2.0, &ro).unwrap();
                 let t = r.topology();
                 prop_assert!(t.is_watertight() && t.is_manifold(), "label {l}: {t:?}");
                 prop_assert_eq!(t.euler_characteristic, g.euler_characteristic, "label {}", l);
                 prop_assert!(r.signed_volume() > 0.0);
                 prop_assert_eq!(r.duplicate_triangles(), 0);
+                prop_assert!(self_intersections(&r).is_empty(), "label {}", l);
+                let dv = r.signed_volume() / g.enclosed_volume_um3 - 1.0;
+                prop_assert!(dv.abs() <= 0.005, "label {}: volume change {}", l, dv);
             }
         }
     }
+}
+
+/// Remesh, then assert everything the block mesher relies on, and the volume.
+fn assert_valid_remesh(g: &bbm_surface::GrainSurface, edge_um: f64, ro: &RemeshOptions, what: &str) -> TriMesh {
+    let r = isotropic_remesh(&g.mesh, edge_um, ro).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let t = r.topology();
+    assert!(t.is_watertight() && t.is_manifold(), "{what}: {t:?}");
+    assert_eq!(t.euler_characteristic, g.euler_characteristic, "{what}");
+    assert_eq!(r.degenerate_triangles(0.0), 0, "{what}");
+    assert_eq!(r.duplicate_triangles(), 0, "{what}");
+    assert!(self_intersections(&r).is_empty(), "{what}: self-intersections");
+    let dv = r.signed_volume() / g.enclosed_volume_um3 - 1.0;
+    assert!(dv.abs() <= 0.005, "{what}: volume change {dv:.4} > 0.5%");
+    r
+}
+
+#[test]
+fn remesh_of_random_7x7x7_labels_at_3_7_um_target_does_not_self_intersect() {
+    // Label 2 of this random volume (2 µm voxels; found by examples/find_refusal.rs, seed 122)
+    // was refused at a 3.7 µm target: its surface folded through itself.
+    const CELLS: &str =
+        "20110010002101210020222020020010002002100002101222221010102120102120202120210201222211102020100110\
+        01221010010021021100120211000020120010012210010200100012001122222120210201121212010102212222101100\
+        21202220100012022222100200102201120000200110012012212122212210000102201120111221221020120022200012\
+        0101210112221002212221122100222221011100212222222";
+    assert_eq!(CELLS.len(), 343);
+    let cells: Vec<u32> = CELLS.bytes().map(|b| u32::from(b - b'0')).collect();
+    let v = bbm_volume::Volume::new(
+        ndarray::Array3::from_shape_vec((7, 7, 7), cells).unwrap(),
+        bbm_volume::Spacing::isotropic(2.0),
+    );
+    let o = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+    let g = grain_surface(&v, 2, &o).unwrap();
+    for every in [false, true] {
+        let ro = RemeshOptions { check_every_operation: every, ..RemeshOptions::default() };
+        assert_valid_remesh(&g, 3.7, &ro, &format!("label 2, every operation checked: {every}"));
+    }
+}
+
+/// A grain mask stored by examples/extract_grain.rs (run-length coded, see there).
+fn read_rle(bytes: &[u8]) -> bbm_volume::Volume<u32> {
+    assert_eq!(&bytes[..8], b"BBMRLE1\n");
+    let h = f64::from_le_bytes(bytes[8..16].try_into().unwrap());
+    let d: Vec<usize> =
+        (0..3).map(|k| u32::from_le_bytes(bytes[16 + 4 * k..20 + 4 * k].try_into().unwrap()) as usize).collect();
+    let mut data = Vec::with_capacity(d[0] * d[1] * d[2]);
+    for (i, run) in bytes[28..].chunks_exact(2).enumerate() {
+        let n = u16::from_le_bytes([run[0], run[1]]) as usize;
+        data.extend(std::iter::repeat_n((i % 2) as u32, n));
+    }
+    bbm_volume::Volume::new(
+        ndarray::Array3::from_shape_vec((d[0], d[1], d[2]), data).unwrap(),
+        bbm_volume::Spacing::isotropic(h),
+    )
+}
+
+#[test]
+fn coarse_150um_remesh_of_a_column3_grain_at_4_95um_voxels_does_not_self_intersect() {
+    // Grain 2 of `bbm-phantom column3 --seed 1` segmented by bbm-segment at the paper's 4.95 µm
+    // voxels: ~194k marching-cubes triangles. Remeshed to 150 µm it crossed itself and was
+    // refused, which kept the pipeline at 10 µm voxels.
+    let v = read_rle(include_bytes!("data/column3-seed1-grain2-4.95um.rle"));
+    let g = grain_surface(&v, 1, &SurfaceOptions::default()).unwrap();
+    assert!(g.triangles > 100_000, "{} triangles", g.triangles);
+    let edge = 150.0;
+    let r = assert_valid_remesh(&g, edge, &RemeshOptions::default(), "column3 grain 2");
+    // Two-sided Hausdorff between the remeshed and the marching-cubes surface (vertices).
+    let to_mc = TriangleGrid::new(&g.mesh, 0.0);
+    let to_r = TriangleGrid::new(&r, 0.0);
+    let d1 = r.vertices.iter().map(|&p| to_mc.closest_point(p).unwrap().2).fold(0.0, f64::max);
+    let d2 = g.mesh.vertices.iter().step_by(7).map(|&p| to_r.closest_point(p).unwrap().2).fold(0.0, f64::max);
+    assert!(d1.max(d2) <= edge / 4.0, "Hausdorff {d1:.1} / {d2:.1} um > edge / 4");
 }
 
 #[path = "../examples/pack.rs"]

@@ -1,0 +1,44 @@
+//! Remesh every grain of a labels.tif to the given edges and report triangles, volume change,
+//! self-intersections and time:
+//! `cargo run --release -p bbm-surface --example remesh_labels LABELS.tif EDGE_UM...`.
+use bbm_surface::remesh::{isotropic_remesh, RemeshOptions};
+use bbm_surface::spatial::self_intersections;
+use bbm_surface::{grain_surfaces, SurfaceOptions};
+use std::time::Instant;
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let path = args.first().expect("usage: remesh_labels LABELS.tif EDGE_UM...");
+    let edges: Vec<f64> = args[1..].iter().filter_map(|a| a.parse().ok()).collect();
+    let v = bbm_volume::read_volume(std::path::Path::new(path)).expect("read labels");
+    let v = v.to_labels_u32().expect("integer labels");
+    let t0 = Instant::now();
+    let gs = grain_surfaces(&v, None, &SurfaceOptions::default()).unwrap();
+    println!("surfaces in {:.2} s", t0.elapsed().as_secs_f64());
+    let check = std::env::var("NOCHECK").is_err();
+    for (l, g) in gs {
+        let g = g.unwrap();
+        println!("grain {l}: {} triangles, {} voxels, touches border {}", g.triangles, g.voxels, g.touches_border);
+        for &e in &edges {
+            let o = RemeshOptions { check_self_intersections: check, ..RemeshOptions::default() };
+            let t1 = Instant::now();
+            match isotropic_remesh(&g.mesh, e, &o) {
+                Ok(r) => {
+                    let dt = t1.elapsed().as_secs_f64();
+                    let t = r.topology();
+                    println!(
+                        "  {e} um: {} triangles, dV {:+.4}%, {:.2} s, watertight {} manifold {} euler {} self-x {}",
+                        r.triangles.len(),
+                        100.0 * (r.signed_volume() / g.enclosed_volume_um3 - 1.0),
+                        dt,
+                        t.is_watertight(),
+                        t.is_manifold(),
+                        t.euler_characteristic,
+                        self_intersections(&r).len()
+                    );
+                }
+                Err(err) => println!("  {e} um: {err} ({:.2} s)", t1.elapsed().as_secs_f64()),
+            }
+        }
+    }
+}
