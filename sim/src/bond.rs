@@ -295,10 +295,28 @@ impl Bond {
     /// bonded point's images in A and B, the normalized mean of the normal's images.
     #[inline]
     pub fn current_geometry(&self, pose_a: &Isometry3<f64>, pose_b: &Isometry3<f64>) -> BondGeometry {
-        let pa = pose_a.transform_point(&Point3::from(self.point_in_a));
-        let pb = pose_b.transform_point(&Point3::from(self.point_in_b));
-        let n = (pose_a.transform_vector(&self.normal_in_a) + pose_b.transform_vector(&self.normal_in_b)).normalize();
-        BondGeometry { point: nalgebra::center(&pa, &pb), normal: n, gap_m: (pb - pa).dot(&n) }
+        self.current_geometry_rm(
+            pose_a.rotation.to_rotation_matrix().matrix(),
+            &pose_a.translation.vector,
+            pose_b.rotation.to_rotation_matrix().matrix(),
+            &pose_b.translation.vector,
+        )
+    }
+
+    /// [`Bond::current_geometry`] from the poses' rotation matrices and translations (the
+    /// engine caches the matrices once per body and step).
+    #[inline]
+    pub fn current_geometry_rm(
+        &self,
+        rot_a: &nalgebra::Matrix3<f64>,
+        x_a: &Vector3<f64>,
+        rot_b: &nalgebra::Matrix3<f64>,
+        x_b: &Vector3<f64>,
+    ) -> BondGeometry {
+        let pa = rot_a * self.point_in_a + x_a;
+        let pb = rot_b * self.point_in_b + x_b;
+        let n = (rot_a * self.normal_in_a + rot_b * self.normal_in_b).normalize();
+        BondGeometry { point: Point3::from((pa + pb) * 0.5), normal: n, gap_m: (pb - pa).dot(&n) }
     }
 
     /// Bonded point in A's body frame (relative to A's centroid), m.
@@ -491,7 +509,7 @@ impl Bond {
 /// sin and cos, by a Taylor series for the tiny angles of one step (exact to rounding for
 /// |φ| < 1e-3), else the library call.
 #[inline]
-fn small_sin_cos(phi: f64) -> (f64, f64) {
+pub(crate) fn small_sin_cos(phi: f64) -> (f64, f64) {
     if phi.abs() < 1e-3 {
         let p2 = phi * phi;
         (phi * (1.0 - p2 / 6.0 * (1.0 - p2 / 20.0)), 1.0 - 0.5 * p2 * (1.0 - p2 / 12.0))

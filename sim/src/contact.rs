@@ -235,6 +235,8 @@ pub struct LinearParams {
 #[derive(Debug, Clone, Copy)]
 pub struct BodyView<'a> {
     pub pose: Isometry3<f64>,
+    /// Rotation matrix of `pose` (cached per step).
+    pub rot: nalgebra::Matrix3<f64>,
     pub velocity: Vector3<f64>,
     pub omega: Vector3<f64>,
     pub enclosing_radius_m: f64,
@@ -271,7 +273,7 @@ pub fn evaluate(
     c.out = ContactOut::default();
     if let Some(bond) = c.bond.as_mut().filter(|b| b.is_intact()) {
         // ---- BONDED PATH: the one place the contact loop calls the bond API (bond.rs) ----
-        let g = bond.current_geometry(&a.pose, &b.pose);
+        let g = bond.current_geometry_rm(&a.rot, &a.pose.translation.vector, &b.rot, &b.pose.translation.vector);
         let kin = BondKinematics::from_motion(&g.point, &g.normal, &a.motion(), &b.motion(), dt);
         let outcome = bond.update(&kin);
         let f = bond.force_on_b();

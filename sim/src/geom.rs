@@ -341,14 +341,21 @@ impl PosedBuf {
 
     /// Re-pose from body-frame shape data with rotation `rot` and translation `t` (no allocation).
     pub fn update(&mut self, shape: &crate::body::Shape, iso: &nalgebra::Isometry3<f64>) {
+        let r = *iso.rotation.to_rotation_matrix().matrix();
+        self.update_with_matrix(shape, &r, &iso.translation.vector);
+    }
+
+    /// [`PosedBuf::update`] with the pose's rotation matrix `r` and translation `t` (the matrix
+    /// is cheaper per vertex than the quaternion).
+    pub fn update_with_matrix(&mut self, shape: &crate::body::Shape, r: &nalgebra::Matrix3<f64>, t: &Vector3<f64>) {
         for (w, v) in self.verts.iter_mut().zip(&shape.verts) {
-            *w = iso * v;
+            *w = Point3::from(r * v.coords + t);
         }
         for ((n, d), (n0, d0)) in
             self.normals.iter_mut().zip(self.offsets.iter_mut()).zip(shape.normals.iter().zip(&shape.offsets))
         {
-            *n = iso.rotation * n0;
-            *d = d0 + n.dot(&iso.translation.vector);
+            *n = r * n0;
+            *d = d0 + n.dot(t);
         }
         for (e, &(i, j)) in self.edge_dirs.iter_mut().zip(&self.edges) {
             *e = self.verts[j as usize] - self.verts[i as usize];

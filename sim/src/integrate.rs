@@ -15,27 +15,33 @@
 //! the world angular momentum R(q)π exactly, so L and |π| are conserved to rounding; the
 //! kinetic energy is conserved with a bounded O(Δt²) error and no drift (symplectic).
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
-/// Rotate (q, π) freely for time `h` about principal axis `k` (exact sub-flow).
+/// Rotate (q, π) freely for time `h` about principal axis `k` (exact sub-flow). One half-angle
+/// sin/cos (a Taylor series for the tiny angles of a step) gives both the quaternion factor and
+/// the full-angle rotation of π (s = 2 sin½φ cos½φ, c = cos²½φ − sin²½φ).
 #[inline]
 fn free_axis(q: &mut UnitQuaternion<f64>, pi: &mut Vector3<f64>, inv_i: &Vector3<f64>, k: usize, h: f64) {
     let phi = h * pi[k] * inv_i[k];
     if phi == 0.0 {
         return;
     }
-    let (s, c) = phi.sin_cos();
+    let (sh, ch) = crate::bond::small_sin_cos(0.5 * phi);
+    let (s, c) = (2.0 * sh * ch, ch * ch - sh * sh);
     let (i, j) = ((k + 1) % 3, (k + 2) % 3);
     // π ← rot(e_k, −φ) π : components (i, j) turn by −φ
     let (pi_i, pi_j) = (pi[i], pi[j]);
     pi[i] = c * pi_i + s * pi_j;
     pi[j] = -s * pi_i + c * pi_j;
-    let axis = match k {
-        0 => Vector3::x_axis(),
-        1 => Vector3::y_axis(),
-        _ => Vector3::z_axis(),
+    // q ← q ⊗ (cos½φ, sin½φ e_k), written out per axis
+    let qq = q.as_mut_unchecked();
+    let (w, x, y, z) = (qq.w, qq.i, qq.j, qq.k);
+    let (nw, nx, ny, nz) = match k {
+        0 => (w * ch - x * sh, x * ch + w * sh, y * ch + z * sh, z * ch - y * sh),
+        1 => (w * ch - y * sh, x * ch - z * sh, y * ch + w * sh, z * ch + x * sh),
+        _ => (w * ch - z * sh, x * ch + y * sh, y * ch - x * sh, z * ch + w * sh),
     };
-    *q *= UnitQuaternion::from_axis_angle(&axis, phi);
+    *qq = Quaternion::new(nw, nx, ny, nz);
 }
 
 /// Free rotation of a rigid body over `dt` (symmetric DLM splitting). `inv_i` holds the

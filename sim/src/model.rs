@@ -12,11 +12,55 @@ use crate::contact::{
     candidate_pairs, evaluate, merge_contacts_outside_fragments, Aabb, BodyView, Contact, LinearParams, LinearState,
 };
 use crate::error::SimError;
-use crate::geom::{with_scratch, PosedBuf};
+use crate::geom::{with_scratch, PosedBuf, Scratch};
 use crate::integrate::{free_rotation, local_damping};
 use crate::wall::{evaluate_wall, Wall, WallBody, WallOut, WallRole};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
+
+/// Contacts per evaluation chunk: the unit of parallel work and of the order-fixed energy sums.
+const CHUNK: usize = 512;
+
+/// What one contact hands to its bodies in a step (compact, for the per-body gather).
+#[derive(Debug, Clone, Copy, Default)]
+struct Scatter {
+    force_on_b: Vector3<f64>,
+    torque_on_a: Vector3<f64>,
+    torque_on_b: Vector3<f64>,
+    /// Translational stiffness per world axis (same for both bodies), N/m.
+    k_tr: Vector3<f64>,
+    /// Rotational stiffness per world axis on A and on B, N m/rad.
+    k_rot_a: Vector3<f64>,
+    k_rot_b: Vector3<f64>,
+}
+
+/// Per-chunk sums, in contact order.
+#[derive(Default)]
+struct ChunkSums {
+    strain: f64,
+    bond_strain: f64,
+    slip: f64,
+    residual: f64,
+    evaluated: u64,
+    /// Contacts whose bond broke this step.
+    broke: Vec<u32>,
+}
+
+/// Gershgorin translational stiffness per world axis of a contact with normal `n`.
+#[inline]
+fn gersh(n: &Vector3<f64>, kn: f64, ks: f64) -> Vector3<f64> {
+    n.map(|x| kn * x * x + ks * (1.0 - x * x))
+}
+
+/// k·|r × e_i|² per world axis, with the lever arm capped at the block's bounding radius: a
+/// contact point lies in the block, so a longer arm is rounding in a sliver overlap's centroid
+/// (the dt collapse with a constant plate stiffness, docs/sim.md "Time step").
+#[inline]
+fn rot_k(r: &Vector3<f64>, k: f64, rmax: f64) -> Vector3<f64> {
+    let l2 = r.norm_squared();
+    let r = if l2 > rmax * rmax { r * (rmax / l2.sqrt()) } else { *r };
+    Vector3::new(r.y * r.y + r.z * r.z, r.x * r.x + r.z * r.z, r.x * r.x + r.y * r.y) * k
+}
 
 /// Kinematic constraint on a body.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -160,7 +204,17 @@ pub struct Model {
     /// their (large) records; `touched` lists the contacts evaluated this step, in order.
     keys: Vec<(u32, u32)>,
     live: Vec<bool>,
-    touched: Vec<u32>,
+    /// Per contact: 0 = not evaluated this step, 1 = evaluated and dead, 3 = evaluated and live.
+    status: Vec<u8>,
+    /// Per contact: what it hands to its two bodies this step (valid where `status` ≠ 0).
+    scatter: Vec<Scatter>,
+    /// Body → contact adjacency (CSR): entries `contact << 1 | side` (side 1 = B), contact order.
+    adj_start: Vec<u32>,
+    adj: Vec<u32>,
+    /// Length of the contact list the arrays above were built for.
+    indexed_len: usize,
+    /// Rotation matrix of each body's pose (cache for the bond kinematics).
+    rotm: Vec<Matrix3<f64>>,
     pub walls: Vec<Wall>,
     /// Block–wall linear states, body-major (`body * walls.len() + wall`).
     pub wall_states: Vec<LinearState>,
@@ -297,7 +351,12 @@ impl Model {
             contacts: bonded,
             keys: Vec::new(),
             live: Vec::new(),
-            touched: Vec::new(),
+            status: Vec::new(),
+            scatter: Vec::new(),
+            adj_start: Vec::new(),
+            adj: Vec::new(),
+            indexed_len: usize::MAX,
+            rotm: vec![Matrix3::identity(); n],
             wall_force: vec![Vector3::zeros(); nw],
             walls,
             wall_states: vec![LinearState::default(); n * nw],
@@ -340,10 +399,12 @@ impl Model {
                 .par_iter_mut()
                 .zip(self.posed.par_iter_mut())
                 .zip(self.tight.par_iter_mut())
+                .zip(self.rotm.par_iter_mut())
                 .enumerate()
                 .with_min_len(64)
-                .map(|(i, ((b, p), t))| {
-                    p.update(&shapes[i], &b.pose);
+                .map(|(i, (((b, p), t), rm))| {
+                    *rm = *b.pose.rotation.to_rotation_matrix().matrix();
+                    p.update_with_matrix(&shapes[i], rm, &b.pose.translation.vector);
                     b.omega = b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia);
                     *t = Aabb::of(&p.verts);
                     !inflated[i].contains(t)
@@ -430,92 +491,149 @@ impl Model {
             old.sort_unstable_by_key(|c| (c.a, c.b));
         }
         self.contacts = merge_contacts_outside_fragments(old, &self.all_pairs, &self.fragment);
+        self.index_contacts();
+    }
+
+    /// Re-derive the arrays aligned with `contacts` (pair keys, liveness, per-contact status and
+    /// scatter records) and the body → contact adjacency, after the list changed.
+    fn index_contacts(&mut self) {
+        let nc = self.contacts.len();
         self.keys = self.contacts.iter().map(|c| (c.a, c.b)).collect();
         self.live = self.contacts.iter().map(|c| c.bond.is_some() || c.linear.active).collect();
+        self.status = vec![0; nc];
+        self.scatter = vec![Scatter::default(); nc];
+        // CSR: for each body its (contact << 1 | side) entries in contact order, side 0 = A
+        let n = self.bodies.len();
+        let mut count = vec![0u32; n + 1];
+        for &(a, b) in &self.keys {
+            count[a as usize + 1] += 1;
+            count[b as usize + 1] += 1;
+        }
+        for i in 0..n {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut adj = vec![0u32; 2 * nc];
+        for (ci, &(a, b)) in self.keys.iter().enumerate() {
+            adj[fill[a as usize] as usize] = (ci as u32) << 1;
+            fill[a as usize] += 1;
+            adj[fill[b as usize] as usize] = ((ci as u32) << 1) | 1;
+            fill[b as usize] += 1;
+        }
+        self.adj_start = count;
+        self.adj = adj;
+        self.indexed_len = nc;
     }
 
     /// Evaluate every contact and wall contact at the current poses and gather forces,
-    /// stiffnesses and energies (serially, in order).
+    /// stiffnesses and energies.
+    ///
+    /// Contacts are evaluated in parallel in fixed chunks of [`CHUNK`] contacts; each writes its
+    /// force, torques and timestep stiffness contributions into a compact [`Scatter`] record,
+    /// and each chunk sums its energies in contact order (chunk sums then combined in order).
+    /// Bodies then gather in parallel, each over its own contacts in contact order (CSR
+    /// adjacency), then its walls: every sum has a fixed order, so results are bit-identical
+    /// whatever the thread count.
     pub fn compute_forces(&mut self) {
         let dt = self.dt_prev_s;
+        if self.keys.len() != self.contacts.len() || self.indexed_len != self.contacts.len() {
+            // the contact list was edited (split pairs appended, or from outside)
+            self.index_contacts();
+        }
         let bodies = &self.bodies;
         let posed = &self.posed;
         let shapes = &self.shapes;
         let tight = &self.tight;
+        let rotm = &self.rotm;
         let lp = self.params.linear;
         let lob = self.linear_on_bonded_faces;
         let view = |i: usize| BodyView {
             pose: bodies[i].pose,
+            rot: rotm[i],
             velocity: bodies[i].velocity,
             omega: bodies[i].omega,
             enclosing_radius_m: shapes[i].enclosing_radius_m,
             posed: posed[i].posed(),
         };
-        if self.keys.len() != self.contacts.len() {
-            // the contact list was edited from outside: re-derive the compact arrays
-            self.keys = self.contacts.iter().map(|c| (c.a, c.b)).collect();
-            self.live = self.contacts.iter().map(|c| c.bond.is_some() || c.linear.active).collect();
-        }
-        // which contacts need work: live ones, and candidates whose tight boxes overlap
-        let keys = &self.keys;
-        let live = &self.live;
-        let touched: Vec<u32> = self.pool.install(|| {
-            (0..keys.len() as u32)
-                .into_par_iter()
-                .with_min_len(1024)
-                .filter(|&i| {
-                    let (a, b) = keys[i as usize];
-                    live[i as usize] || tight[a as usize].overlaps(&tight[b as usize])
-                })
-                .collect()
-        });
+        let eps_rel = 1e-12;
         // status per contact: 0 = not evaluated or found separated while dead (nothing to scatter,
         // its record untouched but for the cached axis), 1 = evaluated, dead after, 3 = evaluated, live
-        let mut status = vec![0u8; self.contacts.len()];
-        for &i in &touched {
-            status[i as usize] = 1;
-        }
-        let eps_rel = 1e-12;
-        self.pool.install(|| {
+        let chunks: Vec<ChunkSums> = self.pool.install(|| {
             self.contacts
-                .par_iter_mut()
-                .zip(status.par_iter_mut())
-                .with_min_len(64)
-                .filter(|(_, st)| **st != 0)
-                .for_each(|(c, st)| {
-                    let (a, b) = (c.a as usize, c.b as usize);
-                    let bonded_intact = c.bond.as_ref().is_some_and(|b| b.is_intact());
-                    if !bonded_intact && !c.linear.active {
-                        // dead pair: only a separation test, no writes unless it now penetrates
-                        let eps = eps_rel * shapes[a].enclosing_radius_m.min(shapes[b].enclosing_radius_m);
-                        let separated = !tight[a].overlaps(&tight[b])
-                            || crate::geom::penetration_cached(
+                .par_chunks_mut(CHUNK)
+                .zip(self.status.par_chunks_mut(CHUNK))
+                .zip(self.live.par_chunks_mut(CHUNK))
+                .zip(self.scatter.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(k, (((cs, sts), lives), scs))| {
+                    let mut sums = ChunkSums::default();
+                    for (j, (((c, st), live), sc)) in
+                        cs.iter_mut().zip(sts.iter_mut()).zip(lives.iter_mut()).zip(scs.iter_mut()).enumerate()
+                    {
+                        let (a, b) = (c.a as usize, c.b as usize);
+                        if !*live && !tight[a].overlaps(&tight[b]) {
+                            *st = 0;
+                            continue;
+                        }
+                        sums.evaluated += 1;
+                        let bonded_intact = c.bond.as_ref().is_some_and(|b| b.is_intact());
+                        if !bonded_intact && !c.linear.active {
+                            // dead pair: only a separation test, no writes unless it now penetrates
+                            let eps = eps_rel * shapes[a].enclosing_radius_m.min(shapes[b].enclosing_radius_m);
+                            let separated = crate::geom::penetration_cached(
                                 &posed[a].posed(),
                                 &posed[b].posed(),
                                 eps,
                                 &mut c.sep_axis,
                             )
                             .is_none();
-                        if separated {
-                            *st = 0;
-                            return;
+                            if separated {
+                                *st = 0;
+                                continue;
+                            }
+                            with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
+                        } else if !bonded_intact && !tight[a].overlaps(&tight[b]) {
+                            c.out = Default::default();
+                            c.out.residual_j = c.linear.deactivate();
+                        } else if bonded_intact && !lob {
+                            evaluate(c, &view(a), &view(b), &lp, lob, dt, &mut Scratch::default());
+                        } else {
+                            with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
                         }
-                    } else if !bonded_intact && !tight[a].overlaps(&tight[b]) {
-                        c.out = Default::default();
-                        c.out.residual_j = c.linear.deactivate();
-                        *st = if c.bond.is_some() { 3 } else { 1 };
-                        return;
+                        *st = if c.bond.is_some() || c.linear.active { 3 } else { 1 };
+                        *live = *st == 3;
+                        let o = &c.out;
+                        sums.slip += o.slip_j;
+                        sums.residual += o.residual_j;
+                        sums.strain += c.linear.strain_energy_j();
+                        if let Some(bd) = &c.bond {
+                            sums.bond_strain += bd.strain_energy_j();
+                        }
+                        if o.broke.is_some() {
+                            sums.broke.push((k * CHUNK + j) as u32);
+                        }
+                        *sc = if o.k_normal == 0.0 && o.force_on_b == Vector3::zeros() {
+                            Scatter::default()
+                        } else {
+                            let kt = gersh(&c.linear.normal, o.k_normal, o.k_shear);
+                            let kmax = o.k_normal.max(o.k_shear);
+                            let point = c.linear.point;
+                            let ra = point - bodies[a].position();
+                            let rb = point - bodies[b].position();
+                            Scatter {
+                                force_on_b: o.force_on_b,
+                                torque_on_a: o.torque_on_a,
+                                torque_on_b: o.torque_on_b,
+                                k_tr: kt,
+                                k_rot_a: rot_k(&ra, kmax, shapes[a].bounding_radius_m) + Vector3::repeat(o.k_rot),
+                                k_rot_b: rot_k(&rb, kmax, shapes[b].bounding_radius_m) + Vector3::repeat(o.k_rot),
+                            }
+                        };
                     }
-                    with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
-                    *st = if c.bond.is_some() || c.linear.active { 3 } else { 1 };
-                });
+                    sums
+                })
+                .collect()
         });
-        let evaluated_all = touched.len() as u64;
-        let touched: Vec<u32> = touched.into_iter().filter(|&i| status[i as usize] != 0).collect();
-        for &i in &touched {
-            self.live[i as usize] = status[i as usize] == 3;
-        }
-        self.touched = touched;
         let nw = self.walls.len();
         if nw > 0 {
             let walls = &self.walls;
@@ -540,60 +658,71 @@ impl Model {
                     });
             });
         }
-        // ---- serial scatter, fixed order ----
-        for b in &mut self.bodies {
-            b.force = Vector3::zeros();
-            b.torque = Vector3::zeros();
-            b.k_tr = Vector3::zeros();
-            b.k_rot = Vector3::zeros();
-        }
+        // ---- gather per body, fixed order: its contacts in contact order, then its walls ----
+        let status = &self.status;
+        let scatter = &self.scatter;
+        let adj = &self.adj;
+        let adj_start = &self.adj_start;
+        let wall_states = &self.wall_states;
+        let wall_out = &self.wall_out;
+        self.pool.install(|| {
+            self.bodies.par_iter_mut().enumerate().with_min_len(256).for_each(|(i, b)| {
+                let mut f = Vector3::zeros();
+                let mut t = Vector3::zeros();
+                let mut ktr = Vector3::zeros();
+                let mut krot = Vector3::zeros();
+                for &e in &adj[adj_start[i] as usize..adj_start[i + 1] as usize] {
+                    let ci = (e >> 1) as usize;
+                    if status[ci] == 0 {
+                        continue;
+                    }
+                    let sc = &scatter[ci];
+                    if e & 1 == 0 {
+                        f -= sc.force_on_b;
+                        t += sc.torque_on_a;
+                        krot += sc.k_rot_a;
+                    } else {
+                        f += sc.force_on_b;
+                        t += sc.torque_on_b;
+                        krot += sc.k_rot_b;
+                    }
+                    ktr += sc.k_tr;
+                }
+                for k in 0..nw {
+                    let o = &wall_out[i * nw + k];
+                    if o.k_normal == 0.0 {
+                        continue;
+                    }
+                    let st = &wall_states[i * nw + k];
+                    f += o.force_on_block;
+                    t += o.torque_on_block;
+                    ktr += gersh(&st.normal, o.k_normal, o.k_shear);
+                    let r = st.point - b.pose.translation.vector;
+                    krot += rot_k(&r.coords, o.k_normal.max(o.k_shear), shapes[i].bounding_radius_m);
+                }
+                b.force = f;
+                b.torque = t;
+                b.k_tr = ktr;
+                b.k_rot = krot;
+            });
+        });
         let mut strain = 0.0;
         let mut bond_strain = 0.0;
         let mut slip = 0.0;
         let mut residual = 0.0;
-        let gersh = |n: &Vector3<f64>, kn: f64, ks: f64| n.map(|x| kn * x * x + ks * (1.0 - x * x));
-        // k·|r × e_i|² with the lever arm capped at the block's bounding radius: a contact point
-        // lies in the block, so a longer arm is rounding in a sliver overlap's centroid (the dt
-        // collapse with a constant plate stiffness, docs/sim.md "Time step").
-        let rot_k = |r: &Vector3<f64>, k: f64, rmax: f64| {
-            let l2 = r.norm_squared();
-            let r = if l2 > rmax * rmax { r * (rmax / l2.sqrt()) } else { *r };
-            Vector3::new(r.y * r.y + r.z * r.z, r.x * r.x + r.z * r.z, r.x * r.x + r.y * r.y) * k
-        };
-        for &ci in &self.touched {
-            let c = &self.contacts[ci as usize];
-            let o = &c.out;
-            slip += o.slip_j;
-            residual += o.residual_j;
-            strain += c.linear.strain_energy_j();
-            if let Some(bd) = &c.bond {
-                bond_strain += bd.strain_energy_j();
-            }
-            if o.k_normal == 0.0 && o.force_on_b == Vector3::zeros() {
-                continue;
-            }
-            let (a, b) = (c.a as usize, c.b as usize);
-            let kt = gersh(&c.linear.normal, o.k_normal, o.k_shear);
-            let kmax = o.k_normal.max(o.k_shear);
-            let point = c.linear.point;
-            let ra = point - self.bodies[a].position();
-            let rb = point - self.bodies[b].position();
-            let ba = &mut self.bodies[a];
-            ba.force -= o.force_on_b;
-            ba.torque += o.torque_on_a;
-            ba.k_tr += kt;
-            ba.k_rot += rot_k(&ra, kmax, self.shapes[a].bounding_radius_m) + Vector3::repeat(o.k_rot);
-            let bb = &mut self.bodies[b];
-            bb.force += o.force_on_b;
-            bb.torque += o.torque_on_b;
-            bb.k_tr += kt;
-            bb.k_rot += rot_k(&rb, kmax, self.shapes[b].bounding_radius_m) + Vector3::repeat(o.k_rot);
+        let mut evaluated_all = 0u64;
+        for c in &chunks {
+            strain += c.strain;
+            bond_strain += c.bond_strain;
+            slip += c.slip;
+            residual += c.residual;
+            evaluated_all += c.evaluated;
         }
         for w in self.wall_force.iter_mut() {
             *w = Vector3::zeros();
         }
         if nw > 0 {
-            for (i, (st, out)) in self.wall_states.chunks(nw).zip(self.wall_out.chunks(nw)).enumerate() {
+            for (st, out) in self.wall_states.chunks(nw).zip(self.wall_out.chunks(nw)) {
                 for k in 0..nw {
                     let o = &out[k];
                     residual += o.residual_j;
@@ -603,18 +732,12 @@ impl Model {
                     strain += st[k].strain_energy_j();
                     slip += o.slip_j;
                     self.wall_force[k] += o.force_on_block;
-                    let b = &mut self.bodies[i];
-                    b.force += o.force_on_block;
-                    b.torque += o.torque_on_block;
-                    b.k_tr += gersh(&st[k].normal, o.k_normal, o.k_shear);
-                    let r = st[k].point - b.pose.translation.vector;
-                    b.k_rot += rot_k(&r.coords, o.k_normal.max(o.k_shear), self.shapes[i].bounding_radius_m);
                 }
             }
         }
         // bond breaks, in contact order
-        for &ci in &self.touched {
-            let c = &self.contacts[ci as usize];
+        for ci in chunks.iter().flat_map(|c| c.broke.iter()) {
+            let c = &self.contacts[*ci as usize];
             if let Some(ev) = c.out.broke {
                 let area = c.bond.as_ref().map(|b| b.face_area_m2()).unwrap_or(0.0);
                 self.energy.broken_bond_j += ev.released_energy_j;

@@ -8,39 +8,16 @@
 mod common;
 
 use bbm_sim::wall::{WallRole, WallShape};
-use common::{blocks_file, build_model, cube_tets, tet_shared_faces};
+use common::{build_model, tet_cube_scene};
 use nalgebra::Vector3;
-use serde_json::json;
 
-const H_UM: f64 = 50.0;
-
-/// 2×2×2 cubes of six Kuhn tetrahedra each (48 blocks, one bonded grain), between plates on
-/// its faces, with a constant plate stiffness `kn` (N/m).
-fn cube_scene(kn: f64) -> (bbm_contracts::blocks::BlocksFile, serde_json::Value) {
-    let mut blocks = Vec::new();
-    for c in 0..8u32 {
-        let o = [H_UM * (c & 1) as f64, H_UM * ((c >> 1) & 1) as f64, H_UM * ((c >> 2) & 1) as f64];
-        blocks.extend(cube_tets(6 * c, 0, o, H_UM));
-    }
-    let faces = tet_shared_faces(&blocks);
-    let bf = blocks_file(blocks, "um", faces);
-    let scene = json!({
-        "materials": {"density_kg_per_m3": 2650.0, "bond": {},
-                      "wall": {"normal_stiffness_n_per_m": kn}},
-        "damping": {"kind": "local"},
-        "gravity_m_per_s2": [0.0, 0.0, 0.0],
-        "walls": {"bottom_plate": {"point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
-                  "top_plate": {"point_m": [0.0, 0.0, 2.0 * H_UM * 1e-6], "normal": [0.0, 0.0, -1.0]}},
-        "stages": [{"kind": "settle", "max_steps": 1}]
-    });
-    (bf, scene)
-}
+use common::TET_CUBE_CELL_UM as H_UM;
 
 #[test]
 fn constant_plate_stiffness_dt_collapse_keeps_dt_near_initial_while_loading() {
     for kn in [1e7, 5e7, 2e8] {
         let dir = tempfile::tempdir().unwrap();
-        let (bf, scene) = cube_scene(kn);
+        let (bf, scene) = tet_cube_scene(2, kn);
         let mut m = build_model(dir.path(), &bf, scene, 1);
         let dt0 = m.dt_s;
         let top = m.wall_index(WallRole::TopPlate).unwrap();

@@ -130,3 +130,30 @@ pub fn tet_shared_faces(blocks: &[BlockRecord]) -> Vec<SharedFace> {
     }
     out
 }
+
+/// Edge of one cell of [`tet_cube_scene`], µm.
+pub const TET_CUBE_CELL_UM: f64 = 50.0;
+
+/// n×n×n cubes of six Kuhn tetrahedra each (one bonded grain, Table 1 bonds on every shared
+/// face), between a bottom plate at z = 0 and a top plate on its top face, with a constant
+/// plate stiffness `plate_kn` (N/m), local damping, no gravity.
+pub fn tet_cube_scene(n: u32, plate_kn: f64) -> (BlocksFile, serde_json::Value) {
+    let h = TET_CUBE_CELL_UM;
+    let mut blocks = Vec::new();
+    for c in 0..n * n * n {
+        let o = [h * (c % n) as f64, h * ((c / n) % n) as f64, h * (c / (n * n)) as f64];
+        blocks.extend(cube_tets(6 * c, 0, o, h));
+    }
+    let faces = tet_shared_faces(&blocks);
+    let bf = blocks_file(blocks, "um", faces);
+    let scene = serde_json::json!({
+        "materials": {"density_kg_per_m3": 2650.0, "bond": {},
+                      "wall": {"normal_stiffness_n_per_m": plate_kn}},
+        "damping": {"kind": "local"},
+        "gravity_m_per_s2": [0.0, 0.0, 0.0],
+        "walls": {"bottom_plate": {"point_m": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]},
+                  "top_plate": {"point_m": [0.0, 0.0, n as f64 * h * 1e-6], "normal": [0.0, 0.0, -1.0]}},
+        "stages": [{"kind": "settle", "max_steps": 1}]
+    });
+    (bf, scene)
+}

@@ -1,0 +1,39 @@
+//! Bit-identical results across thread counts on a model large enough to split the contact
+//! evaluation and the per-body gather into several parallel chunks (the small cubes of
+//! bond_engine.rs fit in one chunk).
+
+mod common;
+
+use bbm_sim::wall::WallRole;
+use common::{build_model, tet_cube_scene};
+use nalgebra::Vector3;
+
+fn history(threads: usize) -> (Vec<u64>, usize) {
+    let dir = tempfile::tempdir().unwrap();
+    let (bf, scene) = tet_cube_scene(4, 5e7);
+    let mut m = build_model(dir.path(), &bf, scene, threads);
+    let top = m.wall_index(WallRole::TopPlate).unwrap();
+    // fast enough to break bonds near the plate within the run (fragments split, pairs appended)
+    m.walls[top].velocity = Vector3::new(0.0, 0.0, -100.0);
+    let mut h = Vec::new();
+    for _ in 0..600 {
+        m.step().expect("stable");
+        h.push(m.wall_normal_force_n(top).to_bits());
+        h.push(m.energy.bond_strain_j.to_bits());
+        h.push(m.energy.strain_j.to_bits());
+        h.push(m.dt_s.to_bits());
+    }
+    for b in &m.bodies {
+        h.extend(b.pose.translation.vector.iter().map(|x| x.to_bits()));
+        h.extend(b.pose.rotation.coords.iter().map(|x| x.to_bits()));
+    }
+    (h, m.breaks.len())
+}
+
+#[test]
+fn multi_chunk_bonded_cube_is_bit_identical_on_one_and_two_threads() {
+    let (one, breaks) = history(1);
+    let (two, _) = history(2);
+    assert!(one == two, "histories differ between 1 and 2 threads");
+    assert!(breaks > 0, "the run should break bonds (exercises the fragment split path)");
+}
