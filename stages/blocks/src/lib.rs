@@ -7,6 +7,7 @@ pub mod fill;
 pub mod geom;
 pub mod improve;
 pub mod intersect;
+pub mod merge;
 pub mod quality;
 
 pub use error::BlocksError;

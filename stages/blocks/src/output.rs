@@ -4,6 +4,7 @@
 use crate::delaunay::{tet_volume, FACE};
 use crate::fill::TetMesh;
 use crate::geom::*;
+use crate::merge::Merged;
 use bbm_contracts::blocks::{BlockRecord, BlocksFile, GrainRecord, SharedFace, BLOCKS_FORMAT_VERSION};
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -15,6 +16,8 @@ pub struct GrainBlocks<'a> {
     pub mesh: &'a TetMesh,
     /// Surface file relative to the blocks file.
     pub surface_file: Option<String>,
+    /// Convex polyhedra fused from the tets (`--merge`); `None`: one block per tet.
+    pub merged: Option<&'a Merged>,
 }
 
 /// Build the blocks file: one block per tet, faces outward, shared faces within each grain.
@@ -32,6 +35,42 @@ pub fn blocks_file(grains: &[GrainBlocks]) -> BlocksFile {
         let base = out.blocks.len() as u32;
         let mut vol = 0.0;
         let mut cen = [0.0; 3];
+        if let Some(mg) = g.merged {
+            for (bi, pb) in mg.blocks.iter().enumerate() {
+                for &t in &pb.tets {
+                    let p = m.tets[t as usize].map(|i| m.points[i as usize]);
+                    let v = tet_volume(&p[0], &p[1], &p[2], &p[3]);
+                    vol += v;
+                    let c = scale(&add(&add(&p[0], &p[1]), &add(&p[2], &p[3])), 0.25);
+                    cen = add(&cen, &scale(&c, v));
+                }
+                let mut ids: Vec<u32> = pb.faces.iter().flatten().copied().collect();
+                ids.sort_unstable();
+                ids.dedup();
+                let local = |v: u32| ids.binary_search(&v).unwrap() as u32;
+                out.blocks.push(BlockRecord {
+                    id: base + bi as u32,
+                    grain: gi as u32,
+                    vertices: ids.iter().map(|&i| m.points[i as usize]).collect(),
+                    faces: pb.faces.iter().map(|f| f.iter().map(|&v| local(v)).collect()).collect(),
+                });
+            }
+            out.shared_faces.extend(mg.shared.iter().map(|&(a, b, area, centroid, normal)| SharedFace {
+                a: base + a,
+                b: base + b,
+                area,
+                centroid,
+                normal,
+            }));
+            out.grains.push(GrainRecord {
+                id: gi as u32,
+                label: g.label,
+                volume: vol,
+                centroid: if vol > 0.0 { scale(&cen, 1.0 / vol) } else { cen },
+                surface_file: g.surface_file.clone(),
+            });
+            continue;
+        }
         let mut faces: HashMap<[u32; 3], (u32, usize)> = HashMap::with_capacity(m.tets.len() * 2);
         let mut shared: Vec<SharedFace> = Vec::new();
         for (ti, t) in m.tets.iter().enumerate() {

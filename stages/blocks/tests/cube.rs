@@ -30,7 +30,7 @@ fn cube_6600_blocks_tile_exactly() {
     eprintln!("{:#?}\n{q:#?}", m.stats);
     assert!(q.min_dihedral_deg >= 10.0, "min dihedral {}", q.min_dihedral_deg);
 
-    let f = blocks_file(&[GrainBlocks { label: 1, mesh: &m, surface_file: None }]);
+    let f = blocks_file(&[GrainBlocks { label: 1, mesh: &m, surface_file: None, merged: None }]);
     assert_eq!(f.blocks.len(), n);
     // Blocks' own volumes (from their faces) sum to the grain volume, each positive.
     let vols: Vec<f64> = f.blocks.iter().map(block_volume).collect();

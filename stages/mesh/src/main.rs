@@ -6,6 +6,7 @@
 //! every grain succeeded.
 
 use anyhow::{bail, Context, Result};
+use bbm_blocks::merge::Merged;
 use bbm_blocks::output::{blocks_file, blocks_vtu, GrainBlocks};
 use bbm_blocks::{fill_sized, quality, FillOptions, Sizing, TetMesh};
 use bbm_contracts::mesh::{GrainMeshReport, MeshReport, MeshTotals, SurfaceStats};
@@ -48,7 +49,9 @@ struct Args {
     /// Grade: fine blocks within two edges of the surface, double-size lattice deeper inside.
     #[arg(long)]
     grade: bool,
-    /// Merge neighbouring tets into convex polyhedra (not implemented yet: refused).
+    /// Merge neighbouring tets of each grain into convex polyhedra (exactly convex, coplanar
+    /// triangles fused into polygon faces; edges at most --edge-um or their tets' longest,
+    /// diameter at most 2 × --edge-um): fewer, grain-like blocks; one shared face per block pair.
     #[arg(long)]
     merge: bool,
     /// Replace each grain by a shape of equal volume at its centroid: "sphere".
@@ -173,9 +176,6 @@ fn run(args: Args) -> Result<()> {
     if min_edge.is_nan() || min_edge <= 0.0 || min_edge > args.edge_um {
         bail!("--min-edge-um {min_edge} must be positive and not above --edge-um {}", args.edge_um);
     }
-    if args.merge {
-        bail!("--merge is not implemented yet: blocks are tetrahedra; run without --merge");
-    }
     if let Some(s) = &args.shape {
         if s != "sphere" {
             bail!("--shape {s}: only \"sphere\" is known");
@@ -255,31 +255,43 @@ fn run(args: Args) -> Result<()> {
         b.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} grains {elapsed}").unwrap());
         b
     };
-    let results: Vec<Result<(TetMesh, f64)>> = pool.install(|| {
+    type Filled = (TetMesh, f64, Option<(Merged, f64)>);
+    let results: Vec<Result<Filled>> = pool.install(|| {
         grains
             .par_iter()
             .map(|g| {
                 let t = Instant::now();
                 let m = fill_sized(&g.mesh, sizing, &base).with_context(|| format!("grain {}", g.label))?;
+                let fill_s = t.elapsed().as_secs_f64();
+                let merged = args.merge.then(|| {
+                    let t = Instant::now();
+                    let max_edge = if args.blocks.is_some() { m.stats.spacing_um / 0.9 } else { args.edge_um };
+                    let mg = bbm_blocks::merge::merge(&m.points, &m.tets, max_edge);
+                    (mg, t.elapsed().as_secs_f64())
+                });
                 bar.inc(1);
-                Ok((m, t.elapsed().as_secs_f64()))
+                Ok((m, fill_s, merged))
             })
             .collect()
     });
     bar.finish_and_clear();
     let mut meshes = Vec::new();
+    let mut merges = Vec::new();
     for r in results {
-        meshes.push(r?);
+        let (m, s, mg) = r?;
+        meshes.push((m, s));
+        merges.push(mg);
     }
 
     // Everything is built in memory before anything is written.
     let gb: Vec<GrainBlocks> = grains
         .iter()
-        .zip(&meshes)
-        .map(|(g, (m, _))| GrainBlocks {
+        .zip(meshes.iter().zip(&merges))
+        .map(|(g, ((m, _), mg))| GrainBlocks {
             label: g.label,
             mesh: m,
             surface_file: Some(format!("surfaces/grain-{}.stl", g.label)),
+            merged: mg.as_ref().map(|x| &x.0),
         })
         .collect();
     let bf = blocks_file(&gb);
@@ -294,8 +306,32 @@ fn run(args: Args) -> Result<()> {
         min_dihedral_deg: 180.0,
         blocks_below_10deg: 0,
     };
-    for (g, (m, time_s)) in grains.iter().zip(&meshes) {
+    for ((g, (m, time_s)), mg) in grains.iter().zip(&meshes).zip(&merges) {
         let q = quality::measure(&m.points, &m.tets, (min_edge, args.edge_um));
+        let mut mesher = serde_json::to_value(&m.stats)?;
+        let mut n_blocks = q.blocks;
+        if let Some((mg, merge_s)) = mg {
+            n_blocks = mg.blocks.len();
+            let per: Vec<usize> = mg.blocks.iter().map(|b| b.tets.len()).collect();
+            let faces: usize = mg.blocks.iter().map(|b| b.faces.len()).sum();
+            let polygons = mg.blocks.iter().flat_map(|b| &b.faces).filter(|f| f.len() > 3).count();
+            let min_dih = mg
+                .blocks
+                .iter()
+                .map(|b| bbm_blocks::merge::block_min_dihedral_deg(&m.points, &b.faces))
+                .fold(180.0, f64::min);
+            mesher["merge"] = serde_json::json!({
+                "tets": q.blocks,
+                "blocks": mg.blocks.len(),
+                "tets_per_block_mean": q.blocks as f64 / mg.blocks.len().max(1) as f64,
+                "tets_per_block_max": per.iter().max(),
+                "faces_per_block_mean": faces as f64 / mg.blocks.len().max(1) as f64,
+                "polygon_faces": polygons,
+                "shared_faces": mg.shared.len(),
+                "min_dihedral_deg": min_dih,
+                "time_s": merge_s,
+            });
+        }
         totals.union_volume_um3 += m.stats.union_volume_um3;
         totals.surface_volume_um3 += m.stats.surface_volume_um3;
         totals.min_dihedral_deg = totals.min_dihedral_deg.min(q.min_dihedral_deg);
@@ -304,7 +340,7 @@ fn run(args: Args) -> Result<()> {
             label: g.label,
             surface_file: format!("surfaces/grain-{}.stl", g.label),
             surface: surface_stats(&g.mesh, g.voxel_volume_um3, g.warnings.clone()),
-            blocks: q.blocks,
+            blocks: n_blocks,
             spacing_um: m.stats.spacing_um,
             edge_min_um: q.edge_min_um,
             edge_mean_um: q.edge_mean_um,
@@ -316,7 +352,7 @@ fn run(args: Args) -> Result<()> {
             max_dihedral_deg: q.max_dihedral_deg,
             blocks_below_10deg: q.blocks_below_10deg,
             min_volume_edge_ratio: q.min_volume_edge_ratio,
-            mesher: serde_json::to_value(&m.stats)?,
+            mesher,
             histograms: serde_json::json!({
                 "min_dihedral_deg": q.min_dihedral_histogram,
                 "volume_edge_ratio": q.volume_edge_histogram,

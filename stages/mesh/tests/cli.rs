@@ -102,7 +102,15 @@ fn bad_input_is_refused_without_outputs() {
     assert_refused(&["--edge-um", "100", "--min-edge-um", "150"], &good, &out, "min edge above edge");
     assert_refused(&["--edge-um", "2000"], &good, &out, "edge larger than the grain");
     assert_refused(&["--edge-um", "-5"], &good, &out, "negative edge");
-    assert_refused(&["--merge"], &good, &out, "merge");
+    // Two interpenetrating boxes in one closed surface: refused upfront as self-intersecting.
+    let mut two = cube(500.0, [0.0; 3]);
+    let b = cube(500.0, [200.0, 150.0, 100.0]);
+    let n = two.vertices.len() as u32;
+    two.vertices.extend(b.vertices);
+    two.triangles.extend(b.triangles.iter().map(|t| t.map(|v| v + n)));
+    let crossing = d.path().join("crossing.stl");
+    write_stl(&two, &crossing);
+    assert_refused(&["--edge-um", "100"], &crossing, &out, "self-intersecting surface");
     // The refined 500 µm cube at 100 µm has surface edges near 62.5-125 µm: 90 is refused.
     assert_refused(&["--edge-um", "100", "--min-edge-um", "90"], &good, &out, "surface edges below --min-edge-um");
     let mut open = cube(500.0, [0.0; 3]);
@@ -162,4 +170,31 @@ fn equal_volume_sphere_keeps_volume() {
     let g = &rep.grains[0];
     assert!((g.union_volume_um3 / 1.25e8 - 1.0).abs() < 0.01, "{}", g.union_volume_um3);
     assert!(g.surface.sphericity > 0.99);
+}
+
+#[test]
+fn merge_fuses_tets_into_fewer_convex_blocks() {
+    let d = tempfile::tempdir().unwrap();
+    let stl = d.path().join("cube.stl");
+    write_stl(&cube(500.0, [0.0; 3]), &stl);
+    let run = |out: &str, extra: &[&str]| -> (serde_json::Value, serde_json::Value) {
+        let o = d.path().join(out);
+        let r =
+            bin().arg(&stl).arg("--out").arg(&o).args(["--edge-um", "100", "--quiet"]).args(extra).output().unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let b: serde_json::Value = serde_json::from_slice(&std::fs::read(o.join("blocks.json")).unwrap()).unwrap();
+        let m: serde_json::Value = serde_json::from_slice(&std::fs::read(o.join("mesh.json")).unwrap()).unwrap();
+        (b, m)
+    };
+    let (tets, _) = run("tets", &[]);
+    let (merged, report) = run("merged", &["--merge"]);
+    let nt = tets["blocks"].as_array().unwrap().len();
+    let nb = merged["blocks"].as_array().unwrap().len();
+    assert!(nb < nt, "{nb} merged blocks vs {nt} tets");
+    let mg = &report["grains"][0]["mesher"]["merge"];
+    assert_eq!(mg["tets"].as_u64().unwrap() as usize, nt);
+    assert_eq!(mg["blocks"].as_u64().unwrap() as usize, nb);
+    assert_eq!(report["totals"]["blocks"].as_u64().unwrap() as usize, nb);
+    // Some block has more than four faces (it is not a tet).
+    assert!(merged["blocks"].as_array().unwrap().iter().any(|b| b["faces"].as_array().unwrap().len() > 4));
 }
