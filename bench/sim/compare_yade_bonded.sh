@@ -1,0 +1,82 @@
+#!/usr/bin/env bash
+# Side-by-side: bbm-sim's bonded cube (the pipeline's 1 mm cube, ~6,600 tetrahedra, every shared face
+# bonded) against YADE bonded spheres (CohFrictPhys) with the same body and bond counts, in one run
+# (docs/bench/sim.md). Installs Debian's yade with apt-get if missing (only here, never a build dependency).
+# Env: BLOCKS (bbm-mesh --blocks, default 6600), STEPS (timed steps, default 400), THREADS (bbm threads,
+# default "1 2"), YADE_STEPS (default 400).
+# Rates are interaction-steps per CPU-second of the whole step (both codes), with setup removed by
+# timing two run lengths and taking the difference.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-400}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}
+OUT=bench/out/sim/bonded
+mkdir -p "$OUT"
+if ! command -v yade >/dev/null 2>&1; then
+  echo "== installing yade (apt-get)"
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq yade >/dev/null
+fi
+echo "== $(git rev-parse --short HEAD 2>/dev/null || echo '?') | $(yade --version 2>/dev/null | head -1) | $(rustc --version) | load: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "== building bbm (release)"
+cargo build --release --quiet -p bbm-phantom -p bbm-mesh -p bbm-sim -p bbm-report
+BIN=${CARGO_TARGET_DIR:-target}/release
+[ -f "$OUT/mesh/blocks.json" ] || {
+  "$BIN/bbm-phantom" cube --out "$OUT/phantom" --quiet
+  "$BIN/bbm-mesh" "$OUT/phantom/cube.stl" --out "$OUT/mesh" --blocks "$BLOCKS" --threads 2 --quiet
+}
+python3 - "$BIN" "$OUT" "$STEPS" "$YADE_STEPS" $THREADS <<'PY'
+import json, os, resource, subprocess, sys, re
+binp, out, steps, ysteps = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+threads = [int(t) for t in sys.argv[5:]]
+blocks = json.load(open(f"{out}/mesh/blocks.json"))
+nb, nf = len(blocks["blocks"]), len(blocks["shared_faces"])
+
+def cpu():
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+def bbm(t, n):
+    """Loading at the paper's plate speed 0.035 m/s with density scaling 1e4, n steps; (cpu s, summary)."""
+    sc = f"{out}/scene{n}"
+    subprocess.run([f"{binp}/bbm-scene", f"{out}/mesh/blocks.json", "--out", sc, "--density-scaling", "1e4",
+                    "--settle-steps", "0", "--max-load-steps", str(n), "--history-every", "1000"],
+                   check=True, stdout=subprocess.DEVNULL)
+    c0 = cpu()
+    subprocess.run([f"{binp}/bbm-simulate", f"{sc}/scene.json", "--out", f"{out}/run{t}_{n}", "--threads", str(t),
+                    "--quiet"], check=True)
+    return cpu() - c0, json.load(open(f"{out}/run{t}_{n}/summary.json"))
+
+res = {}
+for t in threads:
+    c1, s1 = bbm(t, steps // 4)
+    c2, s2 = bbm(t, steps + steps // 4)
+    d_cpu, d_cs = c2 - c1, s2["contact_steps"] - s1["contact_steps"]
+    d_wall = s2["wall_time_s"] - s1["wall_time_s"]
+    res[t] = (d_cs / d_cpu, 1e3 * d_cpu / steps, 1e3 * d_wall / steps, s2)
+    bonds = s2["bonds"]["bonds_created"] if s2.get("bonds") else 0
+    print(f"bbm-sim threads={t}: {nb} blocks, {bonds} bonds, {d_cs / steps:.0f} contact evaluations/step, "
+          f"{1e3 * d_cpu / steps:.3f} ms cpu/step, {1e3 * d_wall / steps:.3f} ms wall/step, "
+          f"{d_cs / d_cpu:.3e} interaction-steps per cpu-s ({1e9 * d_cpu / d_cs:.0f} ns each), dt {s2['dt_s']:.3e} s")
+# YADE: a lattice nx*ny*nz = nb (closest to a cube), the same number of bonds
+best = None
+for nx in range(1, nb + 1):
+    if nb % nx: continue
+    for ny in range(nx, nb // nx + 1):
+        if (nb // nx) % ny: continue
+        nz = nb // nx // ny
+        if nz < ny: continue
+        if best is None or nz / nx < best[2] / best[0]: best = (nx, ny, nz)
+nx, ny, nz = best
+bonds = res[threads[0]][3]["bonds"]["bonds_created"]
+def yade(n):
+    p = subprocess.run(["yade", "-n", "-j1", "-x", "bench/sim/yade_bonded.py", str(nx), str(ny), str(nz), str(bonds), str(n)],
+                       env=dict(os.environ, OMP_NUM_THREADS="1"), capture_output=True, text=True)
+    line = [l for l in p.stdout.splitlines() if l.startswith("yade bonded")]
+    if not line:
+        sys.exit("yade failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
+    return line[0]
+y = yade(ysteps)
+print(y)
+yr = float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", y).group(1))
+for t, (rate, ms, wms, _) in res.items():
+    print(f"ratio bbm threads={t} / YADE per cpu-s: {rate / yr:.2f}x")
+PY
