@@ -20,14 +20,21 @@ fn main() {
         let g = g.unwrap();
         println!("grain {l}: {} triangles, {} voxels, touches border {}", g.triangles, g.voxels, g.touches_border);
         for &e in &edges {
-            let o = RemeshOptions { check_self_intersections: check, ..RemeshOptions::default() };
+            let every = std::env::var("EVERY").is_ok();
+            let o = RemeshOptions {
+                check_self_intersections: check,
+                check_every_operation: every,
+                ..RemeshOptions::default()
+            };
             let t1 = Instant::now();
             match isotropic_remesh(&g.mesh, e, &o) {
                 Ok(r) => {
                     let dt = t1.elapsed().as_secs_f64();
                     let t = r.topology();
+                    let (amin, a20, emin, emax) = quality(&r);
                     println!(
-                        "  {e} um: {} triangles, dV {:+.4}%, {:.2} s, watertight {} manifold {} euler {} self-x {}",
+                        "  {e} um: {} triangles, dV {:+.4}%, {:.2} s, watertight {} manifold {} euler {} self-x {}, \
+                         min angle {amin:.1} deg, {a20} below 20 deg, edges {emin:.1}-{emax:.1} um",
                         r.triangles.len(),
                         100.0 * (r.signed_volume() / g.enclosed_volume_um3 - 1.0),
                         dt,
@@ -41,4 +48,29 @@ fn main() {
             }
         }
     }
+}
+
+/// Smallest triangle angle (degrees), triangles with an angle under 20 degrees, edge range.
+fn quality(m: &bbm_surface::TriMesh) -> (f64, usize, f64, f64) {
+    let (mut amin, mut n20, mut emin, mut emax) = (180.0f64, 0, f64::INFINITY, 0.0f64);
+    for t in 0..m.triangles.len() {
+        let p = m.triangle(t);
+        let mut tmin = 180.0f64;
+        for k in 0..3 {
+            let (a, b, c) = (p[k], p[(k + 1) % 3], p[(k + 2) % 3]);
+            let u: Vec<f64> = (0..3).map(|i| b[i] - a[i]).collect();
+            let v: Vec<f64> = (0..3).map(|i| c[i] - a[i]).collect();
+            let lu = u.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let lv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let cos = u.iter().zip(&v).map(|(x, y)| x * y).sum::<f64>() / (lu * lv);
+            tmin = tmin.min(cos.clamp(-1.0, 1.0).acos().to_degrees());
+            emin = emin.min(lu);
+            emax = emax.max(lu);
+        }
+        amin = amin.min(tmin);
+        if tmin < 20.0 {
+            n20 += 1;
+        }
+    }
+    (amin, n20, emin, emax)
 }

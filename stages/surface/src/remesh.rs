@@ -531,22 +531,9 @@ impl Work {
         true
     }
 
-    fn collapse(&mut self, a: u32, b: u32, hi: f64, na: &mut Vec<u32>, nb: &mut Vec<u32>) -> bool {
-        if self.vlock[a as usize] == self.pass || self.vlock[b as usize] == self.pass {
-            return false;
-        }
-        let Some((f1, f2, c, d)) = self.edge(a, b) else { return false };
-        if c == d || self.vf[c as usize].len() <= 3 || self.vf[d as usize].len() <= 3 {
-            return false;
-        }
-        self.neighbours(a, na);
-        self.neighbours(b, nb);
-        // Link condition: a and b share exactly the neighbours c and d.
-        let common = na.iter().filter(|x| nb.contains(x)).count();
-        if common != 2 {
-            return false;
-        }
-        let m = scale(add(self.p[a as usize], self.p[b as usize]), 0.5);
+    /// Whether merging a and b at `m` keeps every rule (edge length, normals, no crossing).
+    #[allow(clippy::too_many_arguments)]
+    fn collapse_ok(&mut self, a: u32, b: u32, f1: u32, f2: u32, m: V3, hi: f64, na: &[u32], nb: &[u32]) -> bool {
         if na.iter().chain(nb.iter()).any(|&w| w != a && w != b && len(sub(self.p[w as usize], m)) > hi) {
             return false;
         }
@@ -566,10 +553,32 @@ impl Work {
             newt.push((t, t.map(subst)));
         }
         self.newt = newt;
-        if self.newt_cross(&[a, b], &[]) {
+        !self.newt_cross(&[a, b], &[])
+    }
+
+    fn collapse(&mut self, a: u32, b: u32, hi: f64, na: &mut Vec<u32>, nb: &mut Vec<u32>) -> bool {
+        if self.vlock[a as usize] == self.pass || self.vlock[b as usize] == self.pass {
             return false;
         }
-        // Apply: a disappears into b, which moves to the midpoint.
+        let Some((f1, f2, c, d)) = self.edge(a, b) else { return false };
+        if c == d || self.vf[c as usize].len() <= 3 || self.vf[d as usize].len() <= 3 {
+            return false;
+        }
+        self.neighbours(a, na);
+        self.neighbours(b, nb);
+        // Link condition: a and b share exactly the neighbours c and d.
+        let common = na.iter().filter(|x| nb.contains(x)).count();
+        if common != 2 {
+            return false;
+        }
+        // The midpoint first; where that folds a face (a needle next to a crease), an end.
+        let (pa, pb) = (self.p[a as usize], self.p[b as usize]);
+        let Some(m) =
+            [scale(add(pa, pb), 0.5), pb, pa].into_iter().find(|&m| self.collapse_ok(a, b, f1, f2, m, hi, na, nb))
+        else {
+            return false;
+        };
+        // Apply: a disappears into b, which moves to m.
         self.alive[f1 as usize] = false;
         self.alive[f2 as usize] = false;
         for v in [a, b, c, d] {

@@ -155,22 +155,44 @@ fn read_rle(bytes: &[u8]) -> bbm_volume::Volume<u32> {
     )
 }
 
+/// Smallest angle of any triangle, degrees.
+fn min_angle_deg(m: &TriMesh) -> f64 {
+    let mut amin = 180.0f64;
+    for t in 0..m.triangles.len() {
+        let p = m.triangle(t);
+        for k in 0..3 {
+            let (a, b, c) = (p[k], p[(k + 1) % 3], p[(k + 2) % 3]);
+            let u: [f64; 3] = std::array::from_fn(|i| b[i] - a[i]);
+            let v: [f64; 3] = std::array::from_fn(|i| c[i] - a[i]);
+            let dot = u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+            let l = (u.iter().map(|x| x * x).sum::<f64>() * v.iter().map(|x| x * x).sum::<f64>()).sqrt();
+            amin = amin.min((dot / l).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+    }
+    amin
+}
+
 #[test]
-fn coarse_150um_remesh_of_a_column3_grain_at_4_95um_voxels_does_not_self_intersect() {
+fn coarse_remesh_of_a_column3_grain_at_4_95um_voxels_does_not_self_intersect_or_leave_needles() {
     // Grain 2 of `bbm-phantom column3 --seed 1` segmented by bbm-segment at the paper's 4.95 µm
     // voxels: ~194k marching-cubes triangles. Remeshed to 150 µm it crossed itself and was
-    // refused, which kept the pipeline at 10 µm voxels.
+    // refused, which kept the pipeline at 10 µm voxels; at 100 µm a first fix left a needle
+    // triangle (0.4 µm edge) that bbm-blocks could not recover as a block face.
     let v = read_rle(include_bytes!("data/column3-seed1-grain2-4.95um.rle"));
     let g = grain_surface(&v, 1, &SurfaceOptions::default()).unwrap();
     assert!(g.triangles > 100_000, "{} triangles", g.triangles);
-    let edge = 150.0;
-    let r = assert_valid_remesh(&g, edge, &RemeshOptions::default(), "column3 grain 2");
-    // Two-sided Hausdorff between the remeshed and the marching-cubes surface (vertices).
     let to_mc = TriangleGrid::new(&g.mesh, 0.0);
-    let to_r = TriangleGrid::new(&r, 0.0);
-    let d1 = r.vertices.iter().map(|&p| to_mc.closest_point(p).unwrap().2).fold(0.0, f64::max);
-    let d2 = g.mesh.vertices.iter().step_by(7).map(|&p| to_r.closest_point(p).unwrap().2).fold(0.0, f64::max);
-    assert!(d1.max(d2) <= edge / 4.0, "Hausdorff {d1:.1} / {d2:.1} um > edge / 4");
+    for edge in [150.0, 100.0] {
+        let what = format!("column3 grain 2 at {edge} um");
+        let r = assert_valid_remesh(&g, edge, &RemeshOptions::default(), &what);
+        let a = min_angle_deg(&r);
+        assert!(a >= 20.0, "{what}: smallest angle {a:.1} deg");
+        // Two-sided Hausdorff between the remeshed and the marching-cubes surface (vertices).
+        let to_r = TriangleGrid::new(&r, 0.0);
+        let d1 = r.vertices.iter().map(|&p| to_mc.closest_point(p).unwrap().2).fold(0.0, f64::max);
+        let d2 = g.mesh.vertices.iter().step_by(7).map(|&p| to_r.closest_point(p).unwrap().2).fold(0.0, f64::max);
+        assert!(d1.max(d2) <= edge / 4.0, "{what}: Hausdorff {d1:.1} / {d2:.1} um > edge / 4");
+    }
 }
 
 #[path = "../examples/pack.rs"]
