@@ -751,9 +751,11 @@ impl Work {
     }
 
     /// Offset the vertices along their normals so the enclosed volume becomes `v0` (first
-    /// order: δ = ΔV / A, a few rounds), each move checked like a relaxation move.
+    /// order: δ = ΔV / A, up to 16 rounds), each move checked like a relaxation move.
     fn restore_volume(&mut self, v0: f64, tol: f64) {
-        for _ in 0..6 {
+        // First order converges slowly only where the remesh lost much volume (targets near
+        // the grain's size); rounds are cheap on such coarse meshes.
+        for _ in 0..16 {
             let (v, a) = self.volume_area();
             if (v - v0).abs() <= tol * v0.abs() || a <= 0.0 {
                 return;
