@@ -196,7 +196,7 @@ $(trade)/surface/%/segment/labels.tif: $(trade)/segment/vox10-it10/segment/label
 $(foreach s,$(TRADE_SURF),$(eval $(trade)/surface/$(s)/%: MESH_ARGS = --edge-um 150 --surface-edge-um $(call tfield,$(s),1)))
 $(trade)/surface.svg: $(foreach s,$(TRADE_SURF),$(trade)/surface/$(s)/mesh/blocks.json) $(TRADEOFF)
 	$(TRADEOFF) --stage surface $(foreach s,$(TRADE_SURF),$(trade)/surface/$(s)) --out $@ \
-		--title "surface (column3, 150 µm blocks): volume error against wall time"
+		--title "surface (column3, 150 µm blocks): area error against wall time"
 
 # blocks: one grain segmentation, copied; each edge (and grading) meshed and simulated.
 $(trade)/grain/%: PHANTOM_ARGS = grain --seed 1 --voxel-um 10

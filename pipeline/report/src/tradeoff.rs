@@ -31,7 +31,7 @@ pub enum TradeoffError {
 pub enum Stage {
     /// Voxel size, diffusion iterations: 1 − mean Dice against truth; segment time.
     Segment,
-    /// Surface edge: enclosed volume and area against the phantom's analytic grains; mesh time.
+    /// Surface edge: area and enclosed volume against the phantom's analytic grains; mesh time.
     Surface,
     /// Block edge, grading: peak load and breakage energy against the reference; mesh + sim time.
     Blocks,
@@ -150,12 +150,15 @@ pub fn read_point(run_dir: &Path, stage: Stage, reference: Option<&Reference>) -
                 .ok_or_else(|| missing("analytic grain volumes", "phantom/phantom.json"))?;
             let v = sum_over(&run.mesh, "grains", "enclosed_volume_um3")
                 .ok_or_else(|| missing("surface enclosed volumes", "mesh/mesh.json"))?;
-            let mut e = vec![("surface volume error".to_string(), rel(v, v_true))];
+            // Area first: the remesh keeps the volume (its error is the voxels'), the area shows
+            // what the surface edge costs.
+            let mut e = Vec::new();
             if let (Some(a_true), Some(a)) =
                 (sum_over(&run.phantom, "grains", "surface_area_um2"), sum_over(&run.mesh, "grains", "area_um2"))
             {
-                e.push(("surface area error".into(), rel(a, a_true)));
+                e.push(("surface area error".to_string(), rel(a, a_true)));
             }
+            e.push(("surface volume error".to_string(), rel(v, v_true)));
             (mesh_t()?, e)
         }
         Stage::Blocks | Stage::Sim | Stage::Pipeline => {
@@ -203,8 +206,12 @@ pub fn read_points(runs: &[PathBuf], stage: Stage, reference: Option<&Path>) -> 
 /// Error against wall time, one point series per error kind, every primary point labelled by its
 /// setting, and the Pareto front of the primary error as a line.
 pub fn tradeoff_chart(points: &[Point], stage: Stage, title: &str) -> Chart {
-    let mut chart = Chart::new(title, stage.time_label(), "relative error (0 = reference / truth)");
-    chart.log_x = true;
+    // Log error axis when every error is positive (against truth they span decades); linear when
+    // the reference itself is a point (error 0).
+    let log_y = points.iter().all(|p| p.errors.iter().all(|e| e.1 > 0.0));
+    let y_label = if log_y { "relative error (log)" } else { "relative error (0 = the reference run)" };
+    let mut chart = Chart::new(title, stage.time_label(), y_label);
+    chart.log_y = log_y;
     let kinds: Vec<String> = points.first().map(|p| p.errors.iter().map(|e| e.0.clone()).collect()).unwrap_or_default();
     let mut front: Vec<(f64, f64)> = points.iter().filter(|p| p.on_front).map(|p| (p.time_s, p.errors[0].1)).collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -301,6 +308,7 @@ mod tests {
         assert_eq!(s.time_s, 2.0);
         assert!((s.errors[0].1 - 0.01).abs() < 1e-12);
         let m = read_point(&a, Stage::Surface, None).unwrap();
+        assert_eq!(m.errors[0].0, "surface area error");
         assert!((m.errors[0].1 - 0.02).abs() < 1e-12 && (m.errors[1].1 - 0.02).abs() < 1e-12, "{m:?}");
         let pts = read_points(&[a.clone(), b.clone()], Stage::Sim, None).unwrap();
         assert_eq!(pts[0].errors[0].1, 0.0);
