@@ -18,8 +18,10 @@
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DELETE_ON_ERROR:
-# Keep every stage output (pattern-rule intermediates are results here, not scratch).
-.SECONDARY:
+# Keep every stage output (pattern-rule intermediates are results here, not scratch). Not
+# `.SECONDARY:` with no prerequisites: that makes every target intermediate, and a missing one (a
+# variant newly added to a study grid) is then not made when the study's chart is newer than its inputs.
+.PRECIOUS: $(OUT)/%
 
 ROOT := $(abspath ..)
 BIN := $(ROOT)/target/release

@@ -243,8 +243,8 @@ tradeoff: $(foreach s,segment surface blocks sim pipeline,$(trade)/$(s).svg)
 STABILITY := $(BIN)/bbm-stability
 $(STABILITY): tools ;
 stab := $(OUT)/stability
-STAB_DTS ?= 0.4 0.8 1.2 1.6 2.4
-STAB_DSS ?= 1e3 1e4
+STAB_DTS ?= 0.4 0.8 1.6 2.4 3.2 4.8 9.6
+STAB_DSS ?= 1e2 1e3 1e4
 STAB_SCENE_ARGS ?= --plate-speed-m-per-s 0.5 --settle-steps 50 --max-displacement-um 20 --history-every 10
 stab_runs := $(foreach s,$(STAB_DSS),$(foreach d,$(STAB_DTS),ds$(s)-dt$(d)))
 $(stab)/dem/%/mesh/blocks.json: $(sens)/specimen/mesh/blocks.json

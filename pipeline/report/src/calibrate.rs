@@ -4,7 +4,8 @@
 //! The paper needed 17 runs by hand. Here each run is chosen from a model of the monotone
 //! effects the paper reports (Fig. 3):
 //! - **peak ∝ bond strength** (strength moves the peak, not the stiffness): the next strength is
-//!   the target peak over the peak-per-strength ratio of the run nearest in stiffness parameters;
+//!   the target peak over the peak-per-strength ratio of the run nearest in stiffness parameters,
+//!   or the secant through two runs of nearly equal stiffness parameters when there are two;
 //! - **series springs for the stiffness** (plate stiffness and bond modulus set it, not the
 //!   peak): every contact stiffness is proportional to either the plate knob `W` (modulus or
 //!   constant kn) or the bond modulus `Ē`, so the specimen compliance is modelled as
@@ -399,10 +400,29 @@ pub fn next_params(runs: &[RunRecord], base: &Params, target: &Target, s: &FitSe
         .min_by(|x, y| dist(x).total_cmp(&dist(y)).then(y.run.cmp(&x.run)))
         .unwrap_or(last);
     let per_pa = near.measured.peak_load_n / near.params.bond_strength_pa;
-    let strength =
+    let mut strength =
         if per_pa.is_finite() && per_pa > 0.0 { target.peak_load_n / per_pa } else { near.params.bond_strength_pa };
+    let mut rule = format!("peak ∝ strength (run {})", near.run);
+    // A second run with nearly the same stiffness parameters but another strength gives the
+    // secant of peak against strength (the peak is not exactly proportional to it).
+    let close = |r: &RunRecord| dist(r) < 0.1_f64.powi(2) && r.measured.peak_reached;
+    if close(near) {
+        if let Some(other) = runs.iter().rev().find(|r| {
+            r.run != near.run
+                && close(r)
+                && (r.params.bond_strength_pa / near.params.bond_strength_pa - 1.0).abs() > 0.005
+        }) {
+            let (s1, p1) = (near.params.bond_strength_pa, near.measured.peak_load_n);
+            let (s2, p2) = (other.params.bond_strength_pa, other.measured.peak_load_n);
+            let slope = (p2 - p1) / (s2 - s1);
+            if slope.is_finite() && slope > 0.0 {
+                strength = s1 + (target.peak_load_n - p1) / slope;
+                rule = format!("secant of peak against strength (runs {} and {})", near.run, other.run);
+            }
+        }
+    }
     let (strength, cs) = clamp_factor(strength, base.bond_strength_pa, s.bond_strength_range);
-    why.push_str(&format!("; strength from peak ∝ strength (run {})", near.run));
+    why.push_str(&format!("; strength from the {rule}"));
     if cs {
         why.push_str(", clamped");
     }
@@ -695,7 +715,8 @@ mod tests {
         move |_, p| {
             let r = (p.plate / p.bond_modulus_pa).ln();
             let k = 1.0 / (a / p.plate + b / p.bond_modulus_pa) * (1.0 + 0.03 * r.tanh());
-            let peak = c_n_per_pa * p.bond_strength_pa * (1.0 + 0.02 * r.tanh());
+            // Sublinear in strength, as the cube runs are (peak per strength falls as it rises).
+            let peak = c_n_per_pa * 290e6 * (p.bond_strength_pa / 290e6).powf(0.9) * (1.0 + 0.02 * r.tanh());
             Ok(Measured {
                 peak_load_n: peak,
                 displacement_at_peak_m: peak / k * 1.2,
