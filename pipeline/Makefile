@@ -18,10 +18,6 @@
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 .DELETE_ON_ERROR:
-# Keep every stage output (pattern-rule intermediates are results here, not scratch). Not
-# `.SECONDARY:` with no prerequisites: that makes every target intermediate, and a missing one (a
-# variant newly added to a study grid) is then not made when the study's chart is newer than its inputs.
-.PRECIOUS: $(OUT)/%
 
 ROOT := $(abspath ..)
 BIN := $(ROOT)/target/release
@@ -56,6 +52,16 @@ $(TOOLS): tools ;
 
 include stages.mk
 include studies.mk
+
+# Keep every stage output (pattern-rule intermediates are results here, not scratch): .PRECIOUS
+# takes the rules' target patterns literally. Not `.SECONDARY:` with no prerequisites: that makes
+# every target intermediate, and a missing one (a variant newly added to a study grid) is then not
+# made when the study's chart is newer than its inputs.
+.PRECIOUS: $(OUT)/%/phantom/volume.tif $(OUT)/%/segment/labels.tif $(OUT)/%/mesh/blocks.json \
+	$(OUT)/%/scene/scene.json $(OUT)/%/sim/summary.json $(OUT)/%/report.html \
+	$(OUT)/convergence/e%/segment/labels.tif $(OUT)/convergence/e%/mesh/blocks.json $(sens)/%/mesh/blocks.json \
+	$(trade)/surface/%/segment/labels.tif $(trade)/blocks/%/segment/labels.tif $(trade)/sim/%/mesh/blocks.json \
+	$(stab)/dem/%/mesh/blocks.json $(stab)/dem/%/sim.done
 
 clean:
 	rm -rf $(OUT)
