@@ -196,7 +196,7 @@ $(trade)/surface/%/segment/labels.tif: $(trade)/segment/vox10-it10/segment/label
 $(foreach s,$(TRADE_SURF),$(eval $(trade)/surface/$(s)/%: MESH_ARGS = --edge-um 150 --surface-edge-um $(call tfield,$(s),1)))
 $(trade)/surface.svg: $(foreach s,$(TRADE_SURF),$(trade)/surface/$(s)/mesh/blocks.json) $(TRADEOFF)
 	$(TRADEOFF) --stage surface $(foreach s,$(TRADE_SURF),$(trade)/surface/$(s)) --out $@ \
-		--title "surface (column3, 150 µm blocks): volume error against wall time"
+		--title "surface (column3, 150 µm blocks): area error against wall time"
 
 # blocks: one grain segmentation, copied; each edge (and grading) meshed and simulated.
 $(trade)/grain/%: PHANTOM_ARGS = grain --seed 1 --voxel-um 10
@@ -243,8 +243,8 @@ tradeoff: $(foreach s,segment surface blocks sim pipeline,$(trade)/$(s).svg)
 STABILITY := $(BIN)/bbm-stability
 $(STABILITY): tools ;
 stab := $(OUT)/stability
-STAB_DTS ?= 0.4 0.8 1.2 1.6 2.4
-STAB_DSS ?= 1e3 1e4
+STAB_DTS ?= 0.4 0.8 1.6 2.4 3.2 4.8 9.6
+STAB_DSS ?= 1e2 1e3 1e4
 STAB_SCENE_ARGS ?= --plate-speed-m-per-s 0.5 --settle-steps 50 --max-displacement-um 20 --history-every 10
 stab_runs := $(foreach s,$(STAB_DSS),$(foreach d,$(STAB_DTS),ds$(s)-dt$(d)))
 $(stab)/dem/%/mesh/blocks.json: $(sens)/specimen/mesh/blocks.json
