@@ -54,7 +54,8 @@ pub fn fill_sized(surface: &TriMesh, sizing: Sizing, base: &FillOptions) -> Resu
                 let mut o = base.clone();
                 o.spacing_um = spacing;
                 o.surface_edge_um = spacing / 0.95;
-                o.max_edge_um = spacing / 0.9;
+                // Sized by count: no max edge to enforce (no boundary-layer splitting).
+                o.max_edge_um = 0.0;
                 let m = fill(surface, &o)?;
                 let got = m.tets.len().max(1);
                 let err = (got as f64 / n as f64 - 1.0).abs();

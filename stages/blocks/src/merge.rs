@@ -132,7 +132,15 @@ fn faces_of(points: &[P3], tris: &[[u32; 3]]) -> Vec<Vec<u32>> {
 /// Size bounds of a merged block: its edges (which can only lengthen where a straight-edge
 /// vertex is dropped) at most `max_edge` or the longest edge of its tets, and its diameter at
 /// most twice `max_edge`.
-fn size_ok(points: &[P3], tets: &[[u32; 4]], set: &[u32], verts: &[u32], faces: &[Vec<u32>], max_edge: f64) -> bool {
+fn size_ok(
+    points: &[P3],
+    tets: &[[u32; 4]],
+    set: &[u32],
+    verts: &[u32],
+    faces: &[Vec<u32>],
+    max_edge: f64,
+    diameter: f64,
+) -> bool {
     let mut l0 = max_edge;
     for &t in set {
         let tp = tets[t as usize].map(|i| points[i as usize]);
@@ -142,14 +150,20 @@ fn size_ok(points: &[P3], tets: &[[u32; 4]], set: &[u32], verts: &[u32], faces: 
         .iter()
         .all(|f| (0..f.len()).all(|k| dist(&points[f[k] as usize], &points[f[(k + 1) % f.len()] as usize]) <= l0));
     edges
-        && verts.iter().enumerate().all(|(i, &a)| {
-            verts[i + 1..].iter().all(|&b| dist(&points[a as usize], &points[b as usize]) <= 2.0 * max_edge)
-        })
+        && verts
+            .iter()
+            .enumerate()
+            .all(|(i, &a)| verts[i + 1..].iter().all(|&b| dist(&points[a as usize], &points[b as usize]) <= diameter))
 }
 
 /// Merge `tets` (positively oriented, tiling one grain) into convex blocks of edges at most
 /// `max_edge_um` (or their tets' longest) and diameter at most twice it.
 pub fn merge(points: &[P3], tets: &[[u32; 4]], max_edge_um: f64) -> Merged {
+    merge_with(points, tets, max_edge_um, 2.0 * max_edge_um)
+}
+
+/// [`merge`] with an explicit block diameter cap, µm.
+pub fn merge_with(points: &[P3], tets: &[[u32; 4]], max_edge_um: f64, diameter_um: f64) -> Merged {
     let nt = tets.len();
     // Tet adjacency across faces.
     let mut fmap: HashMap<[u32; 3], Vec<u32>> = HashMap::with_capacity(nt * 2);
@@ -197,7 +211,7 @@ pub fn merge(points: &[P3], tets: &[[u32; 4]], max_edge_um: f64) -> Merged {
                 verts.sort_unstable();
                 verts.dedup();
                 if convex(points, &tris, &verts)
-                    && size_ok(points, tets, &trial, &verts, &faces_of(points, &tris), max_edge_um)
+                    && size_ok(points, tets, &trial, &verts, &faces_of(points, &tris), max_edge_um, diameter_um)
                 {
                     set = trial;
                     owner[n as usize] = id;
