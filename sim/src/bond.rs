@@ -183,6 +183,12 @@ pub struct Bond {
     k_bend_nm_per_rad: f64,
     tensile_strength_pa: f64,
     shear_strength_pa: f64,
+    // Reciprocals for the per-step stress and energy (no division in the step): 1/Ā, R̄/Ī, R̄/J̄,
+    // and ½/K̄n, ½/K̄s, ½/K̄t, ½/K̄b.
+    inv_area: f64,
+    r_over_i: f64,
+    r_over_j: f64,
+    half_inv_k: [f64; 4],
     // Geometry in body frames (point relative to each centroid; normal A → B).
     point_in_a: Vector3<f64>,
     point_in_b: Vector3<f64>,
@@ -234,6 +240,10 @@ impl Bond {
             k_bend_nm_per_rad: kn * inertia_m4,
             tensile_strength_pa: params.tensile_strength_pa,
             shear_strength_pa: params.shear_strength_pa,
+            inv_area: 1.0 / area_m2,
+            r_over_i: radius_m / inertia_m4,
+            r_over_j: radius_m / polar_m4,
+            half_inv_k: [0.5 / (kn * area_m2), 0.5 / (ks * area_m2), 0.5 / (ks * polar_m4), 0.5 / (kn * inertia_m4)],
             point_in_a: contact_point_world.coords,
             point_in_b: contact_point_world.coords,
             normal_in_a: n,
@@ -411,10 +421,11 @@ impl Bond {
     /// Bond strain energy ½[N̄²/K̄n + |S̄|²/K̄s + M̄t²/K̄t + |M̄b|²/K̄b], J.
     #[inline]
     pub fn strain_energy_j(&self) -> f64 {
-        0.5 * (self.normal_force_n * self.normal_force_n / self.k_normal_n_per_m
-            + self.shear_force_n.norm_squared() / self.k_shear_n_per_m
-            + self.twist_moment_nm * self.twist_moment_nm / self.k_twist_nm_per_rad
-            + self.bending_moment_nm.norm_squared() / self.k_bend_nm_per_rad)
+        let h = &self.half_inv_k;
+        self.normal_force_n * self.normal_force_n * h[0]
+            + self.shear_force_n.norm_squared() * h[1]
+            + self.twist_moment_nm * self.twist_moment_nm * h[2]
+            + self.bending_moment_nm.norm_squared() * h[3]
     }
 
     /// Whether the bond still carries load.
@@ -431,13 +442,13 @@ impl Bond {
     /// Peak normal stress σ̄ = −N̄/Ā + |M̄b|R̄/Ī, Pa, tension positive.
     #[inline]
     pub fn normal_stress_pa(&self) -> f64 {
-        -self.normal_force_n / self.area_m2 + self.bending_moment_nm.norm() * self.radius_m / self.inertia_m4
+        -self.normal_force_n * self.inv_area + self.bending_moment_nm.norm() * self.r_over_i
     }
 
     /// Peak shear stress τ̄ = |S̄|/Ā + |M̄t|R̄/J̄, Pa.
     #[inline]
     pub fn shear_stress_pa(&self) -> f64 {
-        self.shear_force_n.norm() / self.area_m2 + self.twist_moment_nm.abs() * self.radius_m / self.polar_m4
+        self.shear_force_n.norm() * self.inv_area + self.twist_moment_nm.abs() * self.r_over_j
     }
 
     /// Bond normal force N̄, N, compression positive.
@@ -512,7 +523,7 @@ impl Bond {
 pub(crate) fn small_sin_cos(phi: f64) -> (f64, f64) {
     if phi.abs() < 1e-3 {
         let p2 = phi * phi;
-        (phi * (1.0 - p2 / 6.0 * (1.0 - p2 / 20.0)), 1.0 - 0.5 * p2 * (1.0 - p2 / 12.0))
+        (phi * (1.0 - p2 * (1.0 / 6.0) * (1.0 - p2 * (1.0 / 20.0))), 1.0 - 0.5 * p2 * (1.0 - p2 * (1.0 / 12.0)))
     } else {
         phi.sin_cos()
     }

@@ -421,28 +421,38 @@ pub fn merge_contacts(old: Vec<Contact>, pairs: &[(u32, u32)]) -> Vec<Contact> {
 /// carry no bond record; an old unbonded contact of such a pair is kept while it is active.
 /// An empty `fragment` drops nothing.
 pub fn merge_contacts_outside_fragments(old: Vec<Contact>, pairs: &[(u32, u32)], fragment: &[u32]) -> Vec<Contact> {
+    // A manual one-element look-ahead: each contact record (~600 bytes) is moved once, when it
+    // is pushed (`Peekable::next_if` moves the record out and back on every test).
     let mut out = Vec::with_capacity(old.len().max(pairs.len()) + 16);
-    let mut it = old.into_iter().peekable();
+    let mut it = old.into_iter();
+    let mut head = it.next();
+    let key = |h: &Option<Contact>| h.as_ref().map(|c| (c.a, c.b));
     for &(a, b) in pairs {
-        while let Some(c) = it.next_if(|c| (c.a, c.b) < (a, b)) {
+        while key(&head).is_some_and(|k| k < (a, b)) {
+            let c = head.take().expect("head present");
             if c.bond.is_some() || c.linear.active {
                 out.push(c);
             }
+            head = it.next();
         }
+        let same = key(&head) == Some((a, b));
         let inside = !fragment.is_empty() && fragment[a as usize] == fragment[b as usize];
         if inside {
             // kept only with a bond record (else left to the flush above: kept while active)
-            if let Some(c) = it.next_if(|c| (c.a, c.b) == (a, b) && c.bond.is_some()) {
-                out.push(c);
+            if same && head.as_ref().is_some_and(|c| c.bond.is_some()) {
+                out.push(head.take().expect("head present"));
+                head = it.next();
             }
             continue;
         }
-        match it.next_if(|c| (c.a, c.b) == (a, b)) {
-            Some(c) => out.push(c),
-            None => out.push(Contact::new(a, b)),
+        if same {
+            out.push(head.take().expect("head present"));
+            head = it.next();
+        } else {
+            out.push(Contact::new(a, b));
         }
     }
-    out.extend(it.filter(|c| c.bond.is_some() || c.linear.active));
+    out.extend(head.into_iter().chain(it).filter(|c| c.bond.is_some() || c.linear.active));
     out
 }
 

@@ -12,7 +12,7 @@ use crate::contact::{
     candidate_pairs, evaluate, merge_contacts_outside_fragments, Aabb, BodyView, Contact, LinearParams, LinearState,
 };
 use crate::error::SimError;
-use crate::geom::{with_scratch, PosedBuf, Scratch};
+use crate::geom::{with_scratch, PosedBuf};
 use crate::integrate::{free_rotation, local_damping};
 use crate::wall::{evaluate_wall, Wall, WallBody, WallOut, WallRole};
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -42,8 +42,62 @@ struct ChunkSums {
     slip: f64,
     residual: f64,
     evaluated: u64,
-    /// Contacts whose bond broke this step.
-    broke: Vec<u32>,
+    /// Contacts whose bond broke this step, and the event.
+    broke: Vec<(u32, crate::contact::BreakEvent)>,
+}
+
+/// The bonded path of the contact loop for an intact bond (no narrow phase, no linear part):
+/// geometry from the cached rotation matrices, the bond update, and the scatter record built
+/// directly (only `out.force_on_b` of the contact record is written, for the unbalanced-force
+/// ratio). Adds the bond's energy (and a closing linear part's residual) to `sums`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn bond_step(
+    c: &mut Contact,
+    a: usize,
+    b: usize,
+    bodies: &[Body],
+    rotm: &[Matrix3<f64>],
+    shapes: &[Shape],
+    dt: f64,
+    sums: &mut ChunkSums,
+    index: usize,
+) -> Scatter {
+    use crate::bond::{BondKinematics, BondOutcome, RigidMotion};
+    if c.linear.active {
+        sums.residual += c.linear.deactivate();
+    }
+    let bond = c.bond.as_mut().expect("bonded path");
+    let (ba, bb) = (&bodies[a], &bodies[b]);
+    let (xa, xb) = (ba.pose.translation.vector, bb.pose.translation.vector);
+    let g = bond.current_geometry_rm(&rotm[a], &xa, &rotm[b], &xb);
+    let ma = RigidMotion { centroid: Point3::from(xa), velocity: ba.velocity, angular_velocity: ba.omega };
+    let mb = RigidMotion { centroid: Point3::from(xb), velocity: bb.velocity, angular_velocity: bb.omega };
+    let kin = BondKinematics::from_motion(&g.point, &g.normal, &ma, &mb, dt);
+    let outcome = bond.update(&kin);
+    if let BondOutcome::Broken { mode, released_energy_j } = outcome {
+        sums.broke.push((index as u32, crate::contact::BreakEvent { mode, released_energy_j, point: g.point }));
+        c.out = Default::default();
+        return Scatter::default();
+    }
+    sums.bond_strain += bond.strain_energy_j();
+    let f = bond.force_on_b();
+    let m = bond.moment_on_b();
+    let (kn, ks) = bond.translational_stiffness_n_per_m();
+    let (kt, kb) = bond.rotational_stiffness_nm_per_rad();
+    c.out.force_on_b = f;
+    let ra = g.point.coords - xa;
+    let rb = g.point.coords - xb;
+    let kmax = kn.max(ks);
+    let krot = Vector3::repeat(kt.max(kb));
+    Scatter {
+        force_on_b: f,
+        torque_on_a: -ra.cross(&f) - m,
+        torque_on_b: rb.cross(&f) + m,
+        k_tr: gersh(&g.normal, kn, ks),
+        k_rot_a: rot_k(&ra, kmax, shapes[a].bounding_radius_m) + krot,
+        k_rot_b: rot_k(&rb, kmax, shapes[b].bounding_radius_m) + krot,
+    }
 }
 
 /// Gershgorin translational stiffness per world axis of a contact with normal `n`.
@@ -577,6 +631,12 @@ impl Model {
                         }
                         sums.evaluated += 1;
                         let bonded_intact = c.bond.as_ref().is_some_and(|b| b.is_intact());
+                        if bonded_intact && !lob {
+                            *sc = bond_step(c, a, b, bodies, rotm, shapes, dt, &mut sums, k * CHUNK + j);
+                            *st = 3;
+                            *live = true;
+                            continue;
+                        }
                         if !bonded_intact && !c.linear.active {
                             // dead pair: only a separation test, no writes unless it now penetrates
                             let eps = eps_rel * shapes[a].enclosing_radius_m.min(shapes[b].enclosing_radius_m);
@@ -595,8 +655,6 @@ impl Model {
                         } else if !bonded_intact && !tight[a].overlaps(&tight[b]) {
                             c.out = Default::default();
                             c.out.residual_j = c.linear.deactivate();
-                        } else if bonded_intact && !lob {
-                            evaluate(c, &view(a), &view(b), &lp, lob, dt, &mut Scratch::default());
                         } else {
                             with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
                         }
@@ -609,8 +667,8 @@ impl Model {
                         if let Some(bd) = &c.bond {
                             sums.bond_strain += bd.strain_energy_j();
                         }
-                        if o.broke.is_some() {
-                            sums.broke.push((k * CHUNK + j) as u32);
+                        if let Some(ev) = o.broke {
+                            sums.broke.push(((k * CHUNK + j) as u32, ev));
                         }
                         *sc = if o.k_normal == 0.0 && o.force_on_b == Vector3::zeros() {
                             Scatter::default()
@@ -652,8 +710,13 @@ impl Model {
                             bounding_radius_m: shapes[i].bounding_radius_m,
                             posed: posed[i].posed(),
                         };
+                        let x = bodies[i].position();
                         for (k, w) in walls.iter().enumerate() {
-                            out[k] = with_scratch(|s| evaluate_wall(&mut st[k], w, &wb, dt, s));
+                            out[k] = if w.is_far(&x, wb.bounding_radius_m) {
+                                WallOut { residual_j: st[k].deactivate(), ..WallOut::default() }
+                            } else {
+                                with_scratch(|s| evaluate_wall(&mut st[k], w, &wb, dt, s))
+                            };
                         }
                     });
             });
@@ -736,9 +799,9 @@ impl Model {
             }
         }
         // bond breaks, in contact order
-        for ci in chunks.iter().flat_map(|c| c.broke.iter()) {
-            let c = &self.contacts[*ci as usize];
-            if let Some(ev) = c.out.broke {
+        for &(ci, ev) in chunks.iter().flat_map(|c| c.broke.iter()) {
+            let c = &self.contacts[ci as usize];
+            {
                 let area = c.bond.as_ref().map(|b| b.face_area_m2()).unwrap_or(0.0);
                 self.energy.broken_bond_j += ev.released_energy_j;
                 self.breaks.push(BreakRecord {

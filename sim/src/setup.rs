@@ -268,6 +268,7 @@ pub fn build(scene: &SceneFile, scene_dir: &Path, dt_factor: f64, threads: usize
         let mut summary = BondSummary { shared_faces: bf.shared_faces.len(), ..Default::default() };
         // merge duplicate records of one pair (a polygon face split into triangles)
         let mut faces: Vec<FaceAcc> = Vec::new();
+        let mut slot: std::collections::HashMap<(u32, u32), usize> = std::collections::HashMap::new();
         let nb = bf.blocks.len() as u32;
         for f in &bf.shared_faces {
             let reason = if f.a >= nb || f.b >= nb {
@@ -289,13 +290,17 @@ pub fn build(scene: &SceneFile, scene_dir: &Path, dt_factor: f64, threads: usize
             let area = f.area * to_m * to_m;
             let c = Vector3::from(f.centroid) * to_m;
             let n = Vector3::from(f.normal) * sign;
-            match faces.iter_mut().find(|x| x.0 == a && x.1 == b) {
-                Some(x) => {
+            match slot.get(&(a, b)) {
+                Some(&k) => {
+                    let x = &mut faces[k];
                     x.3 = (x.3 * x.2 + c * area) / (x.2 + area);
                     x.4 += n * area;
                     x.2 += area;
                 }
-                None => faces.push((a, b, area, c, n * area)),
+                None => {
+                    slot.insert((a, b), faces.len());
+                    faces.push((a, b, area, c, n * area));
+                }
             }
         }
         faces.sort_by_key(|x| (x.0, x.1));

@@ -60,6 +60,18 @@ impl Wall {
         }
     }
 
+    /// Cheap rejection: the bounding sphere (centre `x`, radius `r`) cannot touch the wall.
+    #[inline]
+    pub fn is_far(&self, x: &Point3<f64>, r: f64) -> bool {
+        match self.shape {
+            WallShape::Plane { point, normal } => normal.dot(&(x - point)) > r,
+            WallShape::Cylinder { axis_point, axis, radius } => {
+                let d = x - axis_point;
+                (d - axis * axis.dot(&d)).norm() + r < radius
+            }
+        }
+    }
+
     /// The plane (point, inward normal) the block's vertices are tested against, and the
     /// smallest signed distance of its vertices to it (< 0 = penetration).
     pub fn local_plane(&self, verts: &[Point3<f64>]) -> (Point3<f64>, Vector3<f64>, f64) {
@@ -116,15 +128,7 @@ pub struct WallOut {
 /// Evaluate one block–wall contact.
 pub fn evaluate_wall(st: &mut LinearState, w: &Wall, b: &WallBody, dt: f64, s: &mut Scratch) -> WallOut {
     let x = Point3::from(b.pose.translation.vector);
-    // cheap rejection by the bounding sphere
-    let far = match w.shape {
-        WallShape::Plane { point, normal } => normal.dot(&(x - point)) > b.bounding_radius_m,
-        WallShape::Cylinder { axis_point, axis, radius } => {
-            let d = x - axis_point;
-            (d - axis * axis.dot(&d)).norm() + b.bounding_radius_m < radius
-        }
-    };
-    if far {
+    if w.is_far(&x, b.bounding_radius_m) {
         return WallOut { residual_j: st.deactivate(), ..WallOut::default() };
     }
     let (p, n, min_dist) = w.local_plane(b.posed.verts);
