@@ -185,30 +185,28 @@ pub struct Params {
     pub bond: Option<BondParams>,
 }
 
-/// Energy partitions, J (dem-notes §1.9; dissipations ≥ 0, work on the assembly > 0).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Energy {
-    pub boundary_work_j: f64,
-    pub body_work_j: f64,
-    pub kinetic_j: f64,
-    pub strain_j: f64,
-    pub bond_strain_j: f64,
-    pub slip_j: f64,
-    pub damping_j: f64,
-    pub broken_bond_j: f64,
-    pub initial_j: f64,
-    /// Elastic energy left in linear contacts when they closed (the geometric contact law is
-    /// not exactly conservative when the contact area changes with more than the overlap), J.
-    pub contact_residual_j: f64,
+/// Energy partitions, J (dem-notes §1.9; dissipations ≥ 0, work on the assembly > 0): the
+/// summary contract's type itself, so the run writes it as it is; the balance arithmetic is
+/// [`EnergyBooks`]. `contact_residual_j` is the elastic energy left in linear contacts when they
+/// closed (the geometric contact law is not exactly conservative when the contact area changes
+/// with more than the overlap).
+pub use bbm_contracts::summary::EnergySummary as Energy;
+
+/// The energy balance over [`Energy`].
+pub trait EnergyBooks {
+    /// Energy put in: boundary + body work + initial energy.
+    fn input_j(&self) -> f64;
+    /// Stored + dissipated.
+    fn accounted_j(&self) -> f64;
+    /// |in − accounted| / (|boundary| + |body| + initial).
+    fn balance_error(&self) -> f64;
 }
 
-impl Energy {
-    /// Energy put in: boundary + body work + initial energy.
-    pub fn input_j(&self) -> f64 {
+impl EnergyBooks for Energy {
+    fn input_j(&self) -> f64 {
         self.boundary_work_j + self.body_work_j + self.initial_j
     }
-    /// Stored + dissipated.
-    pub fn accounted_j(&self) -> f64 {
+    fn accounted_j(&self) -> f64 {
         self.kinetic_j
             + self.strain_j
             + self.bond_strain_j
@@ -217,8 +215,7 @@ impl Energy {
             + self.broken_bond_j
             + self.contact_residual_j
     }
-    /// |in − accounted| / (|boundary| + |body| + initial).
-    pub fn balance_error(&self) -> f64 {
+    fn balance_error(&self) -> f64 {
         let den = self.boundary_work_j.abs() + self.body_work_j.abs() + self.initial_j.abs();
         if den > 0.0 {
             (self.input_j() - self.accounted_j()).abs() / den

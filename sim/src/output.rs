@@ -2,7 +2,7 @@
 //! staging folder that makes a run's outputs appear all at once or not at all.
 
 use crate::error::SimError;
-use crate::model::Model;
+use crate::model::{EnergyBooks, Model};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 

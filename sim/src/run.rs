@@ -1,12 +1,12 @@
 //! A whole run: build, stages (settle, load), records, outputs, summary.
 
 use crate::error::SimError;
-use crate::model::Model;
+use crate::model::{EnergyBooks, Model};
 use crate::output::{frame_vtu, history_csv, pvd, HistoryRow, Staging};
 use crate::setup::{build, read_scene};
 use crate::wall::{WallRole, WallShape};
 use bbm_contracts::scene::{SceneFile, Stage};
-use bbm_contracts::summary::{EnergySummary, StageSummary, SummaryFile, SUMMARY_FORMAT_VERSION};
+use bbm_contracts::summary::{StageSummary, SummaryFile, SUMMARY_FORMAT_VERSION};
 use std::path::Path;
 use std::time::Instant;
 
@@ -286,18 +286,7 @@ pub fn run_scene(
         steps_per_s: model.step as f64 / loop_s.max(1e-9),
         contact_steps: model.contact_steps,
         contact_steps_per_s: model.contact_steps as f64 / loop_s.max(1e-9),
-        energy: EnergySummary {
-            boundary_work_j: e.boundary_work_j,
-            body_work_j: e.body_work_j,
-            kinetic_j: e.kinetic_j,
-            strain_j: e.strain_j,
-            bond_strain_j: e.bond_strain_j,
-            slip_j: e.slip_j,
-            damping_j: e.damping_j,
-            broken_bond_j: e.broken_bond_j,
-            initial_j: e.initial_j,
-            contact_residual_j: e.contact_residual_j,
-        },
+        energy: e,
         energy_balance_error: e.balance_error(),
         stages,
         bonds,

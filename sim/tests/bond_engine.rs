@@ -9,7 +9,7 @@ use bbm_sim::body::build_shape;
 use bbm_sim::bond::{Bond, BondParams, BreakMode};
 use bbm_sim::contact::{Contact, LinearParams};
 use bbm_sim::fracture::{fragments, model_fragments, FractureLog, DEFAULT_MIN_FRAGMENT_FRACTION};
-use bbm_sim::model::{Fix, Model, Params};
+use bbm_sim::model::{EnergyBooks, Fix, Model, Params};
 use bbm_sim::wall::{Wall, WallRole, WallShape, WallStiffness};
 
 const EDGE: f64 = 50e-6;

@@ -6,6 +6,7 @@
 mod common;
 
 use bbm_contracts::blocks::{BlockRecord, SharedFace};
+use bbm_sim::model::EnergyBooks;
 use bbm_sim::setup::{build, read_scene};
 use common::{blocks_file, box_block, cube_tets, write_case};
 use nalgebra::{UnitQuaternion, Vector3};

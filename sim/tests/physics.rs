@@ -2,6 +2,7 @@
 //! asymmetric rotation, stack settling, incline slip, face-to-face pressing.
 
 mod common;
+use bbm_sim::model::EnergyBooks;
 use common::*;
 use nalgebra::Vector3;
 use serde_json::json;
