@@ -43,7 +43,15 @@ $(OUT)/cube/phantom/cube.stl: $(PHANTOM)
 $(OUT)/cube/mesh/blocks.json: $(OUT)/cube/phantom/cube.stl $(MESH)
 	@mkdir -p $(@D)
 	$(MESH) $< --out $(@D) --blocks $(CUBE_BLOCKS) --threads $(THREADS) --quiet
-$(OUT)/cube/%: SCENE_ARGS = --max-displacement-um 40 --density-scaling 1e4 --plate-speed-m-per-s 0.5 --settle-steps 100
+# CUBE_PARAMS: the calibrated plate modulus, bond modulus and bond strength (`make calibrate`:
+# out/calibrate/scene-args.txt, 4 runs on the 600-block cube; docs/results.md). Pass
+# CUBE_PARAMS="$$(cat out/calibrate/scene-args.txt)" to use a fresh calibration, CUBE_PARAMS= for
+# Table 1. Loading as in calibrate (0.05 m/s: the plate's impact force at 0.5 m/s is ~700 N), to 40 µm
+# with no early stop (an early impact transient would trigger one).
+CUBE_PARAMS ?= --plate-modulus-gpa 814.4 --bond-modulus-gpa 431.0 --bond-strength-mpa 1151.0
+CUBE_SCENE_ARGS ?= --max-displacement-um 40 --density-scaling 1e4 --plate-speed-m-per-s 0.05 --settle-steps 100 \
+	--stop-fraction 0 --history-every 20
+$(OUT)/cube/%: SCENE_ARGS = $(CUBE_SCENE_ARGS) $(CUBE_PARAMS)
 $(OUT)/cube/report.html: $(OUT)/cube/sim/summary.json $(REPORT)
 	$(REPORT) $(OUT)/cube --out $(OUT)/cube
 cube: $(OUT)/cube/report.html
