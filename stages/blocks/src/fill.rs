@@ -90,8 +90,11 @@ pub struct FillStats {
     /// Interior points added at midpoints of long boundary-layer edges.
     pub boundary_layer_points: usize,
     pub perturbed_vertices: usize,
+    /// Blocks under the dihedral target in the first (Delaunay) tetrahedralisation.
     pub slivers_before_perturbation: usize,
-    /// Blocks under the dihedral target left by perturbation, before the flips.
+    /// Perturbation rounds needed after the flips (0: the flips sufficed).
+    pub perturbation_rounds: usize,
+    /// Blocks under the dihedral target before the last flip pass.
     pub slivers_before_flips: usize,
     pub flip_edge_removals: usize,
     pub flips23: usize,
@@ -661,54 +664,56 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
         }
     }
 
-    // Sliver removal by perturbing interior vertices.
-    let mut first = true;
-    for _round in 0..o.perturb_rounds {
+    // Sliver removal. First topological moves on the blocks (module `improve`: edge removal,
+    // 2-3 flips, star smoothing, interior insertion; they keep the surface); only if slivers
+    // remain, perturb interior vertices of the Delaunay slivers, re-triangulate and try again.
+    // The flips alone clear column3's slivers at 60 µm and are 4-6x cheaper than a perturbation
+    // round (each rebuilds the triangulation).
+    let mut round = 0;
+    let (ns, pts, tets) = loop {
         let ns = surf.vertices.len();
         let mut pts = surf.vertices.clone();
         pts.extend_from_slice(&interior);
+        let mut tets = Vec::new();
+        for t in 0..built.dt.tets.len() {
+            if built.inside[t] {
+                let tv = built.dt.tets[t];
+                let tp = tet_points(&pts, &tv);
+                if orient(&tp[0], &tp[1], &tp[2], &tp[3]) > 0.0 {
+                    tets.push(tv);
+                }
+            }
+        }
+        let delaunay_pts = pts.clone();
+        let surf_faces: HashSet<[u32; 3]> = surf.triangles.iter().map(|t| face_key(t[0], t[1], t[2])).collect();
+        let fs = crate::improve::flip_slivers(&mut pts, &mut tets, &surf_faces, o.min_dihedral_deg);
+        if round == 0 {
+            stats.slivers_before_perturbation = fs.slivers_before;
+        }
+        stats.slivers_before_flips = fs.slivers_before;
+        stats.flip_edge_removals += fs.edge_removals;
+        stats.flips23 += fs.flips23;
+        stats.sliver_insertions += fs.insertions;
+        stats.perturbation_rounds = round;
+        if fs.slivers_after == 0 || round >= o.perturb_rounds {
+            break (ns, pts, tets);
+        }
         let bad: Vec<usize> = (0..built.dt.tets.len())
-            .filter(|&t| built.inside[t] && min_dihedral_deg(&tet_points(&pts, &built.dt.tets[t])) < o.min_dihedral_deg)
+            .filter(|&t| {
+                built.inside[t] && min_dihedral_deg(&tet_points(&delaunay_pts, &built.dt.tets[t])) < o.min_dihedral_deg
+            })
             .collect();
-        if first {
-            stats.slivers_before_perturbation = bad.len();
-            first = false;
-        }
-        if bad.is_empty() {
-            break;
-        }
-        let moved = perturb(&pts, ns, &built, &bad, &surf, &idx, o, &mut rng);
+        let moved = perturb(&delaunay_pts, ns, &built, &bad, &surf, &idx, o, &mut rng);
         if moved.is_empty() {
-            break;
+            break (ns, pts, tets);
         }
         stats.perturbed_vertices += moved.len();
         for (v, q) in moved {
             interior[v - ns] = q;
         }
         built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)?;
-    }
-
-    let ns = surf.vertices.len();
-    let mut pts = surf.vertices.clone();
-    pts.extend_from_slice(&interior);
-    let mut tets = Vec::new();
-    for t in 0..built.dt.tets.len() {
-        if built.inside[t] {
-            let tv = built.dt.tets[t];
-            let tp = tet_points(&pts, &tv);
-            if orient(&tp[0], &tp[1], &tp[2], &tp[3]) > 0.0 {
-                tets.push(tv);
-            }
-        }
-    }
-    // Slivers perturbation could not fix (typically all four vertices on the surface): flips
-    // that keep every surface triangle.
-    let surf_faces: HashSet<[u32; 3]> = surf.triangles.iter().map(|t| face_key(t[0], t[1], t[2])).collect();
-    let fs = crate::improve::flip_slivers(&mut pts, &mut tets, &surf_faces, o.min_dihedral_deg);
-    stats.slivers_before_flips = fs.slivers_before;
-    stats.flip_edge_removals = fs.edge_removals;
-    stats.flips23 = fs.flips23;
-    stats.sliver_insertions = fs.insertions;
+        round += 1;
+    };
     // Drop points used by no block (interior points cut off by recovery cannot be; keep all
     // surface points so the surface indexing stays valid).
     let mut used = vec![false; pts.len()];

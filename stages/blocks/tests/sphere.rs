@@ -70,8 +70,9 @@ fn check(m: &TriMesh, edge: f64, name: &str) -> usize {
 /// Regression: blocks with all four vertices on the surface (two nearly coplanar surface
 /// triangles over a convex edge) survived vertex perturbation, which moves interior vertices
 /// only (column3 at 60 µm: 27 of 32,117 blocks under 10°). This coarse lumpy surface (320
-/// triangles refined to 80 µm) leaves such slivers after perturbation; the flips, smoothing and
-/// interior insertions must leave none, and keep the tiling exact.
+/// triangles refined to 80 µm) left such slivers after perturbation (checked before the flips
+/// existed); its Delaunay blocks include slivers, and the flips, smoothing, interior insertions
+/// (and perturbation, if needed) must leave none, and keep the tiling exact.
 #[test]
 fn surface_vertex_slivers_are_removed() {
     let mut m = icosphere(2);
@@ -84,7 +85,7 @@ fn surface_vertex_slivers_are_removed() {
     eprintln!("{:?}\nmin dihedral {:.2}", t.stats, q.min_dihedral_deg);
     assert!(
         t.stats.slivers_before_flips > 0,
-        "the reproducer no longer leaves slivers after perturbation: pick another surface"
+        "the reproducer's Delaunay blocks have no sliver any more: pick another surface"
     );
     assert_eq!(q.blocks_below_10deg, 0, "min dihedral {}", q.min_dihedral_deg);
     assert!((t.stats.union_volume_um3 / m.signed_volume() - 1.0).abs() < 1e-12);
