@@ -66,13 +66,17 @@ fn main() {
     }
     let mut times = Vec::new();
     let mut out = Vec::new();
-    for _ in 0..3 {
+    // BBM_REPS repetitions (default 3): the median is reported, the fastest on stderr (the
+    // least disturbed by other load on a shared machine).
+    let reps: usize = std::env::var("BBM_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
+    for _ in 0..reps.max(1) {
         let t = Instant::now();
         out = grain_surfaces(&v, None, &opts).unwrap();
         times.push(t.elapsed().as_secs_f64());
     }
     times.sort_by(f64::total_cmp);
-    let secs = times[1];
+    let secs = times[times.len() / 2];
+    eprintln!("fastest of {}: {:.4} s", times.len(), times[0]);
     let ok: Vec<_> = out.iter().filter_map(|(_, r)| r.as_ref().ok()).collect();
     let tris: usize = ok.iter().map(|g| g.triangles).sum();
     let closed = ok.iter().filter(|g| g.watertight && g.manifold).count();

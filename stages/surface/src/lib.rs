@@ -116,7 +116,8 @@ pub struct GrainSurface {
     pub touches_border: bool,
     /// Iso-value the surface was contoured at.
     pub iso: f64,
-    /// Contour passes the volume matching took (1 without it).
+    /// Iso-values the volume matching tried (1 without it); the first is contoured, the
+    /// others only move the vertices along their grid edges.
     pub contour_passes: usize,
     /// Human-readable cautions (border contact, low resolution).
     pub warnings: Vec<String>,
@@ -292,17 +293,28 @@ fn surface_in_box(
     let origin_xyz =
         [o.x_um + lo[2] as f64 * sp.x_um, o.y_um + lo[1] as f64 * sp.y_um, o.z_um + lo[0] as f64 * sp.z_um];
     let voxel_volume = b.voxels as f64 * sp.voxel_volume_um3();
-    let contour = |iso: f64| {
+    let matching = opts.match_voxel_volume && opts.close_border;
+    let mut iso = opts.iso;
+    let mut passes = 1;
+    let mesh = if !matching {
         let mut m = mc::contour_active(smooth, &inside, dims, &cubes, iso as f32, SIGN_MARGIN, spacing_xyz, origin_xyz);
         if !opts.close_border && touches_border {
             cut_outside(&mut m, labels, shape);
         }
         m
-    };
-    let mut iso = opts.iso;
-    let mut mesh = contour(iso);
-    let mut passes = 1;
-    if opts.match_voxel_volume && opts.close_border {
+    } else {
+        // Contour once; the secant steps then only move the vertices along their grid edges
+        // (mc::reposition), which is what contouring again would do, minus the cube walk.
+        let (mut mesh, src) = mc::contour_active_with_sources(
+            smooth,
+            &inside,
+            dims,
+            &cubes,
+            iso as f32,
+            SIGN_MARGIN,
+            spacing_xyz,
+            origin_xyz,
+        );
         // Secant on V(iso); the first slope is that of a smoothed planar step:
         // dV/diso = -A h / w0 with w0 the kernel's centre tap (field rise per voxel).
         let w0 = kernel[r] as f64;
@@ -322,11 +334,12 @@ fn surface_in_box(
             let next = (iso + (voxel_volume - v) / slope).clamp(0.05, 0.95);
             prev = Some((iso, v));
             iso = next;
-            mesh = contour(iso);
+            mc::reposition(&mut mesh, &src, smooth, &inside, dims, iso as f32, SIGN_MARGIN, spacing_xyz, origin_xyz);
             passes += 1;
             v = mesh.signed_volume();
         }
-    }
+        mesh
+    };
     let topo = mesh.topology();
     let area = mesh.area();
     let volume = mesh.signed_volume();

@@ -248,6 +248,107 @@ pub fn contour_active(
     spacing_xyz: [f64; 3],
     origin_xyz: [f64; 3],
 ) -> TriMesh {
+    contour_impl(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, None)
+}
+
+/// Where each vertex of a contour came from, so it can be moved to another iso-value
+/// without contouring again ([`reposition`]).
+#[derive(Debug, Clone, Default)]
+pub struct VertexSources {
+    /// Per vertex: the grid points (linear indices) of its edge, or (`u32::MAX`, i) for the
+    /// centroid vertex of loop `i` of `loops`.
+    pub edge: Vec<(u32, u32)>,
+    /// Per capped loop: (start, length) in `ids`.
+    pub loops: Vec<(u32, u32)>,
+    pub ids: Vec<u32>,
+}
+
+/// [`contour_active`], also returning the [`VertexSources`].
+#[allow(clippy::too_many_arguments)]
+pub fn contour_active_with_sources(
+    field: &[f32],
+    inside: &[bool],
+    dims: [usize; 3],
+    cubes: &[(u32, u8)],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+) -> (TriMesh, VertexSources) {
+    let mut src = VertexSources::default();
+    let m = contour_impl(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src));
+    (m, src)
+}
+
+/// Move the vertices of a contour made by [`contour_active_with_sources`] to where the
+/// contour at `iso` puts them (same arithmetic, so at the original iso-value nothing moves).
+/// The connectivity is kept: the ambiguous faces stay resolved as at the first iso-value,
+/// which is one of the two consistent choices there, so the surface stays a closed manifold.
+#[allow(clippy::too_many_arguments)]
+pub fn reposition(
+    mesh: &mut TriMesh,
+    src: &VertexSources,
+    field: &[f32],
+    inside: &[bool],
+    dims: [usize; 3],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+) {
+    let [_, ny, nx] = dims;
+    let plane = nx * ny;
+    let (hi, lo) = (iso + margin, iso - margin);
+    let value = |i: usize| if inside[i] { field[i].max(hi) } else { field[i].min(lo) };
+    for (v, &(a, b)) in src.edge.iter().enumerate() {
+        if a == u32::MAX {
+            continue;
+        }
+        let (a, b) = (a as usize, b as usize);
+        let (va, vb) = (value(a), value(b));
+        let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
+        let axis = match b - a {
+            1 => 0,
+            d if d == nx => 1,
+            _ => 2,
+        };
+        let mut p = [(a % nx) as f64, ((a % plane) / nx) as f64, (a / plane) as f64];
+        p[axis] += t as f64;
+        mesh.vertices[v] = [
+            origin_xyz[0] + p[0] * spacing_xyz[0],
+            origin_xyz[1] + p[1] * spacing_xyz[1],
+            origin_xyz[2] + p[2] * spacing_xyz[2],
+        ];
+    }
+    for (v, &(a, l)) in src.edge.iter().enumerate() {
+        if a != u32::MAX {
+            continue;
+        }
+        let (s, n) = src.loops[l as usize];
+        let ids = &src.ids[s as usize..(s + n) as usize];
+        let mut c = [0.0; 3];
+        for &i in ids {
+            let p = mesh.vertices[i as usize];
+            for k in 0..3 {
+                c[k] += p[k] / ids.len() as f64;
+            }
+        }
+        mesh.vertices[v] = c;
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn contour_impl(
+    field: &[f32],
+    inside: &[bool],
+    dims: [usize; 3],
+    cubes: &[(u32, u8)],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+    mut sources: Option<&mut VertexSources>,
+) -> TriMesh {
     let tab = table();
     let [_, ny, nx] = dims;
     let plane = nx * ny;
@@ -304,6 +405,7 @@ pub fn contour_active(
         }
         let r0 = lin;
         let idx = [r0, r0 + 1, r0 + nx, r0 + nx + 1, r0 + plane, r0 + plane + 1, r0 + plane + nx, r0 + plane + nx + 1];
+        let off = idx.map(|i| i - r0);
         let v = idx.map(value);
         let case = case as usize;
         let mut join = 0usize;
@@ -342,6 +444,9 @@ pub fn contour_active(
                     *slot = mesh.vertices.len() as u32;
                     mesh.vertices.push(pos(g, axis, t));
                     touched[k].push(ci);
+                    if let Some(src) = sources.as_deref_mut() {
+                        src.edge.push(((r0 + off[ca]) as u32, (r0 + off[cb]) as u32));
+                    }
                 }
                 vid[e] = *slot;
             }
@@ -360,6 +465,11 @@ pub fn contour_active(
                 }
                 let ci = mesh.vertices.len() as u32;
                 mesh.vertices.push(c);
+                if let Some(src) = sources.as_deref_mut() {
+                    src.edge.push((u32::MAX, src.loops.len() as u32));
+                    src.loops.push((src.ids.len() as u32, ids.len() as u32));
+                    src.ids.extend_from_slice(ids);
+                }
                 for j in 0..ids.len() {
                     mesh.triangles.push([ci, ids[j], ids[(j + 1) % ids.len()]]);
                 }

@@ -209,6 +209,8 @@ struct Work {
     cos_turn: f64,
     /// Smallest allowed doubled triangle area, µm².
     min_n: f64,
+    /// Target edge, µm.
+    l: f64,
     hash: FaceHash,
     /// Query stamps per face (dedup of hash candidates).
     fmark: Vec<u32>,
@@ -238,6 +240,7 @@ impl Work {
             vf,
             cos_turn,
             min_n: 1e-8 * l * l,
+            l,
             hash: FaceHash { inv_cell: 1.0, head: Vec::new(), entry: Vec::new(), big: Vec::new() },
             fmark: Vec::new(),
             qid: 0,
@@ -754,13 +757,27 @@ impl Work {
     /// order: δ = ΔV / A, up to 16 rounds), each move checked like a relaxation move.
     fn restore_volume(&mut self, v0: f64, tol: f64) {
         // First order converges slowly only where the remesh lost much volume (targets near
-        // the grain's size); rounds are cheap on such coarse meshes.
+        // the grain's size); rounds are cheap on such coarse meshes. Vertices whose move was
+        // refused (it would cross a nearby part) leave their share to the others: the next
+        // offset is ΔV over the area of the vertices that moved, at most L/5 per round.
+        let mut refused = vec![false; self.p.len()];
         for _ in 0..16 {
             let (v, a) = self.volume_area();
             if (v - v0).abs() <= tol * v0.abs() || a <= 0.0 {
                 return;
             }
-            let delta = (v0 - v) / a;
+            let mut a_free = 0.0;
+            for (f, t) in self.tri.iter().enumerate() {
+                if self.alive[f] {
+                    let fa = 0.5 * len(self.normal(f as u32)) / 3.0;
+                    a_free += t.iter().filter(|&&u| !refused[u as usize]).count() as f64 * fa;
+                }
+            }
+            if a_free <= 0.0 {
+                refused.iter_mut().for_each(|r| *r = false);
+                a_free = a;
+            }
+            let delta = ((v0 - v) / a_free).clamp(-0.2 * self.l, 0.2 * self.l);
             let ref_n = self.face_normals();
             self.rebuild_hash();
             for u in 0..self.p.len() as u32 {
@@ -769,7 +786,7 @@ impl Work {
                 }
                 let n = self.vertex_normal(u);
                 let q = add(self.p[u as usize], scale(n, delta));
-                self.try_move(u, q, &ref_n);
+                refused[u as usize] = !self.try_move(u, q, &ref_n);
             }
         }
     }

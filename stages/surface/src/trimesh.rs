@@ -206,6 +206,14 @@ impl TriMesh {
                 let k = t.iter().position(|&x| x == v as u32).unwrap_or(0);
                 link.push((t[(k + 1) % 3], t[(k + 2) % 3]));
             }
+            // Fast path, the closed-manifold case: link starts distinct and the link edges one
+            // cycle through all of them. Then every edge at v is in exactly two triangles,
+            // traversed in opposite directions, and v is a single fan; edges (v, w), w > v,
+            // are the starts above v.
+            if link_is_one_cycle(&link, v as u32) {
+                topo.edges += link.iter().filter(|l| l.0 > v as u32).count();
+                continue;
+            }
             // Edges (v, w) with w > v, counted once here: n triangles hold the edge, `fwd`
             // of them run v -> w (w follows v, i.e. w is a link edge's start).
             seen.clear();
@@ -336,4 +344,28 @@ impl TriMesh {
         }
         self.vertices = verts;
     }
+}
+
+/// Whether the directed link edges (start, end) of a vertex have distinct starts and form one
+/// cycle through all of them (the vertex of a closed, consistently oriented 2-manifold).
+fn link_is_one_cycle(link: &[(u32, u32)], v: u32) -> bool {
+    let k = link.len();
+    if k < 3 {
+        return false;
+    }
+    for i in 0..k {
+        let (a, b) = link[i];
+        if a == b || a == v || b == v || link[i + 1..].iter().any(|l| l.0 == a) {
+            return false;
+        }
+    }
+    let mut cur = 0;
+    for step in 1..=k {
+        let Some(j) = link.iter().position(|l| l.0 == link[cur].1) else { return false };
+        cur = j;
+        if cur == 0 {
+            return step == k;
+        }
+    }
+    false
 }

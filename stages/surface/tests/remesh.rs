@@ -212,3 +212,27 @@ fn coarse_remesh_of_a_border_capped_grain_does_not_self_intersect() {
     assert!(self_intersections(&r).is_empty());
     assert!((r.signed_volume() / g.enclosed_volume_um3 - 1.0).abs() <= 0.005);
 }
+
+#[test]
+fn volume_restoration_goes_round_parts_where_offsets_would_cross() {
+    // Label 2 of this random volume (a proptest case, 2 µm voxels) remeshed to 3.92 µm with every
+    // operation checked: offsets of a few vertices would cross a nearby part and were refused,
+    // and the volume stayed 0.7% low until their share went to the other vertices.
+    const CELLS: &str =
+        "00000000000022000000222200000020000200002000200220110120102220022210000011120120101020220121011202\
+        10102001000022122120201102000212010202020211101012101100011112221100000000000211222222021001220001\
+        10012221120000120102011122200022202000100202100210220222121101221121121211102012010112002121200110\
+        1110100101220221002122001200001121201022120012211";
+    assert_eq!(CELLS.len(), 343);
+    let cells: Vec<u32> = CELLS.bytes().map(|b| u32::from(b - b'0')).collect();
+    let v = bbm_volume::Volume::new(
+        ndarray::Array3::from_shape_vec((7, 7, 7), cells).unwrap(),
+        bbm_volume::Spacing::isotropic(2.0),
+    );
+    let o = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+    let g = grain_surface(&v, 2, &o).unwrap();
+    for every in [true, false] {
+        let ro = RemeshOptions { check_every_operation: every, ..RemeshOptions::default() };
+        assert_valid_remesh(&g, 1.9601074322620589 * 2.0, &ro, &format!("label 2, every operation checked: {every}"));
+    }
+}
