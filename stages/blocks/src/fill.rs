@@ -695,7 +695,9 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
         stats.flips23 += fs.flips23;
         stats.sliver_insertions += fs.insertions;
         stats.perturbation_rounds = round;
-        if fs.slivers_after == 0 || round >= o.perturb_rounds {
+        // Perturbation helps a few stubborn slivers; many after the flips means the grain is
+        // thinner than the blocks (no placement of interior points helps), so stop there.
+        if fs.slivers_after == 0 || round >= o.perturb_rounds || fs.slivers_after > 16 + tets.len() / 50 {
             break (ns, pts, tets);
         }
         let bad: Vec<usize> = (0..built.dt.tets.len())

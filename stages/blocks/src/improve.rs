@@ -313,6 +313,10 @@ impl Mesh {
     }
 }
 
+fn alive_count(m: &Mesh) -> usize {
+    m.alive.iter().filter(|&&a| a).count()
+}
+
 /// Whether `perm` (the same four ids) is an even permutation of `t`.
 fn even(t: &[u32; 4], perm: [u32; 4]) -> bool {
     let pos = perm.map(|v| t.iter().position(|&x| x == v).unwrap());
@@ -400,6 +404,7 @@ pub fn flip_slivers(
     }
     let surface_verts: HashSet<u32> = surface.iter().flat_map(|f| *f).collect();
     let mut st = FlipStats::default();
+    let mut last_bad = usize::MAX;
     for round in 0..16 {
         let mut bad: Vec<(f64, u32)> = (0..m.tets.len())
             .filter(|&t| m.alive[t])
@@ -410,6 +415,14 @@ pub fn flip_slivers(
         if round == 0 {
             st.slivers_before = bad.len();
         }
+        // Stop when a round no longer reduces the sliver count (after the first few).
+        if round >= 4 && bad.len() >= last_bad {
+            break;
+        }
+        last_bad = bad.len();
+        // Smoothing and insertion (hill-climbs) only for a few stubborn slivers: many of them
+        // mean a grain thinner than the blocks, where they cannot help and would take minutes.
+        let costly = bad.len() <= 16 + alive_count(&m) / 50;
         let mut did = false;
         for &(_, b) in &bad {
             if !m.alive[b as usize] {
@@ -458,7 +471,7 @@ pub fn flip_slivers(
                     cand = Some((q, old, vec![b, n], new, false));
                 }
             }
-            if cand.is_none() {
+            if cand.is_none() && costly {
                 // No flip helps: move one of its interior vertices (smoothing its star) ...
                 let mut moved = false;
                 for &v in &tv {

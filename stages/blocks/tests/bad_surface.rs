@@ -53,3 +53,22 @@ fn self_intersecting_surface_is_refused_before_recovery() {
     let ok = cube_at([0.0; 3], 300.0);
     assert!(bbm_blocks::fill::check_self_intersection(&ok).is_ok());
 }
+
+/// Regression: a grain thinner than the blocks (a 1000 × 1000 × 1 µm plate at 60 µm) is all
+/// slivers; the sliver stage spent 43 s (release) hill-climbing each of them. With thousands of
+/// slivers left after the flips the costly moves (smoothing, insertion, perturbation) are
+/// skipped: the plate is filled, exactly, and its slivers are reported, not fought.
+#[test]
+fn plate_thinner_than_the_blocks_skips_costly_sliver_work() {
+    let mut m = cube_at([0.0; 3], 1000.0);
+    for p in m.vertices.iter_mut() {
+        p[2] *= 0.001;
+    }
+    let t = fill_sized(&m, Sizing::EdgeUm(60.0), &FillOptions::for_edge(60.0)).unwrap();
+    let q = bbm_blocks::quality::measure(&t.points, &t.tets, (20.0, 60.0));
+    assert!((t.stats.union_volume_um3 / m.signed_volume() - 1.0).abs() < 1e-12);
+    assert!(q.blocks_below_10deg > t.tets.len() / 2, "a 1 µm plate cannot have good 60 µm blocks");
+    assert_eq!(t.stats.sliver_insertions, 0);
+    assert_eq!(t.stats.perturbation_rounds, 0);
+    assert_eq!(t.stats.perturbed_vertices, 0);
+}
