@@ -19,12 +19,10 @@ pub fn gaussian_kernel(sigma_vox: f64) -> Vec<f32> {
 /// Convolve `a` along `axis` with the odd-length kernel `k`, zero outside the array.
 /// Along z and y whole x-rows are combined (contiguous, vectorisable); along x each row is
 /// convolved directly. All-zero source rows are skipped (most of a padded box).
-fn convolve_axis(a: &Array3<f32>, k: &[f32], axis: usize) -> Array3<f32> {
+fn convolve_axis(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], axis: usize) {
     let r = k.len() / 2;
-    let (nz, ny, nx) = a.dim();
-    let src = a.as_slice().expect("standard layout");
-    let mut out = Array3::<f32>::zeros((nz, ny, nx));
-    let dst = out.as_slice_mut().expect("standard layout");
+    let [nz, ny, nx] = dims;
+    dst.iter_mut().for_each(|v| *v = 0.0);
     let row = |z: usize, y: usize| (z * ny + y) * nx;
     let nonzero: Vec<bool> = (0..nz * ny).map(|i| src[i * nx..(i + 1) * nx].iter().any(|&v| v != 0.0)).collect();
     match axis {
@@ -35,14 +33,22 @@ fn convolve_axis(a: &Array3<f32>, k: &[f32], axis: usize) -> Array3<f32> {
                 }
                 let s = &src[i * nx..(i + 1) * nx];
                 let d = &mut dst[i * nx..(i + 1) * nx];
-                for (x, &v) in s.iter().enumerate() {
-                    if v == 0.0 {
-                        continue;
-                    }
-                    let lo = x.saturating_sub(r);
-                    let hi = (x + r).min(nx - 1);
-                    for (xo, dv) in d.iter_mut().enumerate().take(hi + 1).skip(lo) {
-                        *dv += v * k[xo + r - x];
+                // d[x] += k[j] s[x + j - r], one tap at a time over the whole row (vectorises).
+                for (j, &w) in k.iter().enumerate() {
+                    if j <= r {
+                        let o = r - j;
+                        if o < nx {
+                            for (dv, &sv) in d[o..].iter_mut().zip(&s[..nx - o]) {
+                                *dv += w * sv;
+                            }
+                        }
+                    } else {
+                        let o = j - r;
+                        if o < nx {
+                            for (dv, &sv) in d[..nx - o].iter_mut().zip(&s[o..]) {
+                                *dv += w * sv;
+                            }
+                        }
                     }
                 }
             }
@@ -73,17 +79,29 @@ fn convolve_axis(a: &Array3<f32>, k: &[f32], axis: usize) -> Array3<f32> {
             }
         }
     }
-    out
 }
 
 /// Smooth `a` with the separable kernel `k` along z, y and x.
 pub fn smooth(a: Array3<f32>, k: &[f32]) -> Array3<f32> {
+    let (nz, ny, nx) = a.dim();
+    let a = if a.is_standard_layout() { a } else { a.as_standard_layout().into_owned() };
+    let mut v = a.into_raw_vec_and_offset().0;
+    let mut tmp = Vec::new();
+    smooth_in_place(&mut v, &mut tmp, [nz, ny, nx], k);
+    Array3::from_shape_vec((nz, ny, nx), v).expect("same shape")
+}
+
+/// [`smooth`] on a standard-layout (z, y, x) buffer `a`, result in `a`, with `tmp` as the
+/// second buffer (both reused across grains: no fresh pages per grain).
+pub fn smooth_in_place(a: &mut Vec<f32>, tmp: &mut Vec<f32>, dims: [usize; 3], k: &[f32]) {
     if k.len() <= 1 {
-        return a;
+        return;
     }
-    let a = convolve_axis(&a, k, 2);
-    let a = convolve_axis(&a, k, 1);
-    convolve_axis(&a, k, 0)
+    tmp.resize(a.len(), 0.0);
+    convolve_axis(a, tmp, dims, k, 2);
+    convolve_axis(tmp, a, dims, k, 1);
+    convolve_axis(a, tmp, dims, k, 0);
+    std::mem::swap(a, tmp);
 }
 
 /// The smoothed field with its sign at every voxel centre forced to the segmentation's:

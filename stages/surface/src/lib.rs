@@ -16,7 +16,7 @@ pub mod trimesh;
 pub use trimesh::{MeshTopology, TriMesh};
 
 use bbm_volume::Volume;
-use ndarray::{s, Array3};
+use ndarray::s;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -250,6 +250,19 @@ pub fn grain_surfaces(
     Ok(out.into_iter().map(|x| x.1).collect())
 }
 
+/// Per-thread work buffers of [`surface_in_box`]: the indicator / smoothed field, the
+/// smoothing's second buffer, and the inside flags.
+#[derive(Default)]
+struct Scratch {
+    a: Vec<f32>,
+    b: Vec<f32>,
+    inside: Vec<bool>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::Cell<Scratch> = std::cell::Cell::new(Scratch::default());
+}
+
 /// Smoothed values are held at least this far on the right side of the iso-value at every
 /// voxel centre, so the surface separates exactly the grain's voxels from the rest.
 const SIGN_MARGIN: f32 = 0.02;
@@ -274,8 +287,13 @@ fn surface_in_box(
     // Padded box in volume index space (may extend outside the volume).
     let lo: [isize; 3] = std::array::from_fn(|k| b.lo[k] as isize - pad as isize);
     let dims: [usize; 3] = std::array::from_fn(|k| b.hi[k] + 1 - b.lo[k] + 2 * pad);
-    let mut ind = Array3::<f32>::zeros((dims[0], dims[1], dims[2]));
+    let n = dims.iter().product();
+    // Per-thread buffers, reused across grains (fresh arrays cost page faults per grain).
+    let mut sc = SCRATCH.with(|c| c.take());
+    sc.a.clear();
+    sc.a.resize(n, 0.0);
     {
+        let mut ind = ndarray::ArrayViewMut3::from_shape((dims[0], dims[1], dims[2]), &mut sc.a[..]).expect("box");
         let src = labels.data.slice(s![b.lo[0]..=b.hi[0], b.lo[1]..=b.hi[1], b.lo[2]..=b.hi[2]]);
         let mut dst = ind.slice_mut(s![pad..dims[0] - pad, pad..dims[1] - pad, pad..dims[2] - pad]);
         ndarray::Zip::from(&mut dst).and(&src).for_each(|d, &s| *d = f32::from(u8::from(s == label)));
@@ -284,10 +302,11 @@ fn surface_in_box(
             replicate_border(&mut ind, b, shape, pad);
         }
     }
-    let inside: Vec<bool> = ind.iter().map(|&v| v > 0.5).collect();
-    let cubes = mc::active_cubes(&inside, dims);
-    let smooth = field::smooth(ind, &kernel);
-    let smooth = smooth.as_slice().expect("standard layout");
+    sc.inside.clear();
+    sc.inside.extend(sc.a.iter().map(|&v| v > 0.5));
+    let cubes = mc::active_cubes(&sc.inside, dims);
+    field::smooth_in_place(&mut sc.a, &mut sc.b, dims, &kernel);
+    let (smooth, inside) = (&sc.a[..], &sc.inside[..]);
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
     let o = labels.origin;
     let origin_xyz =
@@ -297,7 +316,7 @@ fn surface_in_box(
     let mut iso = opts.iso;
     let mut passes = 1;
     let mesh = if !matching {
-        let mut m = mc::contour_active(smooth, &inside, dims, &cubes, iso as f32, SIGN_MARGIN, spacing_xyz, origin_xyz);
+        let mut m = mc::contour_active(smooth, inside, dims, &cubes, iso as f32, SIGN_MARGIN, spacing_xyz, origin_xyz);
         if !opts.close_border && touches_border {
             cut_outside(&mut m, labels, shape);
         }
@@ -307,7 +326,7 @@ fn surface_in_box(
         // (mc::reposition), which is what contouring again would do, minus the cube walk.
         let (mut mesh, src) = mc::contour_active_with_sources(
             smooth,
-            &inside,
+            inside,
             dims,
             &cubes,
             iso as f32,
@@ -334,7 +353,7 @@ fn surface_in_box(
             let next = (iso + (voxel_volume - v) / slope).clamp(0.05, 0.95);
             prev = Some((iso, v));
             iso = next;
-            mc::reposition(&mut mesh, &src, smooth, &inside, dims, iso as f32, SIGN_MARGIN, spacing_xyz, origin_xyz);
+            mc::reposition(&mut mesh, &src, smooth, inside, dims, iso as f32, SIGN_MARGIN, spacing_xyz, origin_xyz);
             passes += 1;
             v = mesh.signed_volume();
         }
@@ -361,6 +380,7 @@ fn surface_in_box(
             opts.warn_diameter_vox
         ));
     }
+    SCRATCH.with(|c| c.set(sc));
     Ok(GrainSurface {
         label,
         triangles: mesh.triangles.len(),
@@ -384,7 +404,7 @@ fn surface_in_box(
 }
 
 /// Copy the indicator on the volume's border planes outwards through the padding.
-fn replicate_border(ind: &mut Array3<f32>, b: &LabelBox, shape: [usize; 3], pad: usize) {
+fn replicate_border(ind: &mut ndarray::ArrayViewMut3<f32>, b: &LabelBox, shape: [usize; 3], pad: usize) {
     let dims = ind.dim();
     let dims = [dims.0, dims.1, dims.2];
     for k in 0..3 {

@@ -195,21 +195,28 @@ pub fn active_cubes(inside: &[bool], dims: [usize; 3]) -> Vec<(u32, u8)> {
     if nz < 2 || ny < 2 || nx < 2 {
         return out;
     }
+    // Per x, the four corner rows' bits at corners 0, 2, 4, 6; a cube's case is then
+    // col[x] | col[x + 1] << 1.
+    let mut col = vec![0u8; nx];
     for z in 0..nz - 1 {
         for y in 0..ny - 1 {
             let r0 = z * plane + y * nx;
             let rows = [r0, r0 + nx, r0 + plane, r0 + plane + nx];
+            let [a, b, c, d] = rows.map(|r| &inside[r..r + nx]);
+            let mut any = 0u8;
+            let mut all = 0x55u8;
+            for x in 0..nx {
+                let v = u8::from(a[x]) | u8::from(b[x]) << 2 | u8::from(c[x]) << 4 | u8::from(d[x]) << 6;
+                col[x] = v;
+                any |= v;
+                all &= v;
+            }
             // Skip rows where the four corner rows are uniform and equal.
-            let first = inside[rows[0]];
-            if rows.iter().all(|&r| inside[r..r + nx].iter().all(|&b| b == first)) {
+            if any == 0 || all == 0x55 {
                 continue;
             }
             for x in 0..nx - 1 {
-                let mut case = 0u8;
-                for (i, &r) in rows.iter().enumerate() {
-                    case |= u8::from(inside[r + x]) << (2 * i);
-                    case |= u8::from(inside[r + x + 1]) << (2 * i + 1);
-                }
+                let case = col[x] | col[x + 1] << 1;
                 if case != 0 && case != 255 {
                     out.push(((r0 + x) as u32, case));
                 }
