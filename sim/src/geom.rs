@@ -155,6 +155,8 @@ pub struct OverlapVolume {
 pub struct Scratch {
     p: Vec<Point3<f64>>,
     q: Vec<Point3<f64>>,
+    /// Signed vertex distances to a plane.
+    d: Vec<f64>,
 }
 
 thread_local! {
@@ -169,7 +171,7 @@ pub fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
 /// Clip the polygon in `s.p` by the half-space n·x ≤ d (result back in `s.p`).
 #[inline]
 fn clip(s: &mut Scratch, n: &Vector3<f64>, d: f64) {
-    let Scratch { p, q } = s;
+    let Scratch { p, q, .. } = s;
     q.clear();
     let len = p.len();
     if len == 0 {
@@ -251,20 +253,23 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
 /// large cancelling moments: for depths ~1e-18 m it landed 0.1 m from the block, and the
 /// rotational stiffness k·|r|² of that wall contact collapsed the time step. docs/sim.md.)
 pub fn halfspace_overlap(x: &Posed, p: &Point3<f64>, n: &Vector3<f64>, s: &mut Scratch) -> OverlapVolume {
-    let d = n.dot(&p.coords);
+    let d0 = n.dot(&p.coords);
+    // each vertex's signed distance once (a vertex is on ~3 faces)
+    s.d.clear();
+    s.d.extend(x.verts.iter().map(|v| n.dot(&v.coords) - d0));
     let mut cap = Vector3::zeros();
     let mut ncap = 0usize;
     for f in x.faces {
         let len = f.len();
         for i in 0..len {
-            let a = x.verts[f[i] as usize];
-            let b = x.verts[f[(i + 1) % len] as usize];
-            let (da, db) = (n.dot(&a.coords) - d, n.dot(&b.coords) - d);
+            let (ia, ib) = (f[i] as usize, f[(i + 1) % len] as usize);
+            let (da, db) = (s.d[ia], s.d[ib]);
             if (da < 0.0 && db > 0.0) || (da > 0.0 && db < 0.0) {
+                let (a, b) = (x.verts[ia], x.verts[ib]);
                 cap += (a + (b - a) * (da / (da - db))).coords;
                 ncap += 1;
             } else if da == 0.0 {
-                cap += a.coords;
+                cap += x.verts[ia].coords;
                 ncap += 1;
             }
         }
@@ -280,9 +285,20 @@ pub fn halfspace_overlap(x: &Posed, p: &Point3<f64>, n: &Vector3<f64>, s: &mut S
     let mut mom = Vector3::zeros();
     let mut bb = BoxAcc::new();
     for f in x.faces {
+        // clip the face by the half-space with the known distances
         s.p.clear();
-        s.p.extend(f.iter().map(|&v| x.verts[v as usize]));
-        clip(s, n, d);
+        let len = f.len();
+        for i in 0..len {
+            let (ia, ib) = (f[i] as usize, f[(i + 1) % len] as usize);
+            let (dc, dn) = (s.d[ia], s.d[ib]);
+            let cur = x.verts[ia];
+            if dc <= 0.0 {
+                s.p.push(cur);
+            }
+            if (dc < 0.0 && dn > 0.0) || (dc > 0.0 && dn < 0.0) {
+                s.p.push(cur + (x.verts[ib] - cur) * (dc / (dc - dn)));
+            }
+        }
         bb.add(&s.p);
         fan(s, &r, &mut vol, &mut mom);
     }
