@@ -337,7 +337,7 @@ fn surface_in_box(
         // Secant on V(iso); the first slope is that of a smoothed planar step:
         // dV/diso = -A h / w0 with w0 the kernel's centre tap (field rise per voxel).
         let w0 = kernel[r] as f64;
-        let mut v = mesh.signed_volume();
+        let (mut v, a0) = mesh.volume_area();
         let mut prev: Option<(f64, f64)> = None;
         for _ in 0..4 {
             if (v - voxel_volume).abs() <= opts.volume_tolerance * voxel_volume {
@@ -345,7 +345,7 @@ fn surface_in_box(
             }
             let slope = match prev {
                 Some((pi, pv)) if (pv - v).abs() > 0.0 && (pi - iso).abs() > 0.0 => (v - pv) / (iso - pi),
-                _ => -mesh.area() * h / w0,
+                _ => -a0 * h / w0,
             };
             if slope.is_nan() || slope >= 0.0 {
                 break;
@@ -360,8 +360,7 @@ fn surface_in_box(
         mesh
     };
     let topo = mesh.topology();
-    let area = mesh.area();
-    let volume = mesh.signed_volume();
+    let (volume, area) = mesh.volume_area();
     let sphericity =
         if area > 0.0 { std::f64::consts::PI.cbrt() * (6.0 * volume.max(0.0)).powf(2.0 / 3.0) / area } else { 0.0 };
     let mut warnings = Vec::new();

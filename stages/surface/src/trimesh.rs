@@ -77,15 +77,26 @@ impl Dsu {
 impl TriMesh {
     /// Signed enclosed volume (µm³) by the divergence theorem; positive for outward triangles.
     pub fn signed_volume(&self) -> f64 {
-        self.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| self.vertices[i as usize]);
-                (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-                    + a[2] * (b[0] * c[1] - b[1] * c[0]))
-                    / 6.0
-            })
-            .sum()
+        self.volume_area_impl(false).0
+    }
+
+    /// [`Self::signed_volume`] and [`Self::area`] in one pass over the triangles.
+    pub fn volume_area(&self) -> (f64, f64) {
+        self.volume_area_impl(true)
+    }
+
+    fn volume_area_impl(&self, with_area: bool) -> (f64, f64) {
+        let (mut v6, mut a2) = (0.0, 0.0);
+        let p = &self.vertices;
+        for t in &self.triangles {
+            let (a, b, c) = (p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]);
+            v6 += a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                + a[2] * (b[0] * c[1] - b[1] * c[0]);
+            if with_area {
+                a2 += norm(cross(sub(b, a), sub(c, a)));
+            }
+        }
+        (v6 / 6.0, 0.5 * a2)
     }
 
     /// Corner positions of triangle `t`.
@@ -106,7 +117,7 @@ impl TriMesh {
 
     /// Total surface area (µm²).
     pub fn area(&self) -> f64 {
-        (0..self.triangles.len()).map(|t| self.triangle_area(t)).sum()
+        self.volume_area().1
     }
 
     /// Centroid of the enclosed solid (µm) for a closed mesh of non-zero volume; the
@@ -182,17 +193,18 @@ impl TriMesh {
         for v in 0..nv {
             start[v + 1] += start[v];
         }
+        // Link of v: for each incident triangle (v, b, c), the directed link edge b -> c,
+        // bucketed per vertex in one counting sort.
         let mut fill = start.clone();
-        let mut vt = vec![0u32; self.triangles.len() * 3];
-        for (ti, t) in self.triangles.iter().enumerate() {
-            for &v in t {
-                vt[fill[v as usize] as usize] = ti as u32;
+        let mut links = vec![(0u32, 0u32); self.triangles.len() * 3];
+        for &[a, b, c] in &self.triangles {
+            for (v, e) in [(a, (b, c)), (b, (c, a)), (c, (a, b))] {
+                links[fill[v as usize] as usize] = e;
                 fill[v as usize] += 1;
             }
         }
+        drop(fill);
         let mut topo = MeshTopology::default();
-        // Link of v: for each incident triangle (v, b, c), the directed link edge b -> c.
-        let mut link: Vec<(u32, u32)> = Vec::new();
         let mut seen: Vec<u32> = Vec::new();
         for v in 0..nv {
             let (s, e) = (start[v] as usize, start[v + 1] as usize);
@@ -200,24 +212,19 @@ impl TriMesh {
                 topo.unreferenced_vertices += 1;
                 continue;
             }
-            link.clear();
-            for &ti in &vt[s..e] {
-                let t = self.triangles[ti as usize];
-                let k = t.iter().position(|&x| x == v as u32).unwrap_or(0);
-                link.push((t[(k + 1) % 3], t[(k + 2) % 3]));
-            }
+            let link = &links[s..e];
             // Fast path, the closed-manifold case: link starts distinct and the link edges one
             // cycle through all of them. Then every edge at v is in exactly two triangles,
             // traversed in opposite directions, and v is a single fan; edges (v, w), w > v,
             // are the starts above v.
-            if link_is_one_cycle(&link, v as u32) {
+            if link_is_one_cycle(link, v as u32) {
                 topo.edges += link.iter().filter(|l| l.0 > v as u32).count();
                 continue;
             }
             // Edges (v, w) with w > v, counted once here: n triangles hold the edge, `fwd`
             // of them run v -> w (w follows v, i.e. w is a link edge's start).
             seen.clear();
-            for &(b, c) in &link {
+            for &(b, c) in link {
                 for w in [b, c] {
                     if w <= v as u32 || seen.contains(&w) {
                         continue;
