@@ -829,24 +829,37 @@ impl Model {
     /// Critical time step from the current contact stiffnesses (with the a-priori floor), and
     /// the step for the next advance.
     fn choose_dt(&mut self) {
-        let mut best = (f64::INFINITY, String::from("no free block"));
         let any_free = self.bodies.iter().any(|b| b.is_free());
-        for (i, b) in self.bodies.iter().enumerate() {
-            if any_free && !b.is_free() {
-                continue;
-            }
-            let (kf, kfr) = self.k_floor[i];
-            let ktr = b.k_tr.max().max(kf);
-            let krot = b.k_rot.max().max(kfr);
-            let dtt = (b.inertial_mass_kg / ktr).sqrt();
-            let dtr = (b.inertia.min() / krot).sqrt();
-            if dtt < best.0 {
-                best = (dtt, format!("translation of block {}", b.block_id));
-            }
-            if dtr < best.0 {
-                best = (dtr, format!("rotation of block {}", b.block_id));
-            }
-        }
+        let k_floor = &self.k_floor;
+        // (Δt², body, 0 = translation / 1 = rotation): the lexicographic minimum is the first
+        // smallest in body order, whatever the parallel split (no square root per body)
+        let best = self.pool.install(|| {
+            self.bodies
+                .par_iter()
+                .enumerate()
+                .with_min_len(512)
+                .filter(|(_, b)| !any_free || b.is_free())
+                .map(|(i, b)| {
+                    let (kf, kfr) = k_floor[i];
+                    let dtt2 = b.inertial_mass_kg / b.k_tr.max().max(kf);
+                    let dtr2 = b.inertia.min() / b.k_rot.max().max(kfr);
+                    if dtr2 < dtt2 {
+                        (dtr2, i, 1u8)
+                    } else {
+                        (dtt2, i, 0u8)
+                    }
+                })
+                .reduce(
+                    || (f64::INFINITY, usize::MAX, 0u8),
+                    |x, y| if (y.0, y.1, y.2) < (x.0, x.1, x.2) || x.0.is_nan() { y } else { x },
+                )
+        });
+        let best = if best.1 == usize::MAX {
+            (f64::INFINITY, String::from("no free block"))
+        } else {
+            let kind = if best.2 == 0 { "translation" } else { "rotation" };
+            (best.0.sqrt(), format!("{kind} of block {}", self.bodies[best.1].block_id))
+        };
         self.dt_critical_s = best.0;
         self.dt_limit = best.1;
         let auto = self.params.dt_factor * best.0;
@@ -952,16 +965,21 @@ impl Model {
         if !e.kinetic_j.is_finite() || !e.strain_j.is_finite() || !e.bond_strain_j.is_finite() {
             return Err(unstable("the energy is not finite".into()));
         }
-        for (i, b) in self.bodies.iter().enumerate() {
+        let (bodies, shapes, dt) = (&self.bodies, &self.shapes, self.dt_s);
+        let first_fast = self.pool.install(|| {
+            bodies.par_iter().enumerate().with_min_len(512).find_first(|(i, b)| {
+                let lim = 0.2 * shapes[*i].bounding_radius_m;
+                b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim
+            })
+        });
+        if let Some((i, b)) = first_fast {
             let travel = b.velocity.norm() * self.dt_s;
-            if b.is_free() && travel > 0.2 * self.shapes[i].bounding_radius_m {
-                return Err(unstable(format!(
-                    "block {} moved {:.2} of its radius in one step (speed {:.3e} m/s)",
-                    b.block_id,
-                    travel / self.shapes[i].bounding_radius_m,
-                    b.velocity.norm()
-                )));
-            }
+            return Err(unstable(format!(
+                "block {} moved {:.2} of its radius in one step (speed {:.3e} m/s)",
+                b.block_id,
+                travel / self.shapes[i].bounding_radius_m,
+                b.velocity.norm()
+            )));
         }
         let stored = e.kinetic_j + e.strain_j + e.bond_strain_j;
         let input = self.input_peak_j;
