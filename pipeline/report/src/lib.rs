@@ -93,6 +93,21 @@ pub fn collect(root: &Path) -> Result<Run, ReportError> {
     Ok(run)
 }
 
+/// Path of `target` relative to folder `base` (both absolute), e.g. for a scene's `blocks_file`.
+pub fn relative_path(target: &Path, base: &Path) -> String {
+    let t: Vec<_> = target.components().collect();
+    let b: Vec<_> = base.components().collect();
+    let common = t.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    let mut p = PathBuf::new();
+    for _ in common..b.len() {
+        p.push("..");
+    }
+    for c in &t[common..] {
+        p.push(c);
+    }
+    p.display().to_string()
+}
+
 /// The first value stored under `key` anywhere in `v` (depth first, object keys in file order).
 pub fn find_key<'a>(v: &'a Value, key: &str) -> Option<&'a Value> {
     match v {

@@ -133,7 +133,7 @@ fn run(a: &Args) -> anyhow::Result<()> {
     let mut simulate = |run: usize, p: &Params| -> anyhow::Result<Measured> {
         let dir = out.join(format!("run-{run}"));
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let scene = calibrate::scene_with(&base_scene, p, knob, &target, relative(&blocks, &dir));
+        let scene = calibrate::scene_with(&base_scene, p, knob, &target, bbm_report::relative_path(&blocks, &dir));
         let scene_path = dir.join("scene.json");
         bbm_volume::atomic::write_json_atomic(&scene_path, &scene)
             .with_context(|| format!("cannot write {}", scene_path.display()))?;
@@ -199,19 +199,4 @@ fn run(a: &Args) -> anyhow::Result<()> {
     println!("scene args: {}", calibrate::scene_args(&best.params, knob));
     println!("record: {}\nchart: {}", json.display(), svg.display());
     Ok(())
-}
-
-/// Path of `target` relative to folder `base` (both absolute).
-fn relative(target: &Path, base: &Path) -> String {
-    let t: Vec<_> = target.components().collect();
-    let b: Vec<_> = base.components().collect();
-    let common = t.iter().zip(&b).take_while(|(x, y)| x == y).count();
-    let mut p = PathBuf::new();
-    for _ in common..b.len() {
-        p.push("..");
-    }
-    for c in &t[common..] {
-        p.push(c);
-    }
-    p.display().to_string()
 }

@@ -101,7 +101,7 @@ fn run() -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let out_abs = std::fs::canonicalize(&a.out)?;
     let in_abs = std::fs::canonicalize(&a.input)?;
-    let rel = relative(&in_abs, &out_abs);
+    let rel = bbm_report::relative_path(&in_abs, &out_abs);
     let mut wall = bbm_contracts::scene::WallGroup { plate_friction: a.friction, ..Default::default() };
     wall.normal_stiffness_n_per_m = a.plate_stiffness_n_per_m;
     wall.modulus_pa = a.plate_modulus_gpa.map(|e| e * 1e9);
@@ -141,19 +141,4 @@ fn run() -> anyhow::Result<()> {
     bbm_volume::atomic::write_json_atomic(&path, &scene).with_context(|| format!("cannot write {}", path.display()))?;
     println!("scene: {}", path.display());
     Ok(())
-}
-
-/// Path of `target` relative to folder `base` (both absolute).
-fn relative(target: &std::path::Path, base: &std::path::Path) -> String {
-    let t: Vec<_> = target.components().collect();
-    let b: Vec<_> = base.components().collect();
-    let common = t.iter().zip(&b).take_while(|(x, y)| x == y).count();
-    let mut p = std::path::PathBuf::new();
-    for _ in common..b.len() {
-        p.push("..");
-    }
-    for c in &t[common..] {
-        p.push(c);
-    }
-    p.display().to_string()
 }
