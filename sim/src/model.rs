@@ -266,6 +266,9 @@ pub struct Model {
     indexed_len: usize,
     /// Rotation matrix of each body's pose (cache for the bond kinematics).
     rotm: Vec<Matrix3<f64>>,
+    /// Per-body energy terms of the last integration (damping, body work, boundary work, kinetic),
+    /// kept to avoid an allocation per step.
+    per_body: Vec<[f64; 4]>,
     pub walls: Vec<Wall>,
     /// Block–wall linear states, body-major (`body * walls.len() + wall`).
     pub wall_states: Vec<LinearState>,
@@ -408,6 +411,7 @@ impl Model {
             adj: Vec::new(),
             indexed_len: usize::MAX,
             rotm: vec![Matrix3::identity(); n],
+            per_body: Vec::new(),
             wall_force: vec![Vector3::zeros(); nw],
             walls,
             wall_states: vec![LinearState::default(); n * nw],
@@ -878,9 +882,11 @@ impl Model {
         let alpha = self.params.damping;
         let g = self.params.gravity;
         // per-body (damping, body work, boundary work of prescribed bodies, kinetic)
-        let mut per: Vec<[f64; 4]> = vec![[0.0; 4]; self.bodies.len()];
+        let mut per = std::mem::take(&mut self.per_body);
+        per.resize(self.bodies.len(), [0.0; 4]);
         self.pool.install(|| {
             self.bodies.par_iter_mut().zip(per.par_iter_mut()).with_min_len(64).for_each(|(b, e)| {
+                *e = [0.0; 4];
                 match b.fix {
                     Fix::Fixed => {
                         b.velocity = Vector3::zeros();
@@ -930,6 +936,7 @@ impl Model {
             bound += e[2];
             ke += e[3];
         }
+        self.per_body = per;
         for (w, f) in self.walls.iter_mut().zip(&self.wall_force) {
             bound += f.dot(&w.velocity) * dt;
             w.advance(dt);
