@@ -18,37 +18,42 @@ pub fn gaussian_kernel(sigma_vox: f64) -> Vec<f32> {
 
 /// Convolve `a` along `axis` with the odd-length kernel `k`, zero outside the array.
 /// Along z and y whole x-rows are combined (contiguous, vectorisable); along x each row is
-/// convolved directly. All-zero source rows are skipped (most of a padded box).
+/// convolved directly. Only the non-zero span of each source row is used.
 fn convolve_axis(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], axis: usize) {
     let r = k.len() / 2;
     let [nz, ny, nx] = dims;
     dst.iter_mut().for_each(|v| *v = 0.0);
     let row = |z: usize, y: usize| (z * ny + y) * nx;
-    let nonzero: Vec<bool> = (0..nz * ny).map(|i| src[i * nx..(i + 1) * nx].iter().any(|&v| v != 0.0)).collect();
+    // Non-zero x-extent [lo, hi) of each source row (lo == hi: all zero): only that part of
+    // a row contributes, and most of a padded box's rows are partly or wholly empty.
+    let extent: Vec<(usize, usize)> = (0..nz * ny)
+        .map(|i| {
+            let s = &src[i * nx..(i + 1) * nx];
+            match s.iter().position(|&v| v != 0.0) {
+                None => (0, 0),
+                Some(lo) => (lo, nx - s.iter().rev().position(|&v| v != 0.0).unwrap_or(0)),
+            }
+        })
+        .collect();
     match axis {
         2 => {
             for i in 0..nz * ny {
-                if !nonzero[i] {
+                let (lo, hi) = extent[i];
+                if lo == hi {
                     continue;
                 }
                 let s = &src[i * nx..(i + 1) * nx];
                 let d = &mut dst[i * nx..(i + 1) * nx];
-                // d[x] += k[j] s[x + j - r], one tap at a time over the whole row (vectorises).
+                // d[x] += k[j] s[x + j - r] for the source span, one tap at a time (vectorises).
                 for (j, &w) in k.iter().enumerate() {
-                    if j <= r {
-                        let o = r - j;
-                        if o < nx {
-                            for (dv, &sv) in d[o..].iter_mut().zip(&s[..nx - o]) {
-                                *dv += w * sv;
-                            }
-                        }
-                    } else {
-                        let o = j - r;
-                        if o < nx {
-                            for (dv, &sv) in d[..nx - o].iter_mut().zip(&s[o..]) {
-                                *dv += w * sv;
-                            }
-                        }
+                    // Source x in [lo, hi) lands on x + r - j, kept inside the row.
+                    let (a, b) = ((lo + r).saturating_sub(j), (hi + r).saturating_sub(j).min(nx));
+                    if a >= b {
+                        continue;
+                    }
+                    let sa = a + j - r;
+                    for (dv, &sv) in d[a..b].iter_mut().zip(&s[sa..sa + (b - a)]) {
+                        *dv += w * sv;
                     }
                 }
             }
@@ -66,11 +71,12 @@ fn convolve_axis(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], axis
                             continue;
                         }
                         let (sz, sy) = if axis == 0 { (p as usize, y) } else { (z, p as usize) };
-                        if !nonzero[sz * ny + sy] {
+                        let (lo, hi) = extent[sz * ny + sy];
+                        if lo == hi {
                             continue;
                         }
                         let s0 = row(sz, sy);
-                        let (s, d) = (&src[s0..s0 + nx], &mut dst[d0..d0 + nx]);
+                        let (s, d) = (&src[s0 + lo..s0 + hi], &mut dst[d0 + lo..d0 + hi]);
                         for (dv, &sv) in d.iter_mut().zip(s) {
                             *dv += w * sv;
                         }

@@ -313,6 +313,8 @@ fn surface_in_box(
         [o.x_um + lo[2] as f64 * sp.x_um, o.y_um + lo[1] as f64 * sp.y_um, o.z_um + lo[0] as f64 * sp.z_um];
     let voxel_volume = b.voxels as f64 * sp.voxel_volume_um3();
     let matching = opts.match_voxel_volume && opts.close_border;
+    // Volume and area of the final mesh, where the matching already has them.
+    let mut known = None;
     let mut iso = opts.iso;
     let mut passes = 1;
     let mesh = if !matching {
@@ -338,6 +340,7 @@ fn surface_in_box(
         // dV/diso = -A h / w0 with w0 the kernel's centre tap (field rise per voxel).
         let w0 = kernel[r] as f64;
         let (mut v, a0) = mesh.volume_area();
+        let mut a = a0;
         let mut prev: Option<(f64, f64)> = None;
         for _ in 0..4 {
             if (v - voxel_volume).abs() <= opts.volume_tolerance * voxel_volume {
@@ -355,12 +358,13 @@ fn surface_in_box(
             iso = next;
             mc::reposition(&mut mesh, &src, smooth, inside, dims, iso as f32, SIGN_MARGIN, spacing_xyz, origin_xyz);
             passes += 1;
-            v = mesh.signed_volume();
+            (v, a) = mesh.volume_area();
         }
+        known = Some((v, a));
         mesh
     };
     let topo = mesh.topology();
-    let (volume, area) = mesh.volume_area();
+    let (volume, area) = known.unwrap_or_else(|| mesh.volume_area());
     let sphericity =
         if area > 0.0 { std::f64::consts::PI.cbrt() * (6.0 * volume.max(0.0)).powf(2.0 / 3.0) / area } else { 0.0 };
     let mut warnings = Vec::new();
