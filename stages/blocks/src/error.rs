@@ -24,8 +24,18 @@ pub enum BlocksError {
     SelfIntersecting { crossings: usize, degenerate: usize, more: &'static str, first: String },
 
     /// Boundary recovery did not converge, or gave up at its work budget.
-    #[error("could not recover {missing} surface triangles as block faces after {rounds} rounds and {steiner} surface Steiner points (budget {budget}); first missing: {first}; the surface is nearly self-touching there or badly shaped: remesh it more isotropically (--surface-edge-um) or use a smaller --edge-um")]
-    Recovery { missing: usize, rounds: usize, steiner: usize, budget: usize, first: String },
+    #[error("could not recover {missing} surface triangles as block faces after {rounds} rounds and {steiner} surface Steiner points (budget {budget}); first missing: {first}; the surface's smallest triangle angle is {min_angle_deg:.1} deg and its sharpest crease {sharpest_crease_deg:.1} deg: it is badly shaped (needle or cap triangles, folds) or nearly self-touching there; remesh it more isotropically (--surface-edge-um) or use a smaller --edge-um")]
+    Recovery {
+        missing: usize,
+        rounds: usize,
+        steiner: usize,
+        budget: usize,
+        first: String,
+        /// Smallest triangle angle of the prepared surface, degrees.
+        min_angle_deg: f64,
+        /// Sharpest crease (interior dihedral between neighbouring triangles), degrees.
+        sharpest_crease_deg: f64,
+    },
 
     /// Writing an output failed.
     #[error("{path}: {detail}")]

@@ -207,6 +207,43 @@ pub fn check_self_intersection(m: &TriMesh) -> Result<(), BlocksError> {
     })
 }
 
+/// Smallest triangle angle and sharpest crease (interior dihedral between neighbouring
+/// triangles) of a surface, degrees: what makes boundary recovery diverge.
+fn surface_shape(m: &TriMesh) -> (f64, f64) {
+    let mut amin = 180.0f64;
+    for t in &m.triangles {
+        let p = t.map(|i| m.vertices[i as usize]);
+        for k in 0..3 {
+            let u = sub(&p[(k + 1) % 3], &p[k]);
+            let w = sub(&p[(k + 2) % 3], &p[k]);
+            let c = dot(&u, &w) / (norm(&u) * norm(&w));
+            if c.is_finite() {
+                amin = amin.min(c.clamp(-1.0, 1.0).acos().to_degrees());
+            }
+        }
+    }
+    let n: Vec<P3> = m
+        .triangles
+        .iter()
+        .map(|t| {
+            let p = t.map(|i| m.vertices[i as usize]);
+            let n = cross(&sub(&p[1], &p[0]), &sub(&p[2], &p[0]));
+            scale(&n, 1.0 / norm(&n))
+        })
+        .collect();
+    let e = directed_edges(m);
+    let mut crease = 180.0f64;
+    for (&(a, b), &i) in &e {
+        if let Some(&j) = e.get(&(b, a)) {
+            let d = 180.0 - dot(&n[i as usize], &n[j as usize]).clamp(-1.0, 1.0).acos().to_degrees();
+            if d.is_finite() {
+                crease = crease.min(d);
+            }
+        }
+    }
+    (amin, crease)
+}
+
 fn directed_edges(m: &TriMesh) -> HashMap<(u32, u32), u32> {
     let mut e = HashMap::with_capacity(m.triangles.len() * 3);
     for (i, t) in m.triangles.iter().enumerate() {
@@ -517,6 +554,8 @@ fn build(
                 steiner: stats.steiner_points,
                 budget: steiner_budget,
                 first: format!("triangle near ({:.3}, {:.3}, {:.3})", c[0], c[1], c[2]),
+                min_angle_deg: f64::NAN,
+                sharpest_crease_deg: f64::NAN,
             });
         }
         let grid = PointGrid::new(interior, spacing);
@@ -602,7 +641,21 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
     // Recovery work budget: surface Steiner points, relative to the prepared surface. A good
     // surface needs a few per cent; one that keeps splitting is nearly self-touching.
     let steiner_budget = surf.triangles.len() / 2 + 64;
-    let mut built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)?;
+    let shape = surface_shape(&surf);
+    let with_shape = |e: BlocksError| match e {
+        BlocksError::Recovery { missing, rounds, steiner, budget, first, .. } => BlocksError::Recovery {
+            missing,
+            rounds,
+            steiner,
+            budget,
+            first,
+            min_angle_deg: shape.0,
+            sharpest_crease_deg: shape.1,
+        },
+        e => e,
+    };
+    let mut built =
+        build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget).map_err(with_shape)?;
 
     // Boundary layer: interior points keep `gap` from the surface, so blocks between the
     // surface and the first lattice layer get edges longer than the target. Split such edges
@@ -660,7 +713,8 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
             }
             stats.boundary_layer_points += added.len();
             interior.extend(added);
-            built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)?;
+            built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)
+                .map_err(with_shape)?;
         }
     }
 
@@ -713,7 +767,8 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
         for (v, q) in moved {
             interior[v - ns] = q;
         }
-        built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)?;
+        built =
+            build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget).map_err(with_shape)?;
         round += 1;
     };
     // Drop points used by no block (interior points cut off by recovery cannot be; keep all

@@ -8,7 +8,7 @@
 use anyhow::{bail, Context, Result};
 use bbm_blocks::merge::Merged;
 use bbm_blocks::output::{blocks_file, blocks_vtu, GrainBlocks};
-use bbm_blocks::{fill_sized, quality, FillOptions, Sizing, TetMesh};
+use bbm_blocks::{fill_sized, quality, BlocksError, FillOptions, Sizing, TetMesh};
 use bbm_contracts::mesh::{GrainMeshReport, MeshReport, MeshTotals, SurfaceStats};
 use bbm_contracts::ToolHeader;
 use bbm_surface::TriMesh;
@@ -80,6 +80,9 @@ struct Grain {
     voxel_volume_um3: Option<f64>,
     voxel_um: Option<f64>,
     warnings: Vec<String>,
+    /// Labels input: the marching-cubes surface before the remesh, and the remesh target, µm
+    /// (for a finer retry when the remeshed surface cannot be filled).
+    raw: Option<(TriMesh, f64)>,
 }
 
 fn surface_stats(m: &TriMesh, voxel_volume_um3: Option<f64>, warnings: Vec<String>) -> SurfaceStats {
@@ -130,6 +133,7 @@ fn read_grains(args: &Args) -> Result<Vec<Grain>> {
                 voxel_volume_um3: Some(s.voxel_volume_um3),
                 voxel_um: Some(vox),
                 warnings: s.warnings,
+                raw: None,
             });
         }
         Ok(out)
@@ -146,10 +150,50 @@ fn read_grains(args: &Args) -> Result<Vec<Grain>> {
                 }
                 .with_context(|| format!("reading {}", p.display()))?;
                 bbm_blocks::fill::check_closed(&mesh).with_context(|| format!("{}", p.display()))?;
-                Ok(Grain { label: i as u32 + 1, mesh, voxel_volume_um3: None, voxel_um: None, warnings: Vec::new() })
+                Ok(Grain {
+                    label: i as u32 + 1,
+                    mesh,
+                    voxel_volume_um3: None,
+                    voxel_um: None,
+                    warnings: Vec::new(),
+                    raw: None,
+                })
             })
             .collect()
     }
+}
+
+/// Fill a grain; for labels input whose remeshed surface crosses itself or defeats boundary
+/// recovery (needle/cap triangles from the remesh, e.g. at the closed volume border), remesh
+/// the marching-cubes surface finer (0.8×, 0.65×, then 0.5× the target) and retry, saying so.
+fn fill_with_retry(g: &Grain, sizing: Sizing, base: &FillOptions) -> Result<(TetMesh, Option<String>)> {
+    let e = match fill_sized(&g.mesh, sizing, base) {
+        Ok(m) => return Ok((m, None)),
+        Err(e) => e,
+    };
+    let retryable = matches!(e, BlocksError::Recovery { .. } | BlocksError::SelfIntersecting { .. });
+    let Some((raw, target)) = g.raw.as_ref().filter(|_| retryable) else {
+        return Err(e.into());
+    };
+    let mut last = e;
+    for f in [0.8, 0.65, 0.5] {
+        let t = target * f;
+        let Ok(s) = bbm_surface::remesh::isotropic_remesh(raw, t, &Default::default()) else {
+            continue;
+        };
+        let mut o = base.clone();
+        o.surface_edge_um = o.surface_edge_um.min(t / 0.85);
+        match fill_sized(&s, sizing, &o) {
+            Ok(m) => {
+                let w = format!(
+                    "the surface remeshed at {target:.2} µm could not be filled ({last}); remeshed at {t:.2} µm instead (surface figures above are of the first remesh)"
+                );
+                return Ok((m, Some(w)));
+            }
+            Err(e) => last = e,
+        }
+    }
+    Err(anyhow::Error::new(last).context(format!("also after remeshing finer than {target:.2} µm")))
 }
 
 /// The sphere of the grain's volume at its centroid (icosphere, refined by the mesher).
@@ -203,8 +247,9 @@ fn run(args: Args) -> Result<()> {
                 if !(target.is_finite() && target > 0.0) {
                     bail!("grain {}: surface edge {target} µm must be a positive length", g.label);
                 }
-                g.mesh = bbm_surface::remesh::isotropic_remesh(&g.mesh, target, &Default::default())
+                let remeshed = bbm_surface::remesh::isotropic_remesh(&g.mesh, target, &Default::default())
                     .with_context(|| format!("remeshing grain {} to {target:.1} µm", g.label))?;
+                g.raw = Some((std::mem::replace(&mut g.mesh, remeshed), target));
                 Ok(())
             })
         })?;
@@ -255,13 +300,13 @@ fn run(args: Args) -> Result<()> {
         b.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} grains {elapsed}").unwrap());
         b
     };
-    type Filled = (TetMesh, f64, Option<(Merged, f64)>);
+    type Filled = (TetMesh, f64, Option<(Merged, f64)>, Option<String>);
     let results: Vec<Result<Filled>> = pool.install(|| {
         grains
             .par_iter()
             .map(|g| {
                 let t = Instant::now();
-                let m = fill_sized(&g.mesh, sizing, &base).with_context(|| format!("grain {}", g.label))?;
+                let (m, retry) = fill_with_retry(g, sizing, &base).with_context(|| format!("grain {}", g.label))?;
                 let fill_s = t.elapsed().as_secs_f64();
                 let merged = args.merge.then(|| {
                     let t = Instant::now();
@@ -270,17 +315,18 @@ fn run(args: Args) -> Result<()> {
                     (mg, t.elapsed().as_secs_f64())
                 });
                 bar.inc(1);
-                Ok((m, fill_s, merged))
+                Ok((m, fill_s, merged, retry))
             })
             .collect()
     });
     bar.finish_and_clear();
     let mut meshes = Vec::new();
     let mut merges = Vec::new();
-    for r in results {
-        let (m, s, mg) = r?;
+    for (g, r) in grains.iter_mut().zip(results) {
+        let (m, s, mg, retry) = r?;
         meshes.push((m, s));
         merges.push(mg);
+        g.warnings.extend(retry);
     }
 
     // Everything is built in memory before anything is written.
