@@ -322,6 +322,18 @@ fn run(args: Args) -> Result<()> {
     bar.finish_and_clear();
     let mut meshes = Vec::new();
     let mut merges = Vec::new();
+    let failed: Vec<u32> = grains.iter().zip(&results).filter(|(_, r)| r.is_err()).map(|(g, _)| g.label).collect();
+    if !failed.is_empty() {
+        let n = grains.len();
+        let first = results.into_iter().find_map(|r| r.err()).unwrap();
+        let list: Vec<String> = failed.iter().take(20).map(|l| l.to_string()).collect();
+        let more = if failed.len() > 20 { ", ..." } else { "" };
+        return Err(first.context(format!(
+            "{} of {n} grains could not be filled (labels {}{more}); nothing was written; mesh the others with --labels",
+            failed.len(),
+            list.join(", ")
+        )));
+    }
     for (g, r) in grains.iter_mut().zip(results) {
         let (m, s, mg, retry) = r?;
         meshes.push((m, s));
