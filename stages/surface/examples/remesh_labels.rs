@@ -18,7 +18,15 @@ fn main() {
     let check = std::env::var("NOCHECK").is_err();
     for (l, g) in gs {
         let g = g.unwrap();
-        println!("grain {l}: {} triangles, {} voxels, touches border {}", g.triangles, g.voxels, g.touches_border);
+        let t2 = Instant::now();
+        let x = self_intersections(&g.mesh).len();
+        println!(
+            "grain {l}: {} triangles, {} voxels, touches border {}, {x} self-intersections (checked in {:.2} s)",
+            g.triangles,
+            g.voxels,
+            g.touches_border,
+            t2.elapsed().as_secs_f64()
+        );
         for &e in &edges {
             let every = std::env::var("EVERY").is_ok();
             let o = RemeshOptions {

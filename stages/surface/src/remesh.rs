@@ -11,10 +11,11 @@
 //!
 //! No self-intersection: at coarse targets (a few edges across a grain, thin parts, necks)
 //! those rules alone can fold the surface through itself. Each round therefore runs fast and
-//! unchecked, and when its result crosses itself it is redone from the state before with every
-//! collapse, flip and vertex move tested against the triangles near it (a hash grid of faces;
-//! the exact predicate of [`crate::spatial::self_intersections`]) and refused if it would
-//! cross one. Where a coarse edge does not fit, the surface thus stays locally finer: the
+//! unchecked, and when its result crosses itself it is redone from the state before step by
+//! step (split pass, collapse pass, flips, relaxation), each step checked after it ran; a step
+//! that went wrong is redone with every collapse, flip and vertex move tested against the
+//! triangles near it (a hash grid of faces; the exact predicate of
+//! [`crate::spatial::self_intersections`]) and refused if it would cross one. Where a coarse edge does not fit, the surface thus stays locally finer: the
 //! target is capped by the local feature size implicitly, and the result is always valid.
 
 use crate::spatial::{triangles_cross, TriangleGrid};
@@ -33,8 +34,9 @@ pub struct RemeshOptions {
     /// Relative volume tolerance of that restoration.
     pub volume_tolerance: f64,
     /// Keep the surface free of self-intersections: each round runs unchecked first and, if
-    /// its result crosses itself, is redone with every collapse, flip and vertex move checked
-    /// against the nearby triangles (refused when it would cross one). The result is checked
+    /// its result crosses itself, is redone step by step, a step that goes wrong again redone
+    /// with every collapse, flip and vertex move checked against the nearby triangles
+    /// (refused when it would cross one). The result is checked
     /// once more at the end ([`SurfaceError::InvalidMesh`] if it still crosses itself, which
     /// only an input that already does can cause). False: no checks at all.
     pub check_self_intersections: bool,
@@ -850,22 +852,31 @@ pub fn isotropic_remesh(mesh: &TriMesh, target_edge_um: f64, opts: &RemeshOption
     }))
 }
 
-/// One split / collapse / flip / relax round.
-fn iteration(w: &mut Work, target: &TriangleGrid, lo: f64, hi: f64) {
-    let (mut b1, mut b2) = (Vec::new(), Vec::new());
-    for _ in 0..8 {
+/// One step of a round (a split pass, a collapse pass, ...); returns how many operations it made.
+type Step<'a> = &'a dyn Fn(&mut Work) -> usize;
+
+/// How a round runs its steps: plainly, or each guarded (see [`guarded`]).
+type Runner<'a> = &'a dyn Fn(&mut Work, Step) -> usize;
+
+/// One split / collapse / flip / relax round, each step through `run`.
+fn iteration(w: &mut Work, target: &TriangleGrid, lo: f64, hi: f64, run: Runner) {
+    let split = |w: &mut Work| {
         let mut n = 0;
         for (a, b) in w.edges() {
             if w.elen(a, b) > hi && w.split(a, b) {
                 n += 1;
             }
         }
-        if n == 0 {
+        n
+    };
+    for _ in 0..8 {
+        if run(w, &split) == 0 {
             break;
         }
     }
     // One collapse per vertex and pass (vertex locks), so more passes than splits.
-    for _ in 0..16 {
+    let collapse = |w: &mut Work| {
+        let (mut b1, mut b2) = (Vec::new(), Vec::new());
         w.pass += 1;
         w.rebuild_hash();
         let mut n = 0;
@@ -877,49 +888,78 @@ fn iteration(w: &mut Work, target: &TriangleGrid, lo: f64, hi: f64) {
                 n += 1;
             }
         }
-        if n == 0 {
+        n
+    };
+    for _ in 0..16 {
+        if run(w, &collapse) == 0 {
             break;
         }
     }
-    w.rebuild_hash();
-    for _ in 0..2 {
+    let flip = |w: &mut Work| {
+        let mut b1 = Vec::new();
+        w.rebuild_hash();
         let mut n = 0;
         for (a, b) in w.edges() {
             if w.flip(a, b, &mut b1) {
                 n += 1;
             }
         }
-        if n == 0 {
+        n
+    };
+    for _ in 0..2 {
+        if run(w, &flip) == 0 {
             break;
         }
     }
-    w.relax_project(target);
+    run(w, &|w| {
+        w.relax_project(target);
+        0
+    });
 }
 
-/// Run `step` on `w` unchecked (fast); if that leaves crossings, redo it from the state before
-/// with every operation checked (no crossing can appear then).
-fn optimistic(w: &mut Work, checks: bool, always: bool, step: &dyn Fn(&mut Work)) {
+fn plain(w: &mut Work, step: Step) -> usize {
+    step(w)
+}
+
+/// Run `step` unchecked; if its result crosses itself, redo it from the state before with
+/// every operation checked (no crossing can appear then).
+fn guarded(w: &mut Work, step: Step) -> usize {
+    let before = w.clone();
+    w.checked = false;
+    let n = step(w);
+    if crate::spatial::self_intersections(&w.to_mesh()).is_empty() {
+        return n;
+    }
+    *w = before;
+    w.checked = true;
+    w.rebuild_hash();
+    let n = step(w);
+    w.checked = false;
+    n
+}
+
+/// Run a round unchecked (fast); if that leaves crossings, redo it from the state before
+/// with each step guarded: only the steps that went wrong are redone checked (checking
+/// every operation of a round that starts from a fine marching-cubes surface is slow).
+fn optimistic(w: &mut Work, checks: bool, always: bool, round: &dyn Fn(&mut Work, Runner)) {
     if !checks {
-        step(w);
+        round(w, &plain);
         return;
     }
     if always {
         w.checked = true;
         w.rebuild_hash();
-        step(w);
+        round(w, &plain);
         return;
     }
     let before = w.clone();
     w.checked = false;
-    step(w);
+    round(w, &plain);
     if crate::spatial::self_intersections(&w.to_mesh()).is_empty() {
         return;
     }
     *w = before;
-    w.checked = true;
-    w.rebuild_hash();
-    step(w);
-    w.checked = false;
+    round(w, &guarded);
 }
 
 fn remesh_once(mesh: &TriMesh, target: &TriangleGrid, l: f64, turn_deg: f64, opts: &RemeshOptions) -> TriMesh {
@@ -928,10 +968,15 @@ fn remesh_once(mesh: &TriMesh, target: &TriangleGrid, l: f64, turn_deg: f64, opt
     let mut w = Work::new(mesh, turn_deg.to_radians().cos(), l);
     let (checks, always) = (opts.check_self_intersections, opts.check_every_operation);
     for _ in 0..opts.iterations {
-        optimistic(&mut w, checks, always, &|w| iteration(w, target, lo, hi));
+        optimistic(&mut w, checks, always, &|w, run| iteration(w, target, lo, hi, run));
     }
     if opts.restore_volume {
-        optimistic(&mut w, checks, always, &|w| w.restore_volume(v0, opts.volume_tolerance));
+        optimistic(&mut w, checks, always, &|w, run| {
+            run(w, &|w| {
+                w.restore_volume(v0, opts.volume_tolerance);
+                0
+            });
+        });
     }
     w.to_mesh()
 }
