@@ -218,7 +218,27 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
     let mut mom = Vector3::zeros();
     let mut bb = BoxAcc::new();
     for (x, y, skip_coplanar) in [(a, b, false), (b, a, true)] {
+        // signed distance of every vertex of x to every face plane of y, once: a face of x whose
+        // vertices all lie outside one plane of y contributes nothing, and one whose vertices all
+        // lie inside every plane needs no clipping (both exactly as the clipping would find)
+        let np = y.normals.len();
+        s.d.clear();
+        for v in x.verts {
+            s.d.extend(y.normals.iter().zip(y.offsets).map(|(n, d)| n.dot(&v.coords) - d));
+        }
         'faces: for (fi, f) in x.faces.iter().enumerate() {
+            let mut all_inside = true;
+            for k in 0..np {
+                let mut outside = true;
+                for &v in f {
+                    let dv = s.d[v as usize * np + k];
+                    outside &= dv > 0.0;
+                    all_inside &= dv <= 0.0;
+                }
+                if outside {
+                    continue 'faces;
+                }
+            }
             if skip_coplanar {
                 let (nf, df) = (x.normals[fi], x.offsets[fi]);
                 for (n, d) in y.normals.iter().zip(y.offsets) {
@@ -229,10 +249,12 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
             }
             s.p.clear();
             s.p.extend(f.iter().map(|&v| x.verts[v as usize]));
-            for (n, d) in y.normals.iter().zip(y.offsets) {
-                clip(s, n, *d);
-                if s.p.len() < 3 {
-                    continue 'faces;
+            if !all_inside {
+                for (n, d) in y.normals.iter().zip(y.offsets) {
+                    clip(s, n, *d);
+                    if s.p.len() < 3 {
+                        continue 'faces;
+                    }
                 }
             }
             bb.add(&s.p);
