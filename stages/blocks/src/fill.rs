@@ -257,8 +257,13 @@ fn directed_edges(m: &TriMesh) -> HashMap<(u32, u32), u32> {
 /// Split edge `u-v` (shared by triangles `t1 = (u, v, w1)` and `t2 = (v, u, w2)`) at its
 /// midpoint. Returns the new vertex.
 fn split_edge(m: &mut TriMesh, t1: usize, t2: usize, u: u32, v: u32) -> u32 {
+    split_edge_at(m, t1, t2, u, v, 0.5)
+}
+
+/// Split edge `u-v` at `u + s (v - u)`, `0 < s < 1`.
+fn split_edge_at(m: &mut TriMesh, t1: usize, t2: usize, u: u32, v: u32, s: f64) -> u32 {
     let (pu, pv) = (m.vertices[u as usize], m.vertices[v as usize]);
-    let mid = scale(&add(&pu, &pv), 0.5);
+    let mid = if s == 0.5 { scale(&add(&pu, &pv), 0.5) } else { add(&pu, &scale(&sub(&pv, &pu), s)) };
     let mi = m.vertices.len() as u32;
     m.vertices.push(mid);
     let rot = |t: [u32; 3], a: u32| -> [u32; 3] {
@@ -560,19 +565,31 @@ fn build(
         }
         let grid = PointGrid::new(interior, spacing);
         let mut remove = vec![false; interior.len()];
-        let mut splits: Vec<(u32, u32)> = Vec::new();
+        let mut splits: Vec<(u32, u32, f64)> = Vec::new();
         let mut near = Vec::new();
         for &i in &missing {
             let t = surf.triangles[i];
             let [a, b, c] = t.map(|q| surf.vertices[q as usize]);
             let (cc, r) = tri_circumcircle(&a, &b, &c);
             near.clear();
-            grid.within(interior, &cc, r * (1.0 + 1e-9), &mut near);
+            let l = [dist(&a, &b), dist(&b, &c), dist(&c, &a)];
+            let k = (0..3).max_by(|&x, &y| l[x].total_cmp(&l[y])).unwrap();
+            let p = [a, b, c];
+            let (pu, pv, pw) = (p[k], p[(k + 1) % 3], p[(k + 2) % 3]);
+            // A cap (angle > 120° opposite the longest edge) has a huge circumball: clearing it
+            // would empty a large region and a midpoint split leaves two caps. Split it at the
+            // foot of its apex instead (two near-right triangles of small circumradius).
+            let uv = sub(&pv, &pu);
+            let (eu, ew) = (sub(&pu, &pw), sub(&pv, &pw));
+            let cap = dot(&eu, &ew) < -0.5 * norm(&eu) * norm(&ew);
+            if !cap {
+                grid.within(interior, &cc, r * (1.0 + 1e-9), &mut near);
+            }
             if near.is_empty() {
-                let l = [dist(&a, &b), dist(&b, &c), dist(&c, &a)];
-                let k = (0..3).max_by(|&x, &y| l[x].total_cmp(&l[y])).unwrap();
                 let (u, v) = (t[k], t[(k + 1) % 3]);
-                splits.push((u.min(v), u.max(v)));
+                let s = if cap { (dot(&sub(&pw, &pu), &uv) / dot(&uv, &uv)).clamp(0.2, 0.8) } else { 0.5 };
+                let s = if u < v { s } else { 1.0 - s };
+                splits.push((u.min(v), u.max(v), s));
             } else {
                 for &q in &near {
                     remove[q as usize] = true;
@@ -587,14 +604,14 @@ fn build(
             !remove[k - 1]
         });
         stats.removed_interior_points += before - interior.len();
-        splits.sort_unstable();
-        splits.dedup();
+        splits.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)).then(x.2.total_cmp(&y.2)));
+        splits.dedup_by_key(|x| (x.0, x.1));
         // One edge map per round, patched after each split: rebuilding it per split made
         // recovery quadratic and coarse grains (few, long surface edges) took minutes.
         let mut e = directed_edges(surf);
-        for (u, v) in splits {
+        for (u, v, sp) in splits {
             if let (Some(&t1), Some(&t2)) = (e.get(&(u, v)), e.get(&(v, u))) {
-                split_edge(surf, t1 as usize, t2 as usize, u, v);
+                split_edge_at(surf, t1 as usize, t2 as usize, u, v, sp);
                 e.remove(&(u, v));
                 e.remove(&(v, u));
                 let n = surf.triangles.len();
