@@ -8,6 +8,8 @@
 #   make convergence     peak load against block edge length (paper Fig. 5)
 #   make sensitivity     one parameter at a time on a coarse cube (paper Fig. 3)
 #   make calibrate       fit plate modulus, bond modulus and strength to the cube experiment (Fig. 4)
+#   make tradeoff        accuracy against wall time per stage and for the whole chain (Pareto fronts)
+#   make stability       failure maps of every stage on one page
 #   make report          HTML pages of every run present under out/
 #
 # Outputs go to out/<target>/{phantom,segment,mesh,scene,sim}/ and out/<target>/report.html.
@@ -35,11 +37,11 @@ SCENE := $(BIN)/bbm-scene
 REPORT := $(BIN)/bbm-report
 TOOLS := $(PHANTOM) $(SEGMENT) $(MESH) $(SIMULATE) $(SCENE) $(REPORT)
 
-.PHONY: all demo cube grain column3 column3-spheres convergence report tools clean help
+.PHONY: all demo cube grain column3 column3-spheres convergence sensitivity calibrate tradeoff stability report tools clean help
 all: demo
 
 help:
-	@sed -n '3,15p' Makefile
+	@sed -n '3,17p' Makefile
 
 # One cargo call builds every binary; cargo itself decides whether anything changed, and leaves
 # the files untouched when nothing did, so the stage rules below rerun only on real changes.
