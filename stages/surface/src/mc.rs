@@ -518,4 +518,32 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn reposition_moves_vertices_exactly_where_a_fresh_contour_puts_them() {
+        // A smooth ball field: its contours at nearby iso-values have no ambiguous faces, so
+        // moving the vertices must give a fresh contour's vertices bit for bit.
+        let n = 14;
+        let c = 6.3f32;
+        let field: Vec<f32> = (0..n * n * n)
+            .map(|i| {
+                let (z, y, x) = ((i / (n * n)) as f32, ((i / n) % n) as f32, (i % n) as f32);
+                let d = ((x - c).powi(2) + (y - c).powi(2) + (z - c).powi(2)).sqrt();
+                (1.0 - d / 9.0).clamp(0.0, 1.0)
+            })
+            .collect();
+        let inside: Vec<bool> = field.iter().map(|&v| v > 0.5).collect();
+        let dims = [n, n, n];
+        let cubes = active_cubes(&inside, dims);
+        let (sp, o) = ([2.0, 2.0, 2.0], [1.0, -3.0, 0.5]);
+        let (mut m, src) = contour_active_with_sources(&field, &inside, dims, &cubes, 0.5, 0.02, sp, o);
+        let same = m.clone();
+        reposition(&mut m, &src, &field, &inside, dims, 0.5, 0.02, sp, o);
+        assert_eq!(m, same, "at the same iso-value nothing moves");
+        for iso in [0.46f32, 0.55] {
+            reposition(&mut m, &src, &field, &inside, dims, iso, 0.02, sp, o);
+            let fresh = contour_active(&field, &inside, dims, &cubes, iso, 0.02, sp, o);
+            assert_eq!(m, fresh, "iso {iso}");
+        }
+    }
 }
