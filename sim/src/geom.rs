@@ -24,6 +24,9 @@ pub struct Posed<'a> {
     pub offsets: &'a [f64],
     /// Edge direction vectors (unnormalised), world frame.
     pub edge_dirs: &'a [Vector3<f64>],
+    /// The two faces adjacent to each edge (the face holding the half-edge i→j, i < j, then the
+    /// one holding j→i): their normals bound the edge's arc on the Gauss map.
+    pub edge_faces: &'a [(u32, u32)],
 }
 
 /// Result of the separating-axis test.
@@ -84,11 +87,45 @@ fn axis(a: &Posed, b: &Posed, k: usize) -> Option<Vector3<f64>> {
     Some(c / n2.sqrt())
 }
 
+/// Do the Gauss-map arcs of an edge of A (adjacent outward face normals `a`, `b`, with
+/// `b_x_a` = b × a) and of an edge of B (normals `c`, `d` of B's faces, `d_x_c` = d × c) cross
+/// on the Minkowski difference A ⊕ (−B)? Only such edge pairs span a face of A ⊕ (−B), and the
+/// penetration depth (and any separating axis) is attained on a face of it (Gregorius, "The
+/// separating axis test between convex polyhedra", GDC 2013). B's arc enters negated, which
+/// flips the signs of c and d but not of d × c. The comparisons are inclusive, so a borderline
+/// pair is tested rather than missed (testing an extra axis never changes the minimum).
+#[inline(always)]
+fn is_minkowski_face(
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    b_x_a: &Vector3<f64>,
+    c: &Vector3<f64>,
+    d: &Vector3<f64>,
+    d_x_c: &Vector3<f64>,
+) -> bool {
+    // with c' = −c, d' = −d: c'·(b×a) = −c·(b×a), d'·(b×a) = −d·(b×a), a·(d'×c') = a·(d×c)
+    let cba = -c.dot(b_x_a);
+    let dba = -d.dot(b_x_a);
+    let adc = a.dot(d_x_c);
+    let bdc = b.dot(d_x_c);
+    cba * dba <= 0.0 && adc * bdc <= 0.0 && cba * bdc >= 0.0
+}
+
+/// Most edges handled with the Gauss-map arcs of B precomputed on the stack.
+const STACK_EDGES: usize = 32;
+
 /// [`penetration`] with separating-axis caching (temporal coherence): `hint` holds the index of
 /// the axis that separated the pair last time; it is tried first, and updated when another axis
-/// separates. Touching or separated neighbours then cost one axis test per step. Overlaps up
-/// to `eps_m` count as touching (blocks of one grain share faces exactly; in their own principal
-/// frames the shared vertices differ by round-off).
+/// separates (or when the pair only touches: the axis of the minimum overlap). Touching or
+/// separated neighbours then cost one axis test per step. Overlaps up to `eps_m` count as
+/// touching (blocks of one grain share faces exactly; in their own principal frames the shared
+/// vertices differ by round-off).
+///
+/// Only the faces of the Minkowski difference A ⊕ (−B) are tested: each face of A along its
+/// outward normal (B's support only: A's is the face's own offset), each face of B along its
+/// inward normal, and the edge pairs that pass [`is_minkowski_face`] (for two tetrahedra a
+/// handful of the 36). The minimum over these is the exact penetration depth, the same as over
+/// all 44 candidate axes with both orientations, which every other axis can only exceed.
 pub fn penetration_cached(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> Option<Penetration> {
     if let Some(ax) = axis(a, b, *hint as usize) {
         let (pos, neg) = overlaps_along(a, b, &ax);
@@ -97,31 +134,66 @@ pub fn penetration_cached(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> O
         }
     }
     let mut best = Penetration { depth: f64::INFINITY, normal: Vector3::zeros() };
-    let mut k = 0u32;
-    for n in a.normals.iter().chain(b.normals.iter()) {
-        let (pos, neg) = overlaps_along(a, b, n);
-        if pos <= eps_m || neg <= eps_m {
-            *hint = k;
+    let mut best_k = 0u32;
+    let (na, nb) = (a.normals.len(), b.normals.len());
+    // faces of A: push B along +n by max_A(n) − min_B(n) = d − min_B(n)
+    for (k, (n, d)) in a.normals.iter().zip(a.offsets).enumerate() {
+        let bmin = b.verts.iter().fold(f64::INFINITY, |m, v| m.min(n.dot(&v.coords)));
+        let pos = d - bmin;
+        if pos <= eps_m {
+            *hint = k as u32;
             return None;
         }
         if pos < best.depth {
             best = Penetration { depth: pos, normal: *n };
+            best_k = k as u32;
+        }
+    }
+    // faces of B: push B along −n by max_B(n) − min_A(n) = d − min_A(n)
+    for (k, (n, d)) in b.normals.iter().zip(b.offsets).enumerate() {
+        let amin = a.verts.iter().fold(f64::INFINITY, |m, v| m.min(n.dot(&v.coords)));
+        let neg = d - amin;
+        if neg <= eps_m {
+            *hint = (na + k) as u32;
+            return None;
         }
         if neg < best.depth {
             best = Penetration { depth: neg, normal: -n };
+            best_k = (na + k) as u32;
         }
-        k += 1;
     }
-    // edge pairs: test along the unnormalised cross product c; normalise only a new best
-    for ea in a.edge_dirs {
+    // Gauss-map arcs of B's edges (d × c of its two faces), once per call
+    let arc_b = |j: usize| {
+        let (f1, f2) = b.edge_faces[j];
+        b.normals[f2 as usize].cross(&b.normals[f1 as usize])
+    };
+    let mut arcs = [Vector3::zeros(); STACK_EDGES];
+    let stacked = b.edge_dirs.len() <= STACK_EDGES;
+    if stacked {
+        for (j, w) in arcs.iter_mut().enumerate().take(b.edge_dirs.len()) {
+            *w = arc_b(j);
+        }
+    }
+    // edge pairs spanning a Minkowski face: test along the unnormalised cross product c,
+    // normalise only a new best
+    let nbe = b.edge_dirs.len();
+    for (ia, ea) in a.edge_dirs.iter().enumerate() {
+        let (f1, f2) = a.edge_faces[ia];
+        let (an, bn) = (a.normals[f1 as usize], a.normals[f2 as usize]);
+        let b_x_a = bn.cross(&an);
         let la = ea.norm_squared();
-        for eb in b.edge_dirs {
+        for (ib, eb) in b.edge_dirs.iter().enumerate() {
+            let (g1, g2) = b.edge_faces[ib];
+            let d_x_c = if stacked { arcs[ib] } else { arc_b(ib) };
+            if !is_minkowski_face(&an, &bn, &b_x_a, &b.normals[g1 as usize], &b.normals[g2 as usize], &d_x_c) {
+                continue;
+            }
             let c = ea.cross(eb);
             let n2 = c.norm_squared();
             if n2 <= 1e-12 * la * eb.norm_squared() {
-                k += 1;
                 continue;
             }
+            let k = (na + nb + ia * nbe + ib) as u32;
             let (pos, neg) = overlaps_along(a, b, &c);
             let eps2 = eps_m * eps_m * n2;
             if pos <= 0.0 || neg <= 0.0 || pos * pos <= eps2 || neg * neg <= eps2 {
@@ -136,8 +208,57 @@ pub fn penetration_cached(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> O
                 } else {
                     Penetration { depth: neg / len, normal: -c / len }
                 };
+                best_k = k;
             }
-            k += 1;
+        }
+    }
+    if best.depth <= eps_m {
+        // touching: the axis of the minimum overlap ends the next step's test at once
+        *hint = best_k;
+        return None;
+    }
+    Some(best)
+}
+
+/// The previous, unpruned test over all face normals (both orientations) and all edge pairs:
+/// the reference the pruned [`penetration_cached`] is checked against.
+#[cfg(test)]
+pub fn penetration_all_axes(a: &Posed, b: &Posed) -> Option<Penetration> {
+    let mut best = Penetration { depth: f64::INFINITY, normal: Vector3::zeros() };
+    for n in a.normals.iter().chain(b.normals.iter()) {
+        let (pos, neg) = overlaps_along(a, b, n);
+        if pos <= 0.0 || neg <= 0.0 {
+            return None;
+        }
+        if pos < best.depth {
+            best = Penetration { depth: pos, normal: *n };
+        }
+        if neg < best.depth {
+            best = Penetration { depth: neg, normal: -n };
+        }
+    }
+    // edge pairs: test along the unnormalised cross product c; normalise only a new best
+    for ea in a.edge_dirs {
+        let la = ea.norm_squared();
+        for eb in b.edge_dirs {
+            let c = ea.cross(eb);
+            let n2 = c.norm_squared();
+            if n2 <= 1e-12 * la * eb.norm_squared() {
+                continue;
+            }
+            let (pos, neg) = overlaps_along(a, b, &c);
+            if pos <= 0.0 || neg <= 0.0 {
+                return None;
+            }
+            let m = pos.min(neg);
+            if m * m < best.depth * best.depth * n2 {
+                let len = n2.sqrt();
+                best = if pos <= neg {
+                    Penetration { depth: pos / len, normal: c / len }
+                } else {
+                    Penetration { depth: neg / len, normal: -c / len }
+                };
+            }
         }
     }
     Some(best)
@@ -193,10 +314,36 @@ fn clip(s: &mut Scratch, n: &Vector3<f64>, d: f64) {
     std::mem::swap(p, q);
 }
 
+/// Capacity of the stack polygons of [`overlap_volume`] (a face of k vertices clipped by m
+/// planes has at most k + m vertices; larger cases take the `Vec` path).
+const POLY_CAP: usize = 16;
+
+/// Clip polygon `src` (signed plane distances `dist`, same length) by the half-space dist ≤ 0
+/// into `dst`; returns the new length. The same points as [`clip`] computes.
+#[inline]
+fn clip_into(src: &[Point3<f64>], dist: &[f64], dst: &mut [Point3<f64>; POLY_CAP]) -> usize {
+    let len = src.len();
+    let mut m = 0usize;
+    for i in 0..len {
+        // edge i → i+1, in the order [`clip`] writes its points
+        let n = if i + 1 == len { 0 } else { i + 1 };
+        let (dc, dn) = (dist[i], dist[n]);
+        if dc <= 0.0 {
+            dst[m] = src[i];
+            m += 1;
+        }
+        if (dc < 0.0 && dn > 0.0) || (dc > 0.0 && dn < 0.0) {
+            let t = dc / (dc - dn);
+            dst[m] = src[i] + (src[n] - src[i]) * t;
+            m += 1;
+        }
+    }
+    m
+}
+
 /// Accumulate the fan tetrahedra of polygon `s.p` to reference `r`.
 #[inline]
-fn fan(s: &Scratch, r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
-    let p = &s.p;
+fn fan(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
     if p.len() < 3 {
         return;
     }
@@ -217,6 +364,8 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
     let mut vol = 0.0;
     let mut mom = Vector3::zeros();
     let mut bb = BoxAcc::new();
+    let mut poly = [[Point3::origin(); POLY_CAP]; 2];
+    let mut dist = [0.0f64; POLY_CAP];
     for (x, y, skip_coplanar) in [(a, b, false), (b, a, true)] {
         // signed distance of every vertex of x to every face plane of y, once: a face of x whose
         // vertices all lie outside one plane of y contributes nothing, and one whose vertices all
@@ -228,15 +377,22 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
         }
         'faces: for (fi, f) in x.faces.iter().enumerate() {
             let mut all_inside = true;
+            // planes some vertex of the face lies outside of (the only ones that can cut it)
+            let mut cut = 0u64;
             for k in 0..np {
                 let mut outside = true;
+                let mut any_out = false;
                 for &v in f {
-                    let dv = s.d[v as usize * np + k];
-                    outside &= dv > 0.0;
-                    all_inside &= dv <= 0.0;
+                    let out = s.d[v as usize * np + k] > 0.0;
+                    outside &= out;
+                    any_out |= out;
                 }
                 if outside {
                     continue 'faces;
+                }
+                all_inside &= !any_out;
+                if any_out && k < 64 {
+                    cut |= 1 << k;
                 }
             }
             if skip_coplanar {
@@ -246,6 +402,48 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
                         continue 'faces;
                     }
                 }
+            }
+            if f.len() + np <= POLY_CAP && np <= 64 {
+                // stack polygons; only the planes some vertex of the face lies outside of can cut
+                // it (a convex polygon inside a plane stays inside after any other clip), and the
+                // first cut reuses the vertex distances computed above
+                let mut len = f.len();
+                for (i, &v) in f.iter().enumerate() {
+                    poly[0][i] = x.verts[v as usize];
+                }
+                let mut cur = 0usize;
+                let mut first = true;
+                while cut != 0 {
+                    let k = cut.trailing_zeros() as usize;
+                    cut &= cut - 1;
+                    let (n, d) = (y.normals[k], y.offsets[k]);
+                    if first {
+                        for (i, &v) in f.iter().enumerate() {
+                            dist[i] = s.d[v as usize * np + k];
+                        }
+                        first = false;
+                    } else {
+                        for i in 0..len {
+                            dist[i] = n.dot(&poly[cur][i].coords) - d;
+                        }
+                    }
+                    let (src, dst) = if cur == 0 {
+                        let (l, r) = poly.split_at_mut(1);
+                        (&l[0], &mut r[0])
+                    } else {
+                        let (l, r) = poly.split_at_mut(1);
+                        (&r[0], &mut l[0])
+                    };
+                    len = clip_into(&src[..len], &dist[..len], dst);
+                    cur ^= 1;
+                    if len < 3 {
+                        continue 'faces;
+                    }
+                }
+                let pts = &poly[cur][..len];
+                bb.add(pts);
+                fan(pts, &r, &mut vol, &mut mom);
+                continue 'faces;
             }
             s.p.clear();
             s.p.extend(f.iter().map(|&v| x.verts[v as usize]));
@@ -258,7 +456,7 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
                 }
             }
             bb.add(&s.p);
-            fan(s, &r, &mut vol, &mut mom);
+            fan(&s.p, &r, &mut vol, &mut mom);
         }
     }
     let centroid = if vol > 0.0 { bb.clamp(r + mom / vol) } else { r };
@@ -322,7 +520,7 @@ pub fn halfspace_overlap(x: &Posed, p: &Point3<f64>, n: &Vector3<f64>, s: &mut S
             }
         }
         bb.add(&s.p);
-        fan(s, &r, &mut vol, &mut mom);
+        fan(&s.p, &r, &mut vol, &mut mom);
     }
     let centroid = if vol > 0.0 { bb.clamp(r + mom / vol) } else { r };
     OverlapVolume { volume: vol.max(0.0), centroid }
@@ -354,6 +552,20 @@ impl BoxAcc {
     }
 }
 
+/// For each edge (i, j), i < j, of a closed shape: the face holding the half-edge i→j and the
+/// one holding j→i.
+pub fn edge_faces(shape: &crate::body::Shape) -> Vec<(u32, u32)> {
+    let mut half: Vec<((u32, u32), u32)> = Vec::new();
+    for (fi, f) in shape.faces.iter().enumerate() {
+        for k in 0..f.len() {
+            half.push(((f[k], f[(k + 1) % f.len()]), fi as u32));
+        }
+    }
+    half.sort_unstable();
+    let face_of = |e: (u32, u32)| half.binary_search_by(|h| h.0.cmp(&e)).map(|k| half[k].1).unwrap_or(0);
+    shape.edges.iter().map(|&(i, j)| (face_of((i, j)), face_of((j, i)))).collect()
+}
+
 /// Owned world-frame copy of a shape (tests and setup; the simulator keeps these per body).
 #[derive(Debug, Clone, Default)]
 pub struct PosedBuf {
@@ -363,6 +575,7 @@ pub struct PosedBuf {
     pub offsets: Vec<f64>,
     pub edge_dirs: Vec<Vector3<f64>>,
     pub edges: Vec<(u32, u32)>,
+    pub edge_faces: Vec<(u32, u32)>,
 }
 
 impl PosedBuf {
@@ -374,6 +587,7 @@ impl PosedBuf {
             offsets: shape.offsets.clone(),
             edge_dirs: shape.edges.iter().map(|&(i, j)| shape.verts[j as usize] - shape.verts[i as usize]).collect(),
             edges: shape.edges.clone(),
+            edge_faces: edge_faces(shape),
         }
     }
 
@@ -407,6 +621,7 @@ impl PosedBuf {
             normals: &self.normals,
             offsets: &self.offsets,
             edge_dirs: &self.edge_dirs,
+            edge_faces: &self.edge_faces,
         }
     }
 }
@@ -521,7 +736,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(48))]
+        #![proptest_config(ProptestConfig::with_cases(64))]
         /// Depth from the SAT equals parry's GJK/EPA penetration depth.
         #[test]
         fn sat_depth_matches_parry_epa(dx in -0.6f64..0.6, dy in -0.6f64..0.6, dz in -0.6f64..0.6,
@@ -545,6 +760,37 @@ mod tests {
                 (None, Some(c)) => prop_assert!(c.dist > -1e-9, "sat separated, parry dist {}", c.dist),
                 (Some(p), None) => prop_assert!(p.depth < 1e-9),
                 _ => {}
+            }
+        }
+
+        /// The Minkowski-face pruned test gives the same depth and normal as the test over all
+        /// candidate axes (tetrahedra, and a tetrahedron against a cube), and agrees on separation.
+        #[test]
+        fn pruned_sat_equals_all_axes(dx in -0.9f64..0.9, dy in -0.9f64..0.9, dz in -0.9f64..0.9,
+                                      ax in -1.0f64..1.0, ay in -1.0f64..1.0, az in -1.0f64..1.0, ang in 0.0f64..3.1,
+                                      cube_b in proptest::bool::ANY) {
+            let t = tet();
+            let a = posed(&t, Isometry3::identity());
+            let rot = UnitQuaternion::from_scaled_axis(Vector3::new(ax, ay, az).normalize() * ang);
+            let shape_b = if cube_b { cube(0.7) } else { tet() };
+            let b = posed(&shape_b, Isometry3::from_parts(Translation3::new(dx, dy, dz), rot));
+            let mut hint = u32::MAX;
+            let pruned = penetration_cached(&a.posed(), &b.posed(), 0.0, &mut hint);
+            match (pruned, penetration_all_axes(&a.posed(), &b.posed())) {
+                (Some(p), Some(q)) => {
+                    prop_assert!((p.depth - q.depth).abs() <= 1e-12 * (1.0 + q.depth), "pruned {} all {}", p.depth, q.depth);
+                    prop_assert!((p.normal - q.normal).norm() < 1e-9 || (p.depth - q.depth).abs() < 1e-12,
+                                 "normals {:?} {:?}", p.normal, q.normal);
+                }
+                (None, None) => {
+                    // the cached axis separates the pair again
+                    let mut h2 = hint;
+                    prop_assert!(penetration_cached(&a.posed(), &b.posed(), 0.0, &mut h2).is_none() && h2 == hint);
+                    let ax = axis(&a.posed(), &b.posed(), hint as usize).unwrap();
+                    let (pos, neg) = overlaps_along(&a.posed(), &b.posed(), &ax);
+                    prop_assert!(pos <= 0.0 || neg <= 0.0);
+                }
+                (p, q) => prop_assert!(false, "pruned {:?} all {:?}", p, q),
             }
         }
 

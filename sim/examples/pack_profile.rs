@@ -1,0 +1,29 @@
+//! Fixed-length run of the bench pack for instruction-count profiling (valgrind callgrind):
+//! `cargo build --release -p bbm-sim --example pack_profile` then
+//! `valgrind --tool=callgrind target/release/examples/pack_profile N INFLATE STEPS`.
+//! Prints the contact evaluations and active contacts so before/after runs can be compared.
+
+#[path = "../benches/common/pack_scene.rs"]
+mod pack_scene;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |i: usize, d: f64| args.get(i).and_then(|s| s.parse::<f64>().ok()).unwrap_or(d);
+    let (n, inflate, steps) = (arg(1, 4.0) as usize, arg(2, 0.01), arg(3, 50.0) as u64);
+    let mut m = pack_scene::pack_model(n, inflate, 1);
+    m.watchdog_energy_factor = f64::INFINITY;
+    let c0 = m.contact_steps;
+    for _ in 0..steps {
+        m.step().unwrap();
+    }
+    let c = m.counts();
+    println!(
+        "{} blocks, {} steps, {:.0} evaluations/step, {} active, kinetic {:.6e} J, strain {:.6e} J",
+        m.bodies.len(),
+        steps,
+        (m.contact_steps - c0) as f64 / steps as f64,
+        c.active_linear,
+        m.energy.kinetic_j,
+        m.energy.strain_j
+    );
+}
