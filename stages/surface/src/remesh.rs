@@ -18,7 +18,7 @@
 //! [`crate::spatial::self_intersections`]) and refused if it would cross one. Where a coarse edge does not fit, the surface thus stays locally finer: the
 //! target is capped by the local feature size implicitly, and the result is always valid.
 
-use crate::spatial::{triangles_cross, TriangleGrid};
+use crate::spatial::{contacts, triangles_meet, TriangleGrid};
 use crate::{SurfaceError, TriMesh};
 use rayon::prelude::*;
 
@@ -151,9 +151,21 @@ fn boxes_overlap(a: &(V3, V3), b: &(V3, V3)) -> bool {
     (0..3).all(|k| a.0[k] <= b.1[k] && b.0[k] <= a.1[k])
 }
 
-fn shared(a: &[u32; 3], b: &[u32; 3]) -> usize {
-    a.iter().filter(|v| b.contains(v)).count()
+/// Smallest corner angle of a triangle, degrees (0 for a degenerate one).
+fn min_angle(p: &[V3; 3]) -> f64 {
+    let mut m = 180.0f64;
+    for k in 0..3 {
+        let (u, v) = (sub(p[(k + 1) % 3], p[k]), sub(p[(k + 2) % 3], p[k]));
+        m = m.min(len(cross(u, v)).atan2(dot(u, v)).to_degrees());
+    }
+    m
 }
+
+/// Triangles below this smallest angle (degrees) are reworked by the final quality pass.
+const QUALITY_DEG: f64 = 20.0;
+/// A relaxation or volume move may not leave a triangle below this angle (degrees) unless
+/// it was already worse.
+const MOVE_MIN_DEG: f64 = 10.0;
 
 /// A triangle's plane in floating point, for a quick separation test whose answer is certain
 /// (distances far above their rounding error); undecided cases go to the exact predicates.
@@ -225,6 +237,8 @@ struct Work {
     newt: Vec<NewTri>,
     /// Check every operation for crossings (the hash is kept only then).
     checked: bool,
+    /// Smallest angle (degrees) the triangles of a collapse must exceed (0: no requirement).
+    need_q: f64,
 }
 
 impl Work {
@@ -251,6 +265,7 @@ impl Work {
             cand: Vec::new(),
             newt: Vec::new(),
             checked: false,
+            need_q: 0.0,
         };
         w.rebuild_hash();
         w
@@ -373,7 +388,7 @@ impl Work {
         }
         for (k, (ti, pi)) in newt.iter().enumerate() {
             for (l, (tj, pj)) in newt.iter().enumerate().skip(k + 1) {
-                if shared(ti, tj) < 2 && boxes_overlap(&boxes[k], &boxes[l]) && triangles_cross(pi, pj) {
+                if boxes_overlap(&boxes[k], &boxes[l]) && triangles_meet(ti, pi, tj, pj) {
                     return true;
                 }
             }
@@ -390,10 +405,10 @@ impl Work {
                 continue;
             }
             for (k, (ti, pi)) in newt.iter().enumerate() {
-                if !boxes_overlap(&boxes[k], &bj) || shared(ti, &tj) >= 2 || planes[k].separates(ti, &tj, &pj) {
+                if !boxes_overlap(&boxes[k], &bj) || planes[k].separates(ti, &tj, &pj) {
                     continue;
                 }
-                if Plane::new(&pj).separates(&tj, ti, pi) || !triangles_cross(pi, &pj) {
+                if Plane::new(&pj).separates(&tj, ti, pi) || !triangles_meet(ti, pi, &tj, &pj) {
                     continue;
                 }
                 return true;
@@ -558,6 +573,9 @@ impl Work {
             newt.push((t, t.map(subst)));
         }
         self.newt = newt;
+        if self.need_q > 0.0 && self.newt.iter().any(|t| min_angle(&t.1) <= self.need_q) {
+            return false;
+        }
         !self.newt_cross(&[a, b], &[])
     }
 
@@ -643,6 +661,19 @@ impl Work {
         if dot(n1, n2) < self.cos_turn * len(n1) * len(n2) {
             return false;
         }
+        // No cap or needle for a better valence.
+        let q_new = min_angle(&[pa, pd, pc]).min(min_angle(&[pd, pb, pc]));
+        if q_new < 15.0 && q_new < min_angle(&[pa, pb, pc]).min(min_angle(&[pb, pa, pd])) {
+            return false;
+        }
+        self.flip_apply(a, b, f1, f2, c, d)
+    }
+
+    /// Replace faces (a, b, c), (b, a, d) by (a, d, c), (d, b, c) unless they would meet
+    /// another face.
+    #[allow(clippy::too_many_arguments)]
+    fn flip_apply(&mut self, a: u32, b: u32, f1: u32, f2: u32, c: u32, d: u32) -> bool {
+        let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.p[v as usize]);
         self.newt.clear();
         self.newt.push(([a, d, c], [pa, pd, pc]));
         self.newt.push(([d, b, c], [pd, pb, pc]));
@@ -662,6 +693,89 @@ impl Work {
             }
         }
         true
+    }
+
+    /// Flip a-b where that raises the smaller smallest angle of its two faces (by > 1°; only
+    /// where it is below 30°), the new edge's midpoint stays within L/20 (plus the old edge's
+    /// own distance) of the input surface and the new normals stay within the allowed turn of
+    /// the old faces' mean: removes caps and needles that valence flips left.
+    fn quality_flip(&mut self, a: u32, b: u32, target: &TriangleGrid, buf: &mut Vec<u32>) -> bool {
+        let Some((f1, f2, c, d)) = self.edge(a, b) else { return false };
+        if c == d || self.vf[a as usize].len() <= 3 || self.vf[b as usize].len() <= 3 {
+            return false;
+        }
+        let [pa, pb, pc, pd] = [a, b, c, d].map(|v| self.p[v as usize]);
+        let q_old = min_angle(&[pa, pb, pc]).min(min_angle(&[pb, pa, pd]));
+        if q_old >= 30.0 {
+            return false;
+        }
+        let q_new = min_angle(&[pa, pd, pc]).min(min_angle(&[pd, pb, pc]));
+        if q_new <= q_old + 1.0 {
+            return false;
+        }
+        self.neighbours(c, buf);
+        if buf.contains(&d) {
+            return false;
+        }
+        let (n1, n2) = (tri_n(pa, pd, pc), tri_n(pd, pb, pc));
+        let mean = add(self.normal(f1), self.normal(f2));
+        for n in [n1, n2] {
+            let ln = len(n);
+            if ln <= self.min_n || dot(n, mean) < self.cos_turn * ln * len(mean) {
+                return false;
+            }
+        }
+        let dist = |p: V3| target.closest_point(p).map_or(0.0, |c| len(sub(c.0, p)));
+        if dist(scale(add(pc, pd), 0.5)) > 0.05 * self.l + dist(scale(add(pa, pb), 0.5)) {
+            return false;
+        }
+        self.flip_apply(a, b, f1, f2, c, d)
+    }
+
+    /// Final quality pass: flips that raise the smallest angle, then collapses of the shortest
+    /// edge of every triangle below [`QUALITY_DEG`] (needles), each accepted only when every
+    /// triangle it makes beats the worst one it removes or changes, and each checked
+    /// against crossings like any other operation; repeated while anything changes.
+    fn cleanup(&mut self, target: &TriangleGrid, hi: f64) {
+        let (mut b1, mut b2) = (Vec::new(), Vec::new());
+        for _ in 0..8 {
+            let mut n = 0;
+            self.rebuild_hash();
+            for (a, b) in self.edges() {
+                if self.quality_flip(a, b, target, &mut b1) {
+                    n += 1;
+                }
+            }
+            self.pass += 1;
+            self.rebuild_hash();
+            for f in 0..self.tri.len() {
+                if !self.alive[f] {
+                    continue;
+                }
+                let t = self.tri[f];
+                let p = self.face_pos(f as u32);
+                if min_angle(&p) >= QUALITY_DEG {
+                    continue;
+                }
+                let k = (0..3)
+                    .min_by(|&i, &j| len(sub(p[i], p[(i + 1) % 3])).total_cmp(&len(sub(p[j], p[(j + 1) % 3]))))
+                    .unwrap_or(0);
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let worst = [a, b]
+                    .iter()
+                    .flat_map(|&v| self.vf[v as usize].iter())
+                    .map(|&g| min_angle(&self.face_pos(g)))
+                    .fold(180.0f64, f64::min);
+                self.need_q = worst;
+                if self.collapse(a, b, hi, &mut b1, &mut b2) {
+                    n += 1;
+                }
+                self.need_q = 0.0;
+            }
+            if n == 0 {
+                break;
+            }
+        }
     }
 
     fn vertex_normal(&self, v: u32) -> V3 {
@@ -690,6 +804,11 @@ impl Work {
             let nn = tri_n(pos[0], pos[1], pos[2]);
             let on = ref_n[f as usize];
             if len(nn) <= self.min_n || dot(on, nn) < self.cos_turn * len(on) * len(nn) {
+                ok = false;
+                break;
+            }
+            let q = min_angle(&pos);
+            if q < MOVE_MIN_DEG && q < min_angle(&self.face_pos(f)) {
                 ok = false;
                 break;
             }
@@ -833,12 +952,12 @@ pub fn isotropic_remesh(mesh: &TriMesh, target_edge_um: f64, opts: &RemeshOption
     if !opts.check_self_intersections {
         return Ok(out);
     }
-    let crossings = crate::spatial::self_intersections(&out).len();
+    let crossings = contacts(&out).len();
     if crossings == 0 {
         return Ok(out);
     }
     // Every operation keeps a clean surface clean, so the input must have crossed itself.
-    let input = crate::spatial::self_intersections(mesh).len();
+    let input = contacts(mesh).len();
     Err(SurfaceError::InvalidMesh(if input > 0 {
         format!(
             "the input surface intersects itself ({input} crossing triangle pairs); remeshing keeps such crossings; \
@@ -927,7 +1046,7 @@ fn guarded(w: &mut Work, step: Step) -> usize {
     let before = w.clone();
     w.checked = false;
     let n = step(w);
-    if crate::spatial::self_intersections(&w.to_mesh()).is_empty() {
+    if contacts(&w.to_mesh()).is_empty() {
         return n;
     }
     *w = before;
@@ -955,7 +1074,7 @@ fn optimistic(w: &mut Work, checks: bool, always: bool, round: &dyn Fn(&mut Work
     let before = w.clone();
     w.checked = false;
     round(w, &plain);
-    if crate::spatial::self_intersections(&w.to_mesh()).is_empty() {
+    if contacts(&w.to_mesh()).is_empty() {
         return;
     }
     *w = before;
@@ -970,6 +1089,10 @@ fn remesh_once(mesh: &TriMesh, target: &TriangleGrid, l: f64, turn_deg: f64, opt
     for _ in 0..opts.iterations {
         optimistic(&mut w, checks, always, &|w, run| iteration(w, target, lo, hi, run));
     }
+    // The quality pass runs checked (the surface is coarse by now, so checks are cheap).
+    w.checked = checks;
+    w.cleanup(target, hi);
+    w.checked = false;
     if opts.restore_volume {
         optimistic(&mut w, checks, always, &|w, run| {
             run(w, &|w| {

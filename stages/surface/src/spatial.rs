@@ -277,3 +277,134 @@ pub fn self_intersections(mesh: &TriMesh) -> Vec<(u32, u32)> {
     }
     out
 }
+
+fn sgn(x: f64) -> i8 {
+    if x > 0.0 {
+        1
+    } else if x < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+/// A 2D frame for coplanar tests: the axis of the largest normal component is dropped.
+fn drop_axis(t: &[[f64; 3]; 3]) -> usize {
+    let (u, v) = (sub(t[1], t[0]), sub(t[2], t[0]));
+    let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]].map(f64::abs);
+    if n[0] >= n[1] && n[0] >= n[2] {
+        0
+    } else if n[1] >= n[2] {
+        1
+    } else {
+        2
+    }
+}
+
+fn c2(p: [f64; 3], ax: usize) -> robust::Coord<f64> {
+    robust::Coord { x: p[(ax + 1) % 3], y: p[(ax + 2) % 3] }
+}
+
+fn o2(a: robust::Coord<f64>, b: robust::Coord<f64>, c: robust::Coord<f64>) -> i8 {
+    sgn(robust::orient2d(a, b, c))
+}
+
+fn on_seg(a: robust::Coord<f64>, b: robust::Coord<f64>, c: robust::Coord<f64>) -> bool {
+    c.x >= a.x.min(b.x) && c.x <= a.x.max(b.x) && c.y >= a.y.min(b.y) && c.y <= a.y.max(b.y)
+}
+
+fn seg_seg_2d(a: robust::Coord<f64>, b: robust::Coord<f64>, c: robust::Coord<f64>, d: robust::Coord<f64>) -> bool {
+    let (d1, d2, d3, d4) = (o2(c, d, a), o2(c, d, b), o2(a, b, c), o2(a, b, d));
+    if d1 * d2 < 0 && d3 * d4 < 0 {
+        return true;
+    }
+    (d1 == 0 && on_seg(c, d, a))
+        || (d2 == 0 && on_seg(c, d, b))
+        || (d3 == 0 && on_seg(a, b, c))
+        || (d4 == 0 && on_seg(a, b, d))
+}
+
+fn in_tri_2d(p: robust::Coord<f64>, t: [robust::Coord<f64>; 3]) -> bool {
+    let s = [o2(t[0], t[1], p), o2(t[1], t[2], p), o2(t[2], t[0], p)];
+    !(s.contains(&1) && s.contains(&-1))
+}
+
+/// Closed segment a-b meets closed triangle t (exact).
+fn seg_tri_closed(a: [f64; 3], b: [f64; 3], t: &[[f64; 3]; 3]) -> bool {
+    let oa = sgn(orient3d(c3(t[0]), c3(t[1]), c3(t[2]), c3(a)));
+    let ob = sgn(orient3d(c3(t[0]), c3(t[1]), c3(t[2]), c3(b)));
+    if oa * ob > 0 {
+        return false;
+    }
+    if oa == 0 && ob == 0 {
+        let ax = drop_axis(t);
+        let tt = t.map(|p| c2(p, ax));
+        let (a2, b2) = (c2(a, ax), c2(b, ax));
+        return in_tri_2d(a2, tt) || in_tri_2d(b2, tt) || (0..3).any(|k| seg_seg_2d(a2, b2, tt[k], tt[(k + 1) % 3]));
+    }
+    let s = [
+        sgn(orient3d(c3(a), c3(b), c3(t[0]), c3(t[1]))),
+        sgn(orient3d(c3(a), c3(b), c3(t[1]), c3(t[2]))),
+        sgn(orient3d(c3(a), c3(b), c3(t[2]), c3(t[0]))),
+    ];
+    !(s.contains(&1) && s.contains(&-1))
+}
+
+/// Whether two triangles of one surface (corner indices `ti`, `tj`, positions `pi`, `pj`) meet
+/// beyond what they share: the closed test of bbm-blocks' upfront surface check (touching and
+/// coplanar overlaps count, unlike [`triangles_cross`]). No shared corner: any edge of one
+/// meets the other; one shared corner: an edge opposite it meets the other triangle; a shared
+/// edge: the two are coplanar and folded onto each other.
+pub fn triangles_meet(ti: &[u32; 3], pi: &[[f64; 3]; 3], tj: &[u32; 3], pj: &[[f64; 3]; 3]) -> bool {
+    let sh: Vec<usize> = (0..3).filter(|&k| tj.contains(&ti[k])).collect();
+    match sh.len() {
+        0 => {
+            let sep = |p: &[[f64; 3]; 3], q: &[[f64; 3]; 3]| {
+                let s = q.map(|x| sgn(orient3d(c3(p[0]), c3(p[1]), c3(p[2]), c3(x))));
+                s.iter().all(|&v| v > 0) || s.iter().all(|&v| v < 0)
+            };
+            if sep(pi, pj) || sep(pj, pi) {
+                return false;
+            }
+            (0..3).any(|k| seg_tri_closed(pi[k], pi[(k + 1) % 3], pj) || seg_tri_closed(pj[k], pj[(k + 1) % 3], pi))
+        }
+        1 => {
+            let ki = sh[0];
+            let kj = (0..3).find(|&k| tj[k] == ti[ki]).unwrap_or(0);
+            seg_tri_closed(pi[(ki + 1) % 3], pi[(ki + 2) % 3], pj)
+                || seg_tri_closed(pj[(kj + 1) % 3], pj[(kj + 2) % 3], pi)
+        }
+        2 => {
+            let a = pi[(0..3).find(|&k| !tj.contains(&ti[k])).unwrap_or(0)];
+            let b = pj[(0..3).find(|&k| !ti.contains(&tj[k])).unwrap_or(0)];
+            let (s, t) = (pi[sh[0]], pi[sh[1]]);
+            if orient3d(c3(s), c3(t), c3(a), c3(b)) != 0.0 {
+                return false;
+            }
+            let ax = drop_axis(pi);
+            o2(c2(s, ax), c2(t, ax), c2(a, ax)) == o2(c2(s, ax), c2(t, ax), c2(b, ax))
+        }
+        _ => true,
+    }
+}
+
+/// Pairs of triangles (i < j) that meet beyond their shared corners/edge by
+/// [`triangles_meet`] (bbm-blocks' closed test), over a grid.
+pub fn contacts(mesh: &TriMesh) -> Vec<(u32, u32)> {
+    let grid = TriangleGrid::new(mesh, 0.0);
+    let mut out = Vec::new();
+    let mut cand = Vec::new();
+    for i in 0..mesh.triangles.len() {
+        let ti = mesh.triangles[i];
+        let pi = mesh.triangle(i);
+        let lo: [f64; 3] = std::array::from_fn(|k| pi.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min));
+        let hi: [f64; 3] = std::array::from_fn(|k| pi.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max));
+        grid.candidates(lo, hi, &mut cand);
+        for &j in &cand {
+            if (j as usize) > i && triangles_meet(&ti, &pi, &mesh.triangles[j as usize], &mesh.triangle(j as usize)) {
+                out.push((i as u32, j));
+            }
+        }
+    }
+    out
+}
