@@ -194,6 +194,39 @@ impl Delaunay {
         dt
     }
 
+    /// Insert more points into the triangulation (BRIO order, `seed`): they get ids
+    /// `n_input..n_input + new.len()` and the bounding vertices move after them, so the
+    /// result indexes like `Delaunay::new` of the concatenated points (the same tets: the
+    /// perturbed Delaunay triangulation does not depend on insertion order). The points must
+    /// lie within the bounding tetrahedron (within ~1e5 times the first points' extent).
+    /// Saves the full rebuild when the fill adds boundary-layer points.
+    pub fn insert_points(&mut self, new: &[[f64; 3]], seed: u64) {
+        let (n, m) = (self.n_input as u32, new.len() as u32);
+        if m == 0 {
+            return;
+        }
+        let bounding: Vec<[f64; 3]> = self.points.split_off(n as usize);
+        self.points.extend_from_slice(new);
+        self.points.extend(bounding);
+        for tv in self.tets.iter_mut() {
+            for v in tv.iter_mut() {
+                if *v >= n {
+                    *v += m;
+                }
+            }
+        }
+        self.n_input += m as usize;
+        let mut last = self.alive.iter().position(|&a| a).unwrap() as u32;
+        for i in brio_order(new, seed) {
+            let q = n + i;
+            match self.insert(q, last) {
+                Inserted::Done(t) => last = t,
+                Inserted::Duplicate => self.duplicates.push(q),
+            }
+        }
+        self.duplicates.sort_unstable();
+    }
+
     #[inline]
     fn p(&self, i: u32) -> &[f64; 3] {
         &self.points[i as usize]
@@ -440,6 +473,34 @@ mod tests {
         }
         let vol: f64 = tets.iter().map(|t| tet_volume(p(t[0]), p(t[1]), p(t[2]), p(t[3]))).sum();
         assert!((vol - hull_volume).abs() <= 1e-9 * hull_volume.abs().max(1e-300));
+    }
+
+    #[test]
+    fn inserted_points_give_a_delaunay_triangulation_of_all() {
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let a: Vec<[f64; 3]> = (0..200).map(|_| [rng.gen(), rng.gen(), rng.gen()]).collect();
+        let b: Vec<[f64; 3]> = (0..150).map(|_| [rng.gen::<f64>() * 0.8 + 0.1, rng.gen(), rng.gen()]).collect();
+        let mut dt = Delaunay::new(&a, 3);
+        dt.insert_points(&b, 3);
+        let mut all = a.clone();
+        all.extend_from_slice(&b);
+        assert_eq!(dt.n_input, all.len());
+        assert_eq!(&dt.points[..all.len()], &all[..]);
+        check(&all, &dt);
+        let key = |d: &Delaunay| {
+            let mut t: Vec<[u32; 4]> = d
+                .finite_tets()
+                .into_iter()
+                .map(|mut t| {
+                    t.sort_unstable();
+                    t
+                })
+                .collect();
+            t.sort_unstable();
+            t
+        };
+        assert_eq!(key(&dt), key(&Delaunay::new(&all, 3)));
     }
 
     #[test]

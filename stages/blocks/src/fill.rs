@@ -517,13 +517,18 @@ fn build(
     seed: u64,
     spacing: f64,
     steiner_budget: usize,
+    mut start: Option<Delaunay>,
 ) -> Result<Built, BlocksError> {
     const MAX_ROUNDS: usize = 40;
     for round in 0..MAX_ROUNDS {
         let ns = surf.vertices.len();
         let mut pts = surf.vertices.clone();
         pts.extend_from_slice(interior);
-        let dt = Delaunay::new(&pts, seed);
+        // `start`: the triangulation of exactly these points, when the caller has it.
+        let dt = match start.take() {
+            Some(d) => d,
+            None => Delaunay::new(&pts, seed),
+        };
         if let Some(&d) = dt.duplicates.first() {
             return Err(BlocksError::NotClosed { detail: format!("point {d} duplicates another vertex") });
         }
@@ -672,7 +677,7 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
         e => e,
     };
     let mut built =
-        build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget).map_err(with_shape)?;
+        build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget, None).map_err(with_shape)?;
 
     // Boundary layer: interior points keep `gap` from the surface, so blocks between the
     // surface and the first lattice layer get edges longer than the target. Split such edges
@@ -729,8 +734,12 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
                 break;
             }
             stats.boundary_layer_points += added.len();
-            interior.extend(added);
-            built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget)
+            interior.extend_from_slice(&added);
+            // Insert the new points into the triangulation instead of rebuilding it (the
+            // rebuilds were a third of a small grain's fill).
+            let mut dt = built.dt;
+            dt.insert_points(&added, o.seed);
+            built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget, Some(dt))
                 .map_err(with_shape)?;
         }
     }
@@ -784,8 +793,8 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
         for (v, q) in moved {
             interior[v - ns] = q;
         }
-        built =
-            build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget).map_err(with_shape)?;
+        built = build(&mut surf, &mut interior, &mut stats, o.seed, o.spacing_um, steiner_budget, None)
+            .map_err(with_shape)?;
         round += 1;
     };
     // Drop points used by no block (interior points cut off by recovery cannot be; keep all

@@ -163,9 +163,14 @@ fn read_grains(args: &Args) -> Result<Vec<Grain>> {
     }
 }
 
+/// Remesh targets (fractions of the first) of the retries of a grain that cannot be filled.
+/// The finer ones (0.4, 0.3) rescue knife-edged real CT grains (1 µm voxels at `--edge-um 5`)
+/// whose coarser remeshes all defeat recovery (docs/blocks.md).
+const RETRY_FACTORS: [f64; 5] = [0.8, 0.65, 0.5, 0.4, 0.3];
+
 /// Fill a grain; for labels input whose remeshed surface crosses itself or defeats boundary
-/// recovery (needle/cap triangles from the remesh, e.g. at the closed volume border), remesh
-/// the marching-cubes surface finer (0.8×, 0.65×, then 0.5× the target) and retry, saying so.
+/// recovery (needle/cap triangles from the remesh, knife-edge grains, the closed volume border),
+/// remesh the marching-cubes surface finer ([`RETRY_FACTORS`] of the target) and retry, saying so.
 fn fill_with_retry(g: &Grain, sizing: Sizing, base: &FillOptions) -> Result<(TetMesh, Option<String>)> {
     let e = match fill_sized(&g.mesh, sizing, base) {
         Ok(m) => return Ok((m, None)),
@@ -176,13 +181,18 @@ fn fill_with_retry(g: &Grain, sizing: Sizing, base: &FillOptions) -> Result<(Tet
         return Err(e.into());
     };
     let mut last = e;
-    for f in [0.8, 0.65, 0.5] {
+    for f in RETRY_FACTORS {
         let t = target * f;
         let Ok(s) = bbm_surface::remesh::isotropic_remesh(raw, t, &Default::default()) else {
             continue;
         };
         let mut o = base.clone();
         o.surface_edge_um = o.surface_edge_um.min(t / 0.85);
+        if f < 0.5 {
+            // Fine surfaces make many surface slivers; each perturbation round rebuilds the
+            // whole grain, so bound the work (what remains is reported in mesh.json).
+            o.perturb_rounds = o.perturb_rounds.min(2);
+        }
         match fill_sized(&s, sizing, &o) {
             Ok(m) => {
                 let w = format!(
@@ -326,8 +336,8 @@ fn run(args: Args) -> Result<()> {
     if !failed.is_empty() {
         let n = grains.len();
         let first = results.into_iter().find_map(|r| r.err()).unwrap();
-        let list: Vec<String> = failed.iter().take(20).map(|l| l.to_string()).collect();
-        let more = if failed.len() > 20 { ", ..." } else { "" };
+        let list: Vec<String> = failed.iter().map(|l| l.to_string()).collect();
+        let more = "";
         return Err(first.context(format!(
             "{} of {n} grains could not be filled (labels {}{more}); nothing was written; mesh the others with --labels",
             failed.len(),
