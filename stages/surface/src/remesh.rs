@@ -516,6 +516,35 @@ impl Work {
         true
     }
 
+    /// The sharpest crease (interior dihedral angle, degrees; 180 = flat) along the edges of
+    /// the triangles `ts`, each edge's other face taken from `ts` itself or else from the live
+    /// faces that have no corner in `replaced` (faces that `ts` stands for).
+    fn sharpest_crease(&self, ts: &[NewTri], replaced: &[u32]) -> f64 {
+        let mut m = 180.0f64;
+        for (t, pos) in ts {
+            let n = tri_n(pos[0], pos[1], pos[2]);
+            for k in 0..3 {
+                let (u, v) = (t[k], t[(k + 1) % 3]);
+                let has = |x: &[u32; 3]| (0..3).any(|i| x[i] == v && x[(i + 1) % 3] == u);
+                let o = match ts.iter().find(|x| has(&x.0)) {
+                    Some((_, q)) => tri_n(q[0], q[1], q[2]),
+                    None => match self.vf[v as usize].iter().find(|&&g| {
+                        let x = self.tri[g as usize];
+                        has(&x) && !x.iter().any(|c| replaced.contains(c))
+                    }) {
+                        Some(&g) => self.normal(g),
+                        None => continue,
+                    },
+                };
+                let c = dot(n, o) / (len(n) * len(o));
+                if c.is_finite() {
+                    m = m.min(180.0 - c.clamp(-1.0, 1.0).acos().to_degrees());
+                }
+            }
+        }
+        m
+    }
+
     /// Whether moving the faces of `vs` (except `skip`) by substituting `subst` keeps
     /// every normal within the allowed turn and non-degenerate.
     fn faces_ok(&self, vs: &[u32], skip: &[u32], subst: &dyn Fn(u32) -> V3) -> bool {
@@ -558,7 +587,11 @@ impl Work {
             return false;
         }
         let subst = |v: u32| if v == a || v == b { m } else { self.p[v as usize] };
-        if !self.faces_ok(&[a, b], &[f1, f2], &subst) {
+        // The quality pass (need_q > 0) moves vertices by a fraction of an edge to remove a
+        // needle, which can turn its neighbours' normals far (a needle across a thin rim):
+        // there it only refuses reversed or degenerate faces and any sharper crease.
+        let loose = self.need_q > 0.0;
+        if !loose && !self.faces_ok(&[a, b], &[f1, f2], &subst) {
             return false;
         }
         // The fan around the merged vertex must not cross the rest of the surface (thin parts,
@@ -573,8 +606,30 @@ impl Work {
             newt.push((t, t.map(subst)));
         }
         self.newt = newt;
-        if self.need_q > 0.0 && self.newt.iter().any(|t| min_angle(&t.1) <= self.need_q) {
-            return false;
+        if loose {
+            if self.newt.iter().any(|t| min_angle(&t.1) <= self.need_q) {
+                return false;
+            }
+            for (f, (_, pos)) in
+                self.vf[a as usize].iter().chain(&self.vf[b as usize]).filter(|&&f| f != f1 && f != f2).zip(&self.newt)
+            {
+                let (o, n) = (self.normal(*f), tri_n(pos[0], pos[1], pos[2]));
+                if len(n) <= self.min_n || dot(o, n) <= 0.0 {
+                    return false;
+                }
+            }
+            let old: Vec<NewTri> = self.vf[a as usize]
+                .iter()
+                .chain(&self.vf[b as usize])
+                .map(|&f| (self.tri[f as usize], self.face_pos(f)))
+                .collect();
+            let before = self.sharpest_crease(&old, &[]);
+            let newt = std::mem::take(&mut self.newt);
+            let after = self.sharpest_crease(&newt, &[a, b]);
+            self.newt = newt;
+            if after < before.min(30.0) {
+                return false;
+            }
         }
         !self.newt_cross(&[a, b], &[])
     }
@@ -729,6 +784,12 @@ impl Work {
         if dist(scale(add(pc, pd), 0.5)) > 0.05 * self.l + dist(scale(add(pa, pb), 0.5)) {
             return false;
         }
+        let before =
+            self.sharpest_crease(&[(self.tri[f1 as usize], [pa, pb, pc]), (self.tri[f2 as usize], [pb, pa, pd])], &[]);
+        let after = self.sharpest_crease(&[([a, d, c], [pa, pd, pc]), ([d, b, c], [pd, pb, pc])], &[]);
+        if after < before.min(30.0) {
+            return false;
+        }
         self.flip_apply(a, b, f1, f2, c, d)
     }
 
@@ -815,7 +876,16 @@ impl Work {
             newt.push((t, pos));
         }
         self.newt = newt;
-        if !ok || self.newt_cross(&[v], &[]) {
+        if !ok {
+            return false;
+        }
+        // No sharper crease than there was (or 30°): offsets along vertex normals and
+        // relaxation next to thin parts can fold two faces almost flat onto each other.
+        let newt = std::mem::take(&mut self.newt);
+        let old: Vec<NewTri> = newt.iter().map(|t| (t.0, t.0.map(|x| self.p[x as usize]))).collect();
+        let folds = self.sharpest_crease(&newt, &[v]) < self.sharpest_crease(&old, &[]).min(30.0);
+        self.newt = newt;
+        if folds || self.newt_cross(&[v], &[]) {
             return false;
         }
         self.p[v as usize] = q;
