@@ -23,10 +23,10 @@
 use crate::delaunay::{orient, Delaunay, FACE};
 use crate::error::BlocksError;
 use crate::geom::*;
+use crate::geom::{FastMap as HashMap, FastSet as HashSet};
 use bbm_surface::TriMesh;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::collections::{HashMap, HashSet};
 
 /// How to fill a grain.
 #[derive(Debug, Clone)]
@@ -145,7 +145,7 @@ pub fn check_closed(m: &TriMesh) -> Result<(), BlocksError> {
     if m.triangles.is_empty() {
         return Err(BlocksError::NotClosed { detail: "no triangles".into() });
     }
-    let mut e: HashSet<(u32, u32)> = HashSet::with_capacity(m.triangles.len() * 3);
+    let mut e: HashSet<(u32, u32)> = HashSet::with_capacity_and_hasher(m.triangles.len() * 3, Default::default());
     for t in &m.triangles {
         if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
             return Err(BlocksError::NotClosed { detail: format!("degenerate triangle {t:?}") });
@@ -245,7 +245,7 @@ fn surface_shape(m: &TriMesh) -> (f64, f64) {
 }
 
 fn directed_edges(m: &TriMesh) -> HashMap<(u32, u32), u32> {
-    let mut e = HashMap::with_capacity(m.triangles.len() * 3);
+    let mut e = HashMap::with_capacity_and_hasher(m.triangles.len() * 3, Default::default());
     for (i, t) in m.triangles.iter().enumerate() {
         for k in 0..3 {
             e.insert((t[k], t[(k + 1) % 3]), i as u32);
@@ -532,7 +532,7 @@ fn build(
         if let Some(&d) = dt.duplicates.first() {
             return Err(BlocksError::NotClosed { detail: format!("point {d} duplicates another vertex") });
         }
-        let mut faces: HashSet<[u32; 3]> = HashSet::with_capacity(dt.tets.len() * 2);
+        let mut faces: HashSet<[u32; 3]> = HashSet::with_capacity_and_hasher(dt.tets.len() * 2, Default::default());
         for (t, tv) in dt.tets.iter().enumerate() {
             if dt.alive[t] {
                 for f in FACE {
@@ -914,7 +914,7 @@ fn perturb(
                 let ldt = Delaunay::new(&lp, 3);
                 let gid = |i: u32| if i == qi { v as u32 } else { local[i as usize] };
                 let mut s = 180.0f64;
-                let mut faces: HashSet<[u32; 3]> = HashSet::new();
+                let mut faces: HashSet<[u32; 3]> = HashSet::default();
                 for t in ldt.finite_tets() {
                     if !t.iter().all(|i| in_region.contains(i)) {
                         continue;

@@ -56,25 +56,35 @@ pub fn face_normal(t: &[P3; 4], j: usize) -> P3 {
     cross(&sub(&t[f[1]], &t[f[0]]), &sub(&t[f[2]], &t[f[0]]))
 }
 
-/// The six dihedral angles of a tet, degrees.
-pub fn dihedral_angles_deg(t: &[P3; 4]) -> [f64; 6] {
-    let n: Vec<P3> = (0..4).map(|j| face_normal(t, j)).collect();
-    let mut out = [0.0; 6];
+/// Cosines of the six dihedral angles of a tet (1 where a face is degenerate).
+#[inline]
+fn dihedral_cosines(t: &[P3; 4]) -> [f64; 6] {
+    let n = [0, 1, 2, 3].map(|j| face_normal(t, j));
+    let l = n.map(|v| norm(&v));
+    let mut out = [1.0; 6];
     let mut k = 0;
     for i in 0..4 {
         for j in i + 1..4 {
-            let d = norm(&n[i]) * norm(&n[j]);
-            let c = if d > 0.0 { (-dot(&n[i], &n[j]) / d).clamp(-1.0, 1.0) } else { 1.0 };
-            out[k] = c.acos().to_degrees();
+            let d = l[i] * l[j];
+            if d > 0.0 {
+                out[k] = (-dot(&n[i], &n[j]) / d).clamp(-1.0, 1.0);
+            }
             k += 1;
         }
     }
     out
 }
 
-/// Smallest dihedral angle of a tet, degrees (0 for a flat tet).
+/// The six dihedral angles of a tet, degrees.
+pub fn dihedral_angles_deg(t: &[P3; 4]) -> [f64; 6] {
+    dihedral_cosines(t).map(|c| c.acos().to_degrees())
+}
+
+/// Smallest dihedral angle of a tet, degrees (0 for a flat tet). One `acos` of the largest
+/// cosine (acos is decreasing, so the same value as the smallest of the six angles); it is
+/// called for every candidate tet of every sliver move.
 pub fn min_dihedral_deg(t: &[P3; 4]) -> f64 {
-    dihedral_angles_deg(t).iter().cloned().fold(180.0, f64::min)
+    dihedral_cosines(t).iter().cloned().fold(-1.0, f64::max).acos().to_degrees()
 }
 
 /// The six edge lengths of a tet.
@@ -434,3 +444,39 @@ mod tests {
         assert!((q[0] - 0.5).abs() < 1e-12 && (q[1] - 0.5).abs() < 1e-12);
     }
 }
+
+/// Multiply-rotate hasher for the integer keys (vertex ids, sorted face triples) of the fill's
+/// hash maps: SipHash was ~8 % of a small grain's fill. Not DoS-resistant (keys are ours).
+#[derive(Default, Clone, Copy)]
+pub struct IdHasher(u64);
+
+impl std::hash::Hasher for IdHasher {
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for c in bytes.chunks(8) {
+            let mut b = [0u8; 8];
+            b[..c.len()].copy_from_slice(c);
+            self.write_u64(u64::from_le_bytes(b));
+        }
+    }
+    #[inline]
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    #[inline]
+    fn write_u32(&mut self, i: u32) {
+        self.write_u64(i as u64);
+    }
+    #[inline]
+    fn write_usize(&mut self, i: usize) {
+        self.write_u64(i as u64);
+    }
+}
+
+/// Hash map / set with [`IdHasher`] (deterministic iteration order for the same inserts).
+pub type FastMap<K, V> = std::collections::HashMap<K, V, std::hash::BuildHasherDefault<IdHasher>>;
+pub type FastSet<K> = std::collections::HashSet<K, std::hash::BuildHasherDefault<IdHasher>>;

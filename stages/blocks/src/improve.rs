@@ -19,8 +19,8 @@
 
 use crate::delaunay::orient;
 use crate::geom::*;
+use crate::geom::{FastMap as HashMap, FastSet as HashSet};
 use rand::{Rng, SeedableRng};
-use std::collections::{HashMap, HashSet};
 
 const NONE: u32 = u32::MAX;
 
@@ -386,7 +386,7 @@ pub fn flip_slivers(
     surface: &HashSet<[u32; 3]>,
     min_deg: f64,
 ) -> FlipStats {
-    let mut surface_edges: HashSet<(u32, u32)> = HashSet::new();
+    let mut surface_edges: HashSet<(u32, u32)> = HashSet::default();
     for f in surface {
         for (a, b) in [(f[0], f[1]), (f[1], f[2]), (f[0], f[2])] {
             surface_edges.insert((a.min(b), a.max(b)));
@@ -396,7 +396,7 @@ pub fn flip_slivers(
         p: std::mem::take(points),
         tets: Vec::with_capacity(tets.len() + 64),
         alive: Vec::new(),
-        faces: HashMap::new(),
+        faces: HashMap::default(),
         cavity_faces_cache: None,
     };
     for t in tets.iter() {
@@ -558,7 +558,7 @@ mod tests {
         };
         let v0 = vol(&p, &tets);
         // Boundary faces of the three tets count as surface: they must be kept.
-        let mut surface = HashSet::new();
+        let mut surface = HashSet::default();
         for t in &tets {
             surface.insert(key(t[0], t[2], t[3]));
             surface.insert(key(t[1], t[2], t[3]));
