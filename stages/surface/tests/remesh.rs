@@ -2,7 +2,7 @@
 
 mod common;
 use bbm_surface::remesh::{isotropic_remesh, RemeshOptions};
-use bbm_surface::spatial::{self_intersections, TriangleGrid};
+use bbm_surface::spatial::{contacts, self_intersections, TriangleGrid};
 use bbm_surface::{grain_surface, SurfaceOptions, TriMesh};
 use common::*;
 
@@ -110,6 +110,8 @@ fn assert_valid_remesh(g: &bbm_surface::GrainSurface, edge_um: f64, ro: &RemeshO
     assert_eq!(r.degenerate_triangles(0.0), 0, "{what}");
     assert_eq!(r.duplicate_triangles(), 0, "{what}");
     assert!(self_intersections(&r).is_empty(), "{what}: self-intersections");
+    // bbm-blocks' closed test: touching and coplanar overlaps (folds on a flat cap) count too.
+    assert!(contacts(&r).is_empty(), "{what}: triangles touching or overlapping");
     let dv = r.signed_volume() / g.enclosed_volume_um3 - 1.0;
     assert!(dv.abs() <= 0.005, "{what}: volume change {dv:.4} > 0.5%");
     r
@@ -192,6 +194,45 @@ fn coarse_remesh_of_a_column3_grain_at_4_95um_voxels_does_not_self_intersect_or_
         let d1 = r.vertices.iter().map(|&p| to_mc.closest_point(p).unwrap().2).fold(0.0, f64::max);
         let d2 = g.mesh.vertices.iter().step_by(7).map(|&p| to_r.closest_point(p).unwrap().2).fold(0.0, f64::max);
         assert!(d1.max(d2) <= edge / 4.0, "{what}: Hausdorff {d1:.1} / {d2:.1} um > edge / 4");
+    }
+}
+
+/// Sharpest crease (interior dihedral angle between faces sharing an edge), degrees.
+fn sharpest_crease_deg(m: &TriMesh) -> f64 {
+    let mut by_edge = std::collections::HashMap::new();
+    let mut cmin = 180.0f64;
+    for (t, tri) in m.triangles.iter().enumerate() {
+        let n = m.triangle_normal2(t);
+        for k in 0..3 {
+            let key = (tri[k].min(tri[(k + 1) % 3]), tri[k].max(tri[(k + 1) % 3]));
+            if let Some(o) = by_edge.insert(key, n) {
+                let o: [f64; 3] = o;
+                let c = (0..3).map(|i| o[i] * n[i]).sum::<f64>()
+                    / ((0..3).map(|i| o[i] * o[i]).sum::<f64>() * (0..3).map(|i| n[i] * n[i]).sum::<f64>()).sqrt();
+                cmin = cmin.min(180.0 - c.clamp(-1.0, 1.0).acos().to_degrees());
+            }
+        }
+    }
+    cmin
+}
+
+#[test]
+fn remesh_of_a_real_ct_grain_capped_at_the_volume_border_has_no_needles_caps_or_folds() {
+    // Grain 9 of the real sand CT volume (heprom/pymicro sand_200x200x100, MIT, © 2013-2019
+    // Henry Proudhon; 1 µm voxels, `bbm-segment` defaults), cut by the z = 0 border and capped
+    // there. Remeshed to 4.25 µm (bbm-mesh --edge-um 5) it kept triangles of 0.01° and folded
+    // faces flat onto each other on the cap (coplanar overlaps the strict crossing test missed,
+    // caught only by bbm-blocks' closed test); bbm-blocks could not fill it.
+    let v = read_rle(include_bytes!("data/sand-pymicro-grain9-1um.rle"));
+    let g = grain_surface(&v, 1, &SurfaceOptions { close_border: true, ..SurfaceOptions::default() }).unwrap();
+    assert!(g.touches_border);
+    for edge in [4.25, 5.0] {
+        let what = format!("real CT grain 9 at {edge} um");
+        let r = assert_valid_remesh(&g, edge, &RemeshOptions::default(), &what);
+        let (a, c) = (min_angle_deg(&r), sharpest_crease_deg(&r));
+        eprintln!("{what}: {} triangles, smallest angle {a:.2} deg, sharpest crease {c:.1} deg", r.triangles.len());
+        assert!(a >= 10.0, "{what}: smallest angle {a:.2} deg");
+        assert!(c >= 20.0, "{what}: sharpest crease {c:.1} deg");
     }
 }
 
