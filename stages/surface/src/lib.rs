@@ -363,7 +363,7 @@ fn surface_in_box(
         known = Some((v, a));
         mesh
     };
-    let topo = mesh.topology();
+    let topo = if opts.close_border { mesh.topology_closed_by_construction() } else { mesh.topology() };
     let (volume, area) = known.unwrap_or_else(|| mesh.volume_area());
     let sphericity =
         if area > 0.0 { std::f64::consts::PI.cbrt() * (6.0 * volume.max(0.0)).powf(2.0 / 3.0) / area } else { 0.0 };

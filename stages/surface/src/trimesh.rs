@@ -270,6 +270,33 @@ impl TriMesh {
         topo
     }
 
+    /// [`topology`](Self::topology) of a surface that is a closed, consistently oriented
+    /// manifold by construction (our marching cubes on a closed padded box, docs/mesh.md:
+    /// every grid-edge vertex is welded and its cube discs chain into one cycle): then
+    /// E = 3F/2 and only the components need counting (one union–find pass instead of the
+    /// per-vertex link walk). Debug builds (every test) verify it against the full count.
+    /// Falls back to the full count when F is odd (which no closed surface has).
+    pub fn topology_closed_by_construction(&self) -> MeshTopology {
+        if !self.triangles.len().is_multiple_of(2) {
+            return self.topology();
+        }
+        let edges = self.triangles.len() * 3 / 2;
+        let mut d = Dsu::new(self.vertices.len());
+        for t in &self.triangles {
+            d.union(t[0], t[1]);
+            d.union(t[0], t[2]);
+        }
+        let components = (0..self.vertices.len() as u32).filter(|&v| d.0[v as usize] == v).count();
+        let t = MeshTopology {
+            edges,
+            components,
+            euler_characteristic: self.vertices.len() as i64 - edges as i64 + self.triangles.len() as i64,
+            ..MeshTopology::default()
+        };
+        debug_assert_eq!(t, self.topology(), "marching-cubes surface not closed by construction");
+        t
+    }
+
     /// Component id of each triangle (connected through shared vertices, ids in order of
     /// first appearance) and the number of components.
     pub fn components(&self) -> (Vec<u32>, usize) {
