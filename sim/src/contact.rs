@@ -211,11 +211,25 @@ pub struct Contact {
     pub out: ContactOut,
     /// Index of the axis that last separated the pair (narrow-phase cache).
     pub sep_axis: u32,
+    /// The bond broke while the linear part in parallel was held off (the default
+    /// `active_on_bonded_faces: false`): the next narrow-phase evaluation finds the compressed
+    /// overlap the bond carried, and the linear contact would start with ½ N d of elastic energy
+    /// that no work paid for. That energy is booked (negative) in the contact residual, so the
+    /// balance shows the model's switch instead of an unexplained error (docs/sim.md §4).
+    pub fresh_break: bool,
 }
 
 impl Contact {
     pub fn new(a: u32, b: u32) -> Self {
-        Contact { a, b, bond: None, linear: LinearState::default(), out: ContactOut::default(), sep_axis: 0 }
+        Contact {
+            a,
+            b,
+            bond: None,
+            linear: LinearState::default(),
+            out: ContactOut::default(),
+            sep_axis: 0,
+            fresh_break: false,
+        }
     }
 
     pub fn has_intact_bond(&self) -> bool {
@@ -289,6 +303,7 @@ pub fn evaluate(
         c.out.evaluated = true;
         if let BondOutcome::Broken { mode, released_energy_j } = outcome {
             c.out.broke = Some(BreakEvent { mode, released_energy_j, point: g.point });
+            c.fresh_break = !c.linear.active;
         }
         let depth = -g.gap_m;
         if linear_on_bonded_faces && depth > 0.0 {
@@ -325,6 +340,7 @@ pub fn evaluate(
     }
     // ---- UNBONDED (or broken-bond) PATH: narrow phase ----
     c.out.evaluated = true;
+    let fresh_break = std::mem::take(&mut c.fresh_break);
     let scale = a.enclosing_radius_m.min(b.enclosing_radius_m);
     let Some(pen) = penetration_cached(&a.posed, &b.posed, 1e-12 * scale, &mut c.sep_axis) else {
         c.out.residual_j = c.linear.deactivate();
@@ -348,7 +364,12 @@ pub fn evaluate(
     let vb = b.velocity + b.omega.cross(&(p - xb));
     let du = (vb - va) * dt;
     let spin = 0.5 * (a.omega + b.omega).dot(&pen.normal) * dt;
+    let was_active = c.linear.active;
     c.out.slip_j = linear_update(&mut c.linear, pen.normal, p, pen.depth, area, kn, ks, lp.friction, du, spin);
+    if fresh_break && !was_active {
+        // the start-up energy ½ N d of an overlap the bond carried (field docs): model-made
+        c.out.residual_j = -0.5 * c.linear.normal_force_n * pen.depth;
+    }
     let f = pen.normal * c.linear.normal_force_n + c.linear.shear_force_n;
     c.out.force_on_b = f;
     c.out.torque_on_b = (p - xb).cross(&f);

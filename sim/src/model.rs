@@ -77,6 +77,7 @@ fn bond_step(
     let outcome = bond.update(&kin);
     if let BondOutcome::Broken { mode, released_energy_j } = outcome {
         sums.broke.push((index as u32, crate::contact::BreakEvent { mode, released_energy_j, point: g.point }));
+        c.fresh_break = true;
         c.out = Default::default();
         return Scatter::default();
     }
@@ -268,11 +269,13 @@ pub struct Model {
     rotm: Vec<Matrix3<f64>>,
     /// Per-body energy terms of the last integration (damping, body work, boundary work, kinetic),
     /// kept to avoid an allocation per step.
-    per_body: Vec<[f64; 4]>,
+    per_body: Vec<[f64; 5]>,
     pub walls: Vec<Wall>,
     /// Block–wall linear states, body-major (`body * walls.len() + wall`).
     pub wall_states: Vec<LinearState>,
     wall_out: Vec<WallOut>,
+    /// The half-step contact work added to `energy.strain_j` by the last integration, J.
+    half_step_j: f64,
     /// Force exerted by each wall on the blocks this step, N.
     pub wall_force: Vec<Vector3<f64>>,
     pub params: Params,
@@ -412,6 +415,7 @@ impl Model {
             indexed_len: usize::MAX,
             rotm: vec![Matrix3::identity(); n],
             per_body: Vec::new(),
+            half_step_j: 0.0,
             wall_force: vec![Vector3::zeros(); nw],
             walls,
             wall_states: vec![LinearState::default(); n * nw],
@@ -881,12 +885,13 @@ impl Model {
         let h = if self.step == 0 { 0.5 * dt } else { dt };
         let alpha = self.params.damping;
         let g = self.params.gravity;
-        // per-body (damping, body work, boundary work of prescribed bodies, kinetic)
+        // per-body (damping, body work, boundary work of prescribed bodies, kinetic, half-step
+        // contact work −½ F_c·Δx − ½ T_c·Δθ over the coming drift)
         let mut per = std::mem::take(&mut self.per_body);
-        per.resize(self.bodies.len(), [0.0; 4]);
+        per.resize(self.bodies.len(), [0.0; 5]);
         self.pool.install(|| {
             self.bodies.par_iter_mut().zip(per.par_iter_mut()).with_min_len(64).for_each(|(b, e)| {
-                *e = [0.0; 4];
+                *e = [0.0; 5];
                 match b.fix {
                     Fix::Fixed => {
                         b.velocity = Vector3::zeros();
@@ -897,6 +902,7 @@ impl Model {
                         b.velocity = v;
                         b.ang_mom_body = Vector3::zeros();
                         e[2] = -b.force.dot(&v) * dt;
+                        e[4] = -0.5 * b.force.dot(&v) * dt;
                         b.pose.translation.vector += v * dt;
                         return;
                     }
@@ -923,6 +929,8 @@ impl Model {
                 let mut q = b.pose.rotation;
                 free_rotation(&mut q, &mut b.ang_mom_body, &b.inv_inertia, dt);
                 b.pose.rotation = q;
+                let w_new = q * b.ang_mom_body.component_mul(&b.inv_inertia);
+                e[4] = -0.5 * (b.force.dot(&v_new) + b.torque.dot(&w_new)) * dt;
                 e[3] = b.kinetic_energy_j();
             });
         });
@@ -930,21 +938,31 @@ impl Model {
         let mut body_w = 0.0;
         let mut bound = 0.0;
         let mut ke = 0.0;
+        let mut half = 0.0;
         for e in &per {
             damp += e[0];
             body_w += e[1];
             bound += e[2];
             ke += e[3];
+            half += e[4];
         }
         self.per_body = per;
         for (w, f) in self.walls.iter_mut().zip(&self.wall_force) {
             bound += f.dot(&w.velocity) * dt;
+            half += 0.5 * f.dot(&w.velocity) * dt;
             w.advance(dt);
         }
         self.energy.damping_j += damp;
         self.energy.body_work_j += body_w;
         self.energy.boundary_work_j += bound;
         self.energy.kinetic_j = ke;
+        // Strain energy at the kinetic energy's time level t+½: the contacts' stored energy at x^t
+        // plus the work their forces F^t take over the first half of the coming drift. Kinetic
+        // energy (mid-step velocities) and boundary work (F^t·v_w Δt) already reach t+½; without
+        // this term the balance lags by ½ F^t·Δu per contact, which is the whole error of a fast
+        // monotonic load (docs/sim.md §6).
+        self.energy.strain_j += half;
+        self.half_step_j = half;
     }
 
     /// One explicit cycle. Fails with [`SimError::Unstable`] when the motion blows up.
@@ -988,7 +1006,9 @@ impl Model {
                 b.velocity.norm()
             )));
         }
-        let stored = e.kinetic_j + e.strain_j + e.bond_strain_j;
+        // the state at x^t, without the half-step term (in an unstable mode, F^t·Δx^{t+½} cancels
+        // the strain energy, which would hide the blow-up)
+        let stored = e.kinetic_j + (e.strain_j - self.half_step_j) + e.bond_strain_j;
         let input = self.input_peak_j;
         if self.step > 2 && input > 0.0 && stored > self.watchdog_energy_factor * input {
             return Err(unstable(format!(
