@@ -335,13 +335,17 @@ fn run(args: Args) -> Result<()> {
     let failed: Vec<u32> = grains.iter().zip(&results).filter(|(_, r)| r.is_err()).map(|(g, _)| g.label).collect();
     if !failed.is_empty() {
         let n = grains.len();
-        let first = results.into_iter().find_map(|r| r.err()).unwrap();
+        let mut errs = results.into_iter().filter_map(|r| r.err());
+        let first = errs.next().unwrap();
+        // Every failed grain with its reason, not only the first.
+        let rest: String = errs.map(|e| format!("\n  {e:#}")).collect();
         let list: Vec<String> = failed.iter().map(|l| l.to_string()).collect();
-        let more = "";
         return Err(first.context(format!(
-            "{} of {n} grains could not be filled (labels {}{more}); nothing was written; mesh the others with --labels",
+            "{} of {n} grains could not be filled (labels {}); nothing was written; mesh the others with --labels{}{}",
             failed.len(),
-            list.join(", ")
+            list.join(", "),
+            if rest.is_empty() { "" } else { "\nthe others:" },
+            rest
         )));
     }
     for (g, r) in grains.iter_mut().zip(results) {
