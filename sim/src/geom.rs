@@ -319,26 +319,35 @@ fn clip(s: &mut Scratch, n: &Vector3<f64>, d: f64) {
 const POLY_CAP: usize = 16;
 
 /// Clip polygon `src` (signed plane distances `dist`, same length) by the half-space dist ≤ 0
-/// into `dst`; returns the new length. The same points as [`clip`] computes.
+/// into `dst`; returns the new length. The same cyclic polygon as [`clip`] computes (started at the
+/// closing edge, without the index wrap-around).
 #[inline]
 fn clip_into(src: &[Point3<f64>], dist: &[f64], dst: &mut [Point3<f64>; POLY_CAP]) -> usize {
-    let len = src.len();
-    let mut m = 0usize;
-    for i in 0..len {
-        // edge i → i+1, in the order [`clip`] writes its points
-        let n = if i + 1 == len { 0 } else { i + 1 };
-        let (dc, dn) = (dist[i], dist[n]);
-        if dc <= 0.0 {
-            dst[m] = src[i];
-            m += 1;
-        }
-        if (dc < 0.0 && dn > 0.0) || (dc > 0.0 && dn < 0.0) {
-            let t = dc / (dc - dn);
-            dst[m] = src[i] + (src[n] - src[i]) * t;
-            m += 1;
-        }
+    let len = src.len().min(dist.len());
+    if len == 0 {
+        return 0;
     }
-    m
+    // edges (prev → cur), starting with the closing edge: the same cyclic polygon as [`clip`]
+    let (mut pp, mut pd) = (src[len - 1], dist[len - 1]);
+    let mut m = 0usize;
+    for (p, &d) in src[..len].iter().zip(&dist[..len]) {
+        if (pd < 0.0 && d > 0.0) || (pd > 0.0 && d < 0.0) {
+            let t = pd / (pd - d);
+            if let Some(w) = dst.get_mut(m) {
+                *w = pp + (p - pp) * t;
+            }
+            m += 1;
+        }
+        if d <= 0.0 {
+            if let Some(w) = dst.get_mut(m) {
+                *w = *p;
+            }
+            m += 1;
+        }
+        pp = *p;
+        pd = d;
+    }
+    m.min(POLY_CAP)
 }
 
 /// Accumulate the fan tetrahedra of polygon `s.p` to reference `r`.
