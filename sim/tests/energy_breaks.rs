@@ -13,6 +13,7 @@ struct Run {
     breaks_at_peak: usize,
     peak_n: f64,
     steps_to_peak: u64,
+    residual_at_peak_j: f64,
 }
 
 fn crush(n: u32, linear_on_bonded_faces: bool, speed: f64, verbose: bool) -> Run {
@@ -25,7 +26,14 @@ fn crush(n: u32, linear_on_bonded_faces: bool, speed: f64, verbose: bool) -> Run
     let mut m = build_model(dir.path(), &bf, scene, 1);
     let top = m.wall_index(WallRole::TopPlate).unwrap();
     m.walls[top].velocity = Vector3::new(0.0, 0.0, -speed);
-    let mut r = Run { worst_to_peak: 0.0, work_at_peak: 0.0, breaks_at_peak: 0, peak_n: 0.0, steps_to_peak: 0 };
+    let mut r = Run {
+        worst_to_peak: 0.0,
+        work_at_peak: 0.0,
+        breaks_at_peak: 0,
+        peak_n: 0.0,
+        steps_to_peak: 0,
+        residual_at_peak_j: 0.0,
+    };
     let mut worst = 0.0_f64;
     let mut last_breaks = 0;
     for _ in 0..400_000 {
@@ -50,6 +58,7 @@ fn crush(n: u32, linear_on_bonded_faces: bool, speed: f64, verbose: bool) -> Run
                 breaks_at_peak: m.breaks.len(),
                 peak_n: f,
                 steps_to_peak: m.step,
+                residual_at_peak_j: m.energy.contact_residual_j,
             };
         }
         if !m.breaks.is_empty() && f < 0.7 * r.peak_n {
@@ -97,13 +106,14 @@ fn explore() {
     for on in [false, true] {
         let r = crush(n, on, v, std::env::var("VERBOSE").is_ok());
         eprintln!(
-            "on={on}: steps {} peak {:.2} N, breaks at peak {}, worst err to peak {:.3e} J = {:.3}% of work {:.3e}",
+            "on={on}: steps {} peak {:.2} N, breaks at peak {}, worst err to peak {:.3e} J = {:.3}% of work {:.3e}, residual {:.3e} J",
             r.steps_to_peak,
             r.peak_n,
             r.breaks_at_peak,
             r.worst_to_peak,
             100.0 * r.worst_to_peak / r.work_at_peak,
-            r.work_at_peak
+            r.work_at_peak,
+            r.residual_at_peak_j
         );
     }
 }
