@@ -60,11 +60,12 @@ fn bond_step(
     rotm: &[Matrix3<f64>],
     shapes: &[Shape],
     dt: f64,
+    lob: Option<&LinearParams>,
     sums: &mut ChunkSums,
     index: usize,
 ) -> Scatter {
     use crate::bond::{BondKinematics, BondOutcome, RigidMotion};
-    if c.linear.active {
+    if lob.is_none() && c.linear.active {
         sums.residual += c.linear.deactivate();
     }
     let bond = c.bond.as_mut().expect("bonded path");
@@ -75,6 +76,9 @@ fn bond_step(
     let mb = RigidMotion { centroid: Point3::from(xb), velocity: bb.velocity, angular_velocity: bb.omega };
     let kin = BondKinematics::from_motion(&g.point, &g.normal, &ma, &mb, dt);
     let outcome = bond.update(&kin);
+    if let Some(lp) = lob {
+        return bond_step_linear(c, a, b, &g, &kin, outcome, bodies, shapes, lp, sums, index);
+    }
     if let BondOutcome::Broken { mode, released_energy_j } = outcome {
         sums.broke.push((index as u32, crate::contact::BreakEvent { mode, released_energy_j, point: g.point }));
         c.fresh_break = true;
@@ -96,6 +100,88 @@ fn bond_step(
         torque_on_a: -ra.cross(&f) - m,
         torque_on_b: rb.cross(&f) + m,
         k_tr: gersh(&g.normal, kn, ks),
+        k_rot_a: rot_k(&ra, kmax, shapes[a].bounding_radius_m) + krot,
+        k_rot_b: rot_k(&rb, kmax, shapes[b].bounding_radius_m) + krot,
+    }
+}
+
+/// The rest of [`bond_step`] with the linear contact in parallel on the bonded face
+/// (`active_on_bonded_faces`): the same arithmetic, in the same order, as [`evaluate`]'s
+/// bonded branch followed by the generic scatter of the contact loop (bit-identical results),
+/// without building body views, the full contact record or the scratch.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn bond_step_linear(
+    c: &mut Contact,
+    a: usize,
+    b: usize,
+    g: &crate::bond::BondGeometry,
+    kin: &crate::bond::BondKinematics,
+    outcome: crate::bond::BondOutcome,
+    bodies: &[Body],
+    shapes: &[Shape],
+    lp: &LinearParams,
+    sums: &mut ChunkSums,
+    index: usize,
+) -> Scatter {
+    let bond = c.bond.as_ref().expect("bonded path");
+    let (xa, xb) = (bodies[a].pose.translation.vector, bodies[b].pose.translation.vector);
+    let mut f = bond.force_on_b();
+    let m = bond.moment_on_b();
+    let (mut kn, mut ks) = bond.translational_stiffness_n_per_m();
+    let (kt, kb) = bond.rotational_stiffness_nm_per_rad();
+    let ra = g.point.coords - xa;
+    let rb = g.point.coords - xb;
+    let mut torque_on_b = rb.cross(&f) + m;
+    let mut torque_on_a = -ra.cross(&f) - m;
+    let k_rot = kt.max(kb);
+    if let crate::bond::BondOutcome::Broken { mode, released_energy_j } = outcome {
+        sums.broke.push((index as u32, crate::contact::BreakEvent { mode, released_energy_j, point: g.point }));
+        c.fresh_break = !c.linear.active;
+    }
+    let depth = -g.gap_m;
+    let mut slip = 0.0;
+    let mut residual = 0.0;
+    if depth > 0.0 {
+        let area = bond.face_area_m2();
+        let kl = area * lp.modulus_pa / (shapes[a].enclosing_radius_m + shapes[b].enclosing_radius_m);
+        let ksl = kl / lp.stiffness_ratio;
+        slip = crate::contact::linear_update(
+            &mut c.linear,
+            g.normal,
+            g.point,
+            depth,
+            area,
+            kl,
+            ksl,
+            lp.friction,
+            kin.displacement_increment_m,
+            kin.mean_spin_increment_rad,
+        );
+        let fl = g.normal * c.linear.normal_force_n + c.linear.shear_force_n;
+        f += fl;
+        torque_on_b += rb.cross(&fl);
+        torque_on_a -= ra.cross(&fl);
+        kn += kl;
+        ks += ksl;
+    } else {
+        residual = c.linear.deactivate();
+        c.linear.normal = g.normal;
+        c.linear.point = g.point;
+    }
+    c.out.force_on_b = f;
+    sums.slip += slip;
+    sums.residual += residual;
+    sums.strain += c.linear.strain_energy_j();
+    sums.bond_strain += bond.strain_energy_j();
+    // c.linear.normal/point are g's here (set above or by the linear update)
+    let kmax = kn.max(ks);
+    let krot = Vector3::repeat(k_rot);
+    Scatter {
+        force_on_b: f,
+        torque_on_a,
+        torque_on_b,
+        k_tr: gersh(&c.linear.normal, kn, ks),
         k_rot_a: rot_k(&ra, kmax, shapes[a].bounding_radius_m) + krot,
         k_rot_b: rot_k(&rb, kmax, shapes[b].bounding_radius_m) + krot,
     }
@@ -636,8 +722,9 @@ impl Model {
                         }
                         sums.evaluated += 1;
                         let bonded_intact = c.bond.as_ref().is_some_and(|b| b.is_intact());
-                        if bonded_intact && !lob {
-                            *sc = bond_step(c, a, b, bodies, rotm, shapes, dt, &mut sums, k * CHUNK + j);
+                        if bonded_intact {
+                            let lin = if lob { Some(&lp) } else { None };
+                            *sc = bond_step(c, a, b, bodies, rotm, shapes, dt, lin, &mut sums, k * CHUNK + j);
                             *st = 3;
                             *live = true;
                             continue;
