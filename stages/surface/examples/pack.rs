@@ -82,6 +82,20 @@ fn main() {
     let closed = ok.iter().filter(|g| g.watertight && g.manifold).count();
     let passes: usize = ok.iter().map(|g| g.contour_passes).sum();
     eprintln!("contour passes: {:.2} per grain", passes as f64 / ok.len() as f64);
+    if std::env::var("BBM_DIGEST").is_ok() {
+        // Every bit of every grain's result, to check that a speed change keeps the output.
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for g in &ok {
+            g.mesh.triangles.hash(&mut h);
+            for p in &g.mesh.vertices {
+                p.map(f64::to_bits).hash(&mut h);
+            }
+            [g.area_um2, g.enclosed_volume_um3, g.iso].map(f64::to_bits).hash(&mut h);
+            (g.euler_characteristic, g.components, g.watertight, g.manifold).hash(&mut h);
+        }
+        eprintln!("digest: {:016x}", h.finish());
+    }
     if let Some(p) = args.get(3) {
         // The largest interior grain, for the trimesh check.
         let g = ok.iter().filter(|g| !g.touches_border).max_by_key(|g| g.voxels).expect("an interior grain");

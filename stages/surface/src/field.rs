@@ -19,22 +19,13 @@ pub fn gaussian_kernel(sigma_vox: f64) -> Vec<f32> {
 /// Convolve `a` along `axis` with the odd-length kernel `k`, zero outside the array.
 /// Along z and y whole x-rows are combined (contiguous, vectorisable); along x each row is
 /// convolved directly. Only the non-zero span of each source row is used.
-fn convolve_axis(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], axis: usize) {
+/// `extent[row]` is an x-range [lo, hi) of each source row outside which it is zero (lo == hi:
+/// all zero); a wider range than the true one gives the same bits (it adds `w * 0.0`).
+fn convolve_axis(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], axis: usize, extent: &[(usize, usize)]) {
     let r = k.len() / 2;
     let [nz, ny, nx] = dims;
     dst.iter_mut().for_each(|v| *v = 0.0);
     let row = |z: usize, y: usize| (z * ny + y) * nx;
-    // Non-zero x-extent [lo, hi) of each source row (lo == hi: all zero): only that part of
-    // a row contributes, and most of a padded box's rows are partly or wholly empty.
-    let extent: Vec<(usize, usize)> = (0..nz * ny)
-        .map(|i| {
-            let s = &src[i * nx..(i + 1) * nx];
-            match s.iter().position(|&v| v != 0.0) {
-                None => (0, 0),
-                Some(lo) => (lo, nx - s.iter().rev().position(|&v| v != 0.0).unwrap_or(0)),
-            }
-        })
-        .collect();
     match axis {
         2 => {
             for i in 0..nz * ny {
@@ -104,9 +95,42 @@ pub fn smooth_in_place(a: &mut Vec<f32>, tmp: &mut Vec<f32>, dims: [usize; 3], k
         return;
     }
     tmp.resize(a.len(), 0.0);
-    convolve_axis(a, tmp, dims, k, 2);
-    convolve_axis(tmp, a, dims, k, 1);
-    convolve_axis(a, tmp, dims, k, 0);
+    let [nz, ny, nx] = dims;
+    let r = k.len() / 2;
+    // Non-zero x-extent of each row of the input, scanned once: only that part of a row
+    // contributes, and most of a padded box's rows are partly or wholly empty. The taps are
+    // positive and the input non-negative, so after the x pass a row is non-zero at most r
+    // further each way, and after the y pass a row's extent is the union of its y-neighbours'.
+    let ext: Vec<(usize, usize)> = (0..nz * ny)
+        .map(|i| {
+            let s = &a[i * nx..(i + 1) * nx];
+            match s.iter().position(|&v| v != 0.0) {
+                None => (0, 0),
+                Some(lo) => (lo, nx - s.iter().rev().position(|&v| v != 0.0).unwrap_or(0)),
+            }
+        })
+        .collect();
+    let ext_x: Vec<(usize, usize)> =
+        ext.iter().map(|&(lo, hi)| if lo == hi { (0, 0) } else { (lo.saturating_sub(r), (hi + r).min(nx)) }).collect();
+    let mut ext_xy = vec![(0usize, 0usize); nz * ny];
+    for z in 0..nz {
+        for y in 0..ny {
+            let (mut lo, mut hi) = (usize::MAX, 0);
+            for yy in y.saturating_sub(r)..(y + r + 1).min(ny) {
+                let (l, h) = ext_x[z * ny + yy];
+                if l < h {
+                    lo = lo.min(l);
+                    hi = hi.max(h);
+                }
+            }
+            if lo < hi {
+                ext_xy[z * ny + y] = (lo, hi);
+            }
+        }
+    }
+    convolve_axis(a, tmp, dims, k, 2, &ext);
+    convolve_axis(tmp, a, dims, k, 1, &ext_x);
+    convolve_axis(a, tmp, dims, k, 0, &ext_xy);
     std::mem::swap(a, tmp);
 }
 

@@ -326,7 +326,7 @@ fn surface_in_box(
     } else {
         // Contour once; the secant steps then only move the vertices along their grid edges
         // (mc::reposition), which is what contouring again would do, minus the cube walk.
-        let (mut mesh, src) = mc::contour_active_with_sources(
+        let (mut mesh, src, (mut v, a0)) = mc::contour_active_with_sources_volume_area(
             smooth,
             inside,
             dims,
@@ -339,7 +339,6 @@ fn surface_in_box(
         // Secant on V(iso); the first slope is that of a smoothed planar step:
         // dV/diso = -A h / w0 with w0 the kernel's centre tap (field rise per voxel).
         let w0 = kernel[r] as f64;
-        let (mut v, a0) = mesh.volume_area();
         let mut a = a0;
         let mut prev: Option<(f64, f64)> = None;
         for _ in 0..4 {

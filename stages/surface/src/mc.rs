@@ -22,6 +22,7 @@
 //! loops around each edge vertex chain into one cycle: a closed 2-manifold. Vertices are
 //! indexed by the grid edge they lie on, so they are welded exactly.
 
+use crate::trimesh::{triangle_a2, triangle_v6};
 use crate::TriMesh;
 use ndarray::ArrayView3;
 use std::sync::OnceLock;
@@ -72,12 +73,42 @@ pub(crate) struct Loop {
 /// An ambiguous face: (face index, inside diagonal corners, outside diagonal corners).
 pub(crate) type AmbiguousFace = (u8, [u8; 2], [u8; 2]);
 
+/// `loops` and `ambiguous` are the readable form (checked by the tests); the contour loop
+/// reads their fixed-size copies.
+#[cfg_attr(not(test), allow(dead_code))]
 pub(crate) struct Table {
     /// Indexed by `case * 64 + face_join_bits` (bits of non-ambiguous faces are zero).
     pub loops: Vec<Vec<Loop>>,
     /// For each case, the ambiguous faces as (face index, inside diagonal corner pair,
     /// outside diagonal corner pair).
     pub ambiguous: Vec<Vec<AmbiguousFace>>,
+    /// `loops` in fixed-size records, as the contour loop reads them.
+    flat: Vec<FlatCase>,
+    /// `ambiguous` in fixed-size records.
+    flat_ambiguous: Vec<([AmbiguousFace; 6], u8)>,
+}
+
+/// One entry of [`Table::loops`] without pointers: `n` loops, loop `i` has `lens[i]` edges
+/// (consecutive in `edges`) and is capped around a centroid iff bit `i` of `centre` is set.
+#[derive(Debug, Clone, Copy, Default)]
+struct FlatCase {
+    n: u8,
+    lens: [u8; 4],
+    centre: u8,
+    edges: [u8; 12],
+}
+
+fn flatten(loops: &[Loop]) -> FlatCase {
+    let mut f = FlatCase { n: loops.len() as u8, ..FlatCase::default() };
+    assert!(loops.len() <= 4, "a cube has at most four contour loops");
+    let mut k = 0;
+    for (i, l) in loops.iter().enumerate() {
+        f.lens[i] = l.edges.len() as u8;
+        f.centre |= u8::from(l.centre) << i;
+        f.edges[k..k + l.edges.len()].copy_from_slice(&l.edges);
+        k += l.edges.len();
+    }
+    f
 }
 
 fn build_case(case: usize, join: u8) -> Vec<Loop> {
@@ -175,7 +206,16 @@ pub(crate) fn table() -> &'static Table {
             }
             ambiguous.push(amb);
         }
-        Table { loops, ambiguous }
+        let flat = loops.iter().map(|l| flatten(l)).collect();
+        let flat_ambiguous = ambiguous
+            .iter()
+            .map(|a: &Vec<AmbiguousFace>| {
+                let mut f = [(0u8, [0u8; 2], [0u8; 2]); 6];
+                f[..a.len()].copy_from_slice(a);
+                (f, a.len() as u8)
+            })
+            .collect();
+        Table { loops, ambiguous, flat, flat_ambiguous }
     })
 }
 
@@ -255,7 +295,7 @@ pub fn contour_active(
     spacing_xyz: [f64; 3],
     origin_xyz: [f64; 3],
 ) -> TriMesh {
-    contour_impl(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, None)
+    contour_impl::<false>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, None).0
 }
 
 /// Where each vertex of a contour came from, so it can be moved to another iso-value
@@ -268,6 +308,9 @@ pub struct VertexSources {
     /// Per capped loop: (start, length) in `ids`.
     pub loops: Vec<(u32, u32)>,
     pub ids: Vec<u32>,
+    /// Per vertex: the grid point (x, y, z) of its edge's lower end and the edge's axis
+    /// (unused for centroid vertices).
+    pub grid: Vec<([u32; 3], u8)>,
 }
 
 /// [`contour_active`], also returning the [`VertexSources`].
@@ -283,8 +326,28 @@ pub fn contour_active_with_sources(
     origin_xyz: [f64; 3],
 ) -> (TriMesh, VertexSources) {
     let mut src = VertexSources::default();
-    let m = contour_impl(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src));
+    let m = contour_impl::<false>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src)).0;
     (m, src)
+}
+
+/// [`contour_active_with_sources`], also returning the mesh's enclosed volume and area
+/// (summed in triangle order as the triangles are made: the same bits as
+/// [`TriMesh::volume_area`] on the result).
+#[allow(clippy::too_many_arguments)]
+pub fn contour_active_with_sources_volume_area(
+    field: &[f32],
+    inside: &[bool],
+    dims: [usize; 3],
+    cubes: &[(u32, u8)],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+) -> (TriMesh, VertexSources, (f64, f64)) {
+    let mut src = VertexSources::default();
+    let (m, va) =
+        contour_impl::<true>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src));
+    (m, src, va)
 }
 
 /// Move the vertices of a contour made by [`contour_active_with_sources`] to where the
@@ -307,20 +370,16 @@ pub fn reposition(
     let plane = nx * ny;
     let (hi, lo) = (iso + margin, iso - margin);
     let value = |i: usize| if inside[i] { field[i].max(hi) } else { field[i].min(lo) };
-    for (v, &(a, b)) in src.edge.iter().enumerate() {
+    let _ = plane;
+    for (v, (&(a, b), &(g, axis))) in src.edge.iter().zip(&src.grid).enumerate() {
         if a == u32::MAX {
             continue;
         }
         let (a, b) = (a as usize, b as usize);
         let (va, vb) = (value(a), value(b));
         let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
-        let axis = match b - a {
-            1 => 0,
-            d if d == nx => 1,
-            _ => 2,
-        };
-        let mut p = [(a % nx) as f64, ((a % plane) / nx) as f64, (a / plane) as f64];
-        p[axis] += t as f64;
+        let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
+        p[axis as usize] += t as f64;
         mesh.vertices[v] = [
             origin_xyz[0] + p[0] * spacing_xyz[0],
             origin_xyz[1] + p[1] * spacing_xyz[1],
@@ -344,8 +403,18 @@ pub fn reposition(
     }
 }
 
+thread_local! {
+    /// Per-thread buffer of the sign-clamped field (reused across grains).
+    static CLAMPED: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
+}
+
+/// The cube walk. Per cube: eight clamped corner values (from a field clamped once, in one
+/// vectorised pass), the ambiguous-face decisions, then the case's loops from fixed-size
+/// records; each edge vertex is looked up in one flat per-slab cache at a per-edge offset
+/// (x- and y-edges of the two slices by slice parity, z-edges between them), and made there
+/// on first use. With `VA`, the volume and area are summed as the triangles are made.
 #[allow(clippy::too_many_arguments)]
-fn contour_impl(
+fn contour_impl<const VA: bool>(
     field: &[f32],
     inside: &[bool],
     dims: [usize; 3],
@@ -355,139 +424,165 @@ fn contour_impl(
     spacing_xyz: [f64; 3],
     origin_xyz: [f64; 3],
     mut sources: Option<&mut VertexSources>,
-) -> TriMesh {
+) -> (TriMesh, (f64, f64)) {
     let tab = table();
     let [_, ny, nx] = dims;
     let plane = nx * ny;
     let mut mesh = TriMesh::default();
+    // About 1.4 vertices and 2.1 triangles per active cube on grain surfaces.
+    mesh.vertices.reserve(cubes.len() * 3 / 2 + 8);
+    mesh.triangles.reserve(cubes.len() * 9 / 4 + 8);
+    if let Some(src) = sources.as_deref_mut() {
+        src.edge.reserve(cubes.len() * 3 / 2 + 8);
+        src.grid.reserve(cubes.len() * 3 / 2 + 8);
+    }
     let (hi, lo) = (iso + margin, iso - margin);
-    let value = |i: usize| if inside[i] { field[i].max(hi) } else { field[i].min(lo) };
-    // Edge vertex caches: x- and y-edges of the lower and upper slice, z-edges between them;
-    // each with the list of entries set, so that moving on costs only what was used.
-    let mut xe = [vec![NONE; plane], vec![NONE; plane]];
-    let mut ye = [vec![NONE; plane], vec![NONE; plane]];
-    let mut ze = vec![NONE; plane];
-    let mut touched: [Vec<usize>; 5] = Default::default();
-    let pos = |g: [usize; 3], axis: usize, t: f32| -> [f64; 3] {
-        let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
-        p[axis] += t as f64;
-        [
-            origin_xyz[0] + p[0] * spacing_xyz[0],
-            origin_xyz[1] + p[1] * spacing_xyz[1],
-            origin_xyz[2] + p[2] * spacing_xyz[2],
-        ]
-    };
+    let mut val = CLAMPED.with(|c| c.take());
+    val.clear();
+    val.extend(field.iter().zip(inside).map(|(&f, &ins)| if ins { f.max(hi) } else { f.min(lo) }));
+    // Corner offsets from corner 0, and per edge: its corners, axis, the offset of its lower
+    // end in the (x, y) plane and which cache part it uses (0/1: x-/y-edges of the slice of
+    // parity p at 2p, 2p + 1; 4: z-edges).
+    let coff: [usize; 8] = std::array::from_fn(|c| {
+        let o = corner_offset(c);
+        o[0] + o[1] * nx + o[2] * plane
+    });
+    let edge_xy: [usize; 12] = std::array::from_fn(|e| {
+        let o = corner_offset(EDGES[e].0);
+        o[1] * nx + o[0]
+    });
+    let edge_dz: [usize; 12] = std::array::from_fn(|e| corner_offset(EDGES[e].0)[2]);
+    let axis_of = |e: usize| e / 4;
+    let mut cache = vec![NONE; 5 * plane];
+    // Slots set per group: 0/1 the x- and y-edges of slices of parity 0/1, 2 the z-edges.
+    let mut touched: [Vec<u32>; 3] = Default::default();
+    let mut eoff = [0usize; 12];
+    let mut egroup = [0usize; 12];
+    let (mut v6, mut a2) = (0.0f64, 0.0f64);
     let mut cur_z = usize::MAX;
     for &(lin, case) in cubes {
         let lin = lin as usize;
         let z = lin / plane;
-        let y = (lin % plane) / nx;
-        let x = lin % nx;
+        let rxy = lin - z * plane;
         if z != cur_z {
-            // Lower caches: reuse the upper ones when moving up by one slice, else clear.
+            // Moving up one slice keeps the old upper slice (now the lower one); the old
+            // lower slice's part becomes the new upper slice's and is cleared with the z-edges.
             let up = cur_z != usize::MAX && z == cur_z + 1;
-            for (k, t) in touched.iter_mut().enumerate() {
-                let cache: &mut Vec<u32> = match k {
-                    0 => &mut xe[0],
-                    1 => &mut ye[0],
-                    2 => &mut xe[1],
-                    3 => &mut ye[1],
-                    _ => &mut ze,
-                };
-                if up && (k == 2 || k == 3) {
+            for (g, t) in touched.iter_mut().enumerate() {
+                if up && g == (z & 1) {
                     continue;
                 }
                 for &i in t.iter() {
-                    cache[i] = NONE;
+                    cache[i as usize] = NONE;
                 }
                 t.clear();
             }
-            if up {
-                xe.swap(0, 1);
-                ye.swap(0, 1);
-                touched.swap(0, 2);
-                touched.swap(1, 3);
+            for e in 0..12 {
+                let (part, group) = if e < 8 {
+                    let p = (z + edge_dz[e]) & 1;
+                    (2 * p + usize::from(e >= 4), p)
+                } else {
+                    (4, 2)
+                };
+                eoff[e] = part * plane + edge_xy[e];
+                egroup[e] = group;
             }
             cur_z = z;
         }
-        let r0 = lin;
-        let idx = [r0, r0 + 1, r0 + nx, r0 + nx + 1, r0 + plane, r0 + plane + 1, r0 + plane + nx, r0 + plane + nx + 1];
-        let off = idx.map(|i| i - r0);
-        let v = idx.map(value);
+        let y = rxy / nx;
+        let x = rxy - y * nx;
+        let c = &val[lin..lin + coff[7] + 1];
+        let v: [f32; 8] = std::array::from_fn(|k| c[coff[k]]);
         let case = case as usize;
         let mut join = 0usize;
-        for &(fi, ins, outs) in &tab.ambiguous[case] {
+        let (amb, na) = &tab.flat_ambiguous[case];
+        for &(fi, ins, outs) in &amb[..*na as usize] {
             let a = (v[ins[0] as usize] - iso) * (v[ins[1] as usize] - iso);
             let b = (v[outs[0] as usize] - iso) * (v[outs[1] as usize] - iso);
             if a > b {
                 join |= 1 << fi;
             }
         }
+        let fc = &tab.flat[case * 64 + join];
         let mut vid = [NONE; 12];
-        for l in &tab.loops[case * 64 + join] {
-            for &e in &l.edges {
-                let e = e as usize;
-                if vid[e] != NONE {
-                    continue;
-                }
-                let (ca, cb) = EDGES[e];
-                let oa = corner_offset(ca);
-                let (k, ci, axis) = match e {
-                    0..=3 => (if oa[2] == 0 { 0 } else { 2 }, (y + oa[1]) * nx + x, 0),
-                    4..=7 => (if oa[2] == 0 { 1 } else { 3 }, y * nx + x + oa[0], 1),
-                    _ => (4, (y + oa[1]) * nx + x + oa[0], 2),
-                };
-                let slot = match k {
-                    0 => &mut xe[0][ci],
-                    1 => &mut ye[0][ci],
-                    2 => &mut xe[1][ci],
-                    3 => &mut ye[1][ci],
-                    _ => &mut ze[ci],
-                };
-                if *slot == NONE {
-                    let (va, vb) = (v[ca], v[cb]);
-                    let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
-                    let g = [x + oa[0], y + oa[1], z + oa[2]];
-                    *slot = mesh.vertices.len() as u32;
-                    mesh.vertices.push(pos(g, axis, t));
-                    touched[k].push(ci);
-                    if let Some(src) = sources.as_deref_mut() {
-                        src.edge.push(((r0 + off[ca]) as u32, (r0 + off[cb]) as u32));
-                    }
-                }
-                vid[e] = *slot;
-            }
+        let mut start = 0usize;
+        for li in 0..fc.n as usize {
+            let len = fc.lens[li] as usize;
+            let edges = &fc.edges[start..start + len];
+            start += len;
             let mut ids_buf = [0u32; 12];
-            for (k, &e) in l.edges.iter().enumerate() {
-                ids_buf[k] = vid[e as usize];
+            for (k, &e) in edges.iter().enumerate() {
+                let e = e as usize;
+                if vid[e] == NONE {
+                    let si = eoff[e] + rxy;
+                    if cache[si] == NONE {
+                        let (ca, cb) = EDGES[e];
+                        let (va, vb) = (v[ca], v[cb]);
+                        let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
+                        let oa = corner_offset(ca);
+                        let axis = axis_of(e);
+                        let g = [x + oa[0], y + oa[1], z + oa[2]];
+                        let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
+                        p[axis] += t as f64;
+                        cache[si] = mesh.vertices.len() as u32;
+                        mesh.vertices.push([
+                            origin_xyz[0] + p[0] * spacing_xyz[0],
+                            origin_xyz[1] + p[1] * spacing_xyz[1],
+                            origin_xyz[2] + p[2] * spacing_xyz[2],
+                        ]);
+                        touched[egroup[e]].push(si as u32);
+                        if let Some(src) = sources.as_deref_mut() {
+                            src.edge.push(((lin + coff[ca]) as u32, (lin + coff[cb]) as u32));
+                            src.grid.push((g.map(|q| q as u32), axis as u8));
+                        }
+                    }
+                    vid[e] = cache[si];
+                }
+                ids_buf[k] = vid[e];
             }
-            let ids = &ids_buf[..l.edges.len()];
-            if l.centre {
-                let mut c = [0.0; 3];
+            let ids = &ids_buf[..len];
+            if fc.centre >> li & 1 == 1 {
+                let mut cpos = [0.0; 3];
                 for &i in ids {
                     let p = mesh.vertices[i as usize];
                     for k in 0..3 {
-                        c[k] += p[k] / ids.len() as f64;
+                        cpos[k] += p[k] / ids.len() as f64;
                     }
                 }
                 let ci = mesh.vertices.len() as u32;
-                mesh.vertices.push(c);
+                mesh.vertices.push(cpos);
                 if let Some(src) = sources.as_deref_mut() {
                     src.edge.push((u32::MAX, src.loops.len() as u32));
+                    src.grid.push(([0; 3], 0));
                     src.loops.push((src.ids.len() as u32, ids.len() as u32));
                     src.ids.extend_from_slice(ids);
                 }
-                for j in 0..ids.len() {
-                    mesh.triangles.push([ci, ids[j], ids[(j + 1) % ids.len()]]);
+                for j in 0..len {
+                    let t = [ci, ids[j], ids[(j + 1) % len]];
+                    if VA {
+                        let p = &mesh.vertices;
+                        let (a, b, c) = (p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]);
+                        v6 += triangle_v6(a, b, c);
+                        a2 += triangle_a2(a, b, c);
+                    }
+                    mesh.triangles.push(t);
                 }
             } else {
-                for j in 1..ids.len() - 1 {
-                    mesh.triangles.push([ids[0], ids[j], ids[j + 1]]);
+                for j in 1..len - 1 {
+                    let t = [ids[0], ids[j], ids[j + 1]];
+                    if VA {
+                        let p = &mesh.vertices;
+                        let (a, b, c) = (p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]);
+                        v6 += triangle_v6(a, b, c);
+                        a2 += triangle_a2(a, b, c);
+                    }
+                    mesh.triangles.push(t);
                 }
             }
         }
     }
-    mesh
+    CLAMPED.with(|c| c.set(val));
+    (mesh, (v6 / 6.0, 0.5 * a2))
 }
 
 #[cfg(test)]

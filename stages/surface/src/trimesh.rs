@@ -51,6 +51,19 @@ fn norm(a: [f64; 3]) -> f64 {
     (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
 }
 
+/// Six times the signed volume of the tetrahedron (origin, a, b, c); summed in triangle order
+/// by [`TriMesh::volume_area`] and by the contour loop (the same bits either way).
+#[inline]
+pub(crate) fn triangle_v6(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+    a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) + a[2] * (b[0] * c[1] - b[1] * c[0])
+}
+
+/// Twice the area of triangle (a, b, c).
+#[inline]
+pub(crate) fn triangle_a2(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+    norm(cross(sub(b, a), sub(c, a)))
+}
+
 /// Union-find with path halving.
 pub(crate) struct Dsu(Vec<u32>);
 impl Dsu {
@@ -90,10 +103,9 @@ impl TriMesh {
         let p = &self.vertices;
         for t in &self.triangles {
             let (a, b, c) = (p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]);
-            v6 += a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-                + a[2] * (b[0] * c[1] - b[1] * c[0]);
+            v6 += triangle_v6(a, b, c);
             if with_area {
-                a2 += norm(cross(sub(b, a), sub(c, a)));
+                a2 += triangle_a2(a, b, c);
             }
         }
         (v6 / 6.0, 0.5 * a2)
