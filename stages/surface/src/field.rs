@@ -21,10 +21,28 @@ pub fn gaussian_kernel(sigma_vox: f64) -> Vec<f32> {
 /// convolved directly. Only the non-zero span of each source row is used.
 /// `extent[row]` is an x-range [lo, hi) of each source row outside which it is zero (lo == hi:
 /// all zero); a wider range than the true one gives the same bits (it adds `w * 0.0`).
-fn convolve_axis(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], axis: usize, extent: &[(usize, usize)]) {
+/// `dst` is zeroed where it is written: wholly, or (`dst_extent`) only each row's range,
+/// which must hold every range written; the rest is then left as it was (stale), for a
+/// caller that reads only inside those ranges.
+fn convolve_axis(
+    src: &[f32],
+    dst: &mut [f32],
+    dims: [usize; 3],
+    k: &[f32],
+    axis: usize,
+    extent: &[(usize, usize)],
+    dst_extent: Option<&[(usize, usize)]>,
+) {
     let r = k.len() / 2;
     let [nz, ny, nx] = dims;
-    dst.iter_mut().for_each(|v| *v = 0.0);
+    match dst_extent {
+        None => dst.iter_mut().for_each(|v| *v = 0.0),
+        Some(e) => {
+            for (i, &(lo, hi)) in e.iter().enumerate() {
+                dst[i * nx + lo..i * nx + hi].iter_mut().for_each(|v| *v = 0.0);
+            }
+        }
+    }
     let row = |z: usize, y: usize| (z * ny + y) * nx;
     match axis {
         2 => {
@@ -128,9 +146,11 @@ pub fn smooth_in_place(a: &mut Vec<f32>, tmp: &mut Vec<f32>, dims: [usize; 3], k
             }
         }
     }
-    convolve_axis(a, tmp, dims, k, 2, &ext);
-    convolve_axis(tmp, a, dims, k, 1, &ext_x);
-    convolve_axis(a, tmp, dims, k, 0, &ext_xy);
+    // The x and y passes write and the next pass reads only inside the rows' ranges, so
+    // only those are zeroed; the last pass's result is read anywhere, so it is zeroed whole.
+    convolve_axis(a, tmp, dims, k, 2, &ext, Some(&ext_x));
+    convolve_axis(tmp, a, dims, k, 1, &ext_x, Some(&ext_xy));
+    convolve_axis(a, tmp, dims, k, 0, &ext_xy, None);
     std::mem::swap(a, tmp);
 }
 

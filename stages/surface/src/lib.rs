@@ -135,28 +135,37 @@ pub struct LabelBox {
 pub fn label_boxes(labels: &Volume<u32>) -> BTreeMap<u32, LabelBox> {
     let data = labels.data.as_standard_layout();
     let (nz, ny, nx) = data.dim();
+    let flat = data.as_slice().expect("standard layout");
     let slab = |z: usize| {
         let mut m: BTreeMap<u32, LabelBox> = BTreeMap::new();
         let mut last: Option<(u32, LabelBox)> = None;
         for y in 0..ny {
-            for x in 0..nx {
-                let l = data[[z, y, x]];
+            let row = &flat[(z * ny + y) * nx..(z * ny + y + 1) * nx];
+            let mut x = 0;
+            while x < nx {
+                // One run of equal labels [x0, x) at a time (a tight compare loop).
+                let (x0, l) = (x, row[x]);
+                x += 1;
+                while x < nx && row[x] == l {
+                    x += 1;
+                }
                 if l == 0 {
                     continue;
                 }
+                let (x1, len) = (x - 1, x - x0);
                 // Runs of one label are common: keep the current one out of the map.
                 match &mut last {
                     Some((ll, b)) if *ll == l => {
                         b.hi[1] = b.hi[1].max(y);
-                        b.lo[2] = b.lo[2].min(x);
-                        b.hi[2] = b.hi[2].max(x);
-                        b.voxels += 1;
+                        b.lo[2] = b.lo[2].min(x0);
+                        b.hi[2] = b.hi[2].max(x1);
+                        b.voxels += len;
                     }
                     _ => {
                         if let Some((ll, b)) = last.take() {
                             merge(&mut m, ll, b);
                         }
-                        last = Some((l, LabelBox { lo: [z, y, x], hi: [z, y, x], voxels: 1 }));
+                        last = Some((l, LabelBox { lo: [z, y, x0], hi: [z, y, x1], voxels: len }));
                     }
                 }
             }
@@ -443,4 +452,40 @@ fn cut_outside(m: &mut TriMesh, labels: &Volume<u32>, shape: [usize; 3]) {
         })
     });
     m.compact();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn label_boxes_from_runs_match_a_voxel_by_voxel_scan() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // Few labels in long runs, so runs, run ends at row ends and label changes all occur.
+        let mut l = 0u32;
+        let data = ndarray::Array3::from_shape_fn((6, 7, 9), |_| {
+            if rng.gen_bool(0.3) {
+                l = rng.gen_range(0..4);
+            }
+            l
+        });
+        let mut want: BTreeMap<u32, LabelBox> = BTreeMap::new();
+        for ((z, y, x), &l) in data.indexed_iter() {
+            if l != 0 {
+                let b = want.entry(l).or_insert(LabelBox { lo: [z, y, x], hi: [z, y, x], voxels: 0 });
+                for (k, c) in [z, y, x].into_iter().enumerate() {
+                    b.lo[k] = b.lo[k].min(c);
+                    b.hi[k] = b.hi[k].max(c);
+                }
+                b.voxels += 1;
+            }
+        }
+        let got = label_boxes(&Volume::new(data, bbm_volume::Spacing::isotropic(1.0)));
+        assert_eq!(got.len(), want.len());
+        for (l, w) in &want {
+            let g = &got[l];
+            assert_eq!((g.lo, g.hi, g.voxels), (w.lo, w.hi, w.voxels), "label {l}");
+        }
+    }
 }
