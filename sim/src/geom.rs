@@ -491,7 +491,8 @@ pub fn halfspace_overlap(x: &Posed, p: &Point3<f64>, n: &Vector3<f64>, s: &mut S
     for f in x.faces {
         let len = f.len();
         for i in 0..len {
-            let (ia, ib) = (f[i] as usize, f[(i + 1) % len] as usize);
+            // edge i → i+1, the last one closing to vertex 0 (no division for the wrap-around)
+            let (ia, ib) = (f[i] as usize, f[if i + 1 < len { i + 1 } else { 0 }] as usize);
             let (da, db) = (s.d[ia], s.d[ib]);
             if (da < 0.0 && db > 0.0) || (da > 0.0 && db < 0.0) {
                 let (a, b) = (x.verts[ia], x.verts[ib]);
@@ -513,12 +514,37 @@ pub fn halfspace_overlap(x: &Posed, p: &Point3<f64>, n: &Vector3<f64>, s: &mut S
     let mut vol = 0.0;
     let mut mom = Vector3::zeros();
     let mut bb = BoxAcc::new();
+    let mut poly = [Point3::origin(); POLY_CAP];
     for f in x.faces {
-        // clip the face by the half-space with the known distances
-        s.p.clear();
+        // clip the face by the half-space with the known distances; a face wholly above the
+        // plane adds no point (skipped), a small face is clipped into a stack polygon
+        if f.iter().all(|&v| s.d[v as usize] > 0.0) {
+            continue;
+        }
         let len = f.len();
+        if 2 * len <= POLY_CAP {
+            let mut m = 0usize;
+            for i in 0..len {
+                let (ia, ib) = (f[i] as usize, f[if i + 1 < len { i + 1 } else { 0 }] as usize);
+                let (dc, dn) = (s.d[ia], s.d[ib]);
+                let cur = x.verts[ia];
+                // at most two points per vertex, so at most POLY_CAP
+                if dc <= 0.0 {
+                    poly[m] = cur;
+                    m += 1;
+                }
+                if (dc < 0.0 && dn > 0.0) || (dc > 0.0 && dn < 0.0) {
+                    poly[m] = cur + (x.verts[ib] - cur) * (dc / (dc - dn));
+                    m += 1;
+                }
+            }
+            bb.add(&poly[..m]);
+            fan(&poly[..m], &r, &mut vol, &mut mom);
+            continue;
+        }
+        s.p.clear();
         for i in 0..len {
-            let (ia, ib) = (f[i] as usize, f[(i + 1) % len] as usize);
+            let (ia, ib) = (f[i] as usize, f[if i + 1 < len { i + 1 } else { 0 }] as usize);
             let (dc, dn) = (s.d[ia], s.d[ib]);
             let cur = x.verts[ia];
             if dc <= 0.0 {
