@@ -112,14 +112,14 @@ pub fn smooth_in_place(a: &mut Vec<f32>, tmp: &mut Vec<f32>, dims: [usize; 3], k
     if k.len() <= 1 {
         return;
     }
-    tmp.resize(a.len(), 0.0);
+    let ext = row_extents(a, dims);
+    smooth_in_place_with_extents(a, tmp, dims, k, &ext);
+}
+
+/// Non-zero x-range [lo, hi) of each (z, y) row of `a` (lo == hi: all zero).
+pub fn row_extents(a: &[f32], dims: [usize; 3]) -> Vec<(usize, usize)> {
     let [nz, ny, nx] = dims;
-    let r = k.len() / 2;
-    // Non-zero x-extent of each row of the input, scanned once: only that part of a row
-    // contributes, and most of a padded box's rows are partly or wholly empty. The taps are
-    // positive and the input non-negative, so after the x pass a row is non-zero at most r
-    // further each way, and after the y pass a row's extent is the union of its y-neighbours'.
-    let ext: Vec<(usize, usize)> = (0..nz * ny)
+    (0..nz * ny)
         .map(|i| {
             let s = &a[i * nx..(i + 1) * nx];
             match s.iter().position(|&v| v != 0.0) {
@@ -127,7 +127,27 @@ pub fn smooth_in_place(a: &mut Vec<f32>, tmp: &mut Vec<f32>, dims: [usize; 3], k
                 Some(lo) => (lo, nx - s.iter().rev().position(|&v| v != 0.0).unwrap_or(0)),
             }
         })
-        .collect();
+        .collect()
+}
+
+/// [`smooth_in_place`] of a non-negative `a` given its [`row_extents`] `ext` (or wider ranges).
+pub fn smooth_in_place_with_extents(
+    a: &mut Vec<f32>,
+    tmp: &mut Vec<f32>,
+    dims: [usize; 3],
+    k: &[f32],
+    ext: &[(usize, usize)],
+) {
+    if k.len() <= 1 {
+        return;
+    }
+    tmp.resize(a.len(), 0.0);
+    let [nz, ny, nx] = dims;
+    let r = k.len() / 2;
+    // Only the non-zero part of a row contributes, and most of a padded box's rows are
+    // partly or wholly empty. The taps are positive and the input non-negative, so after
+    // the x pass a row is non-zero at most r further each way, and after the y pass a row's
+    // extent is the union of its y-neighbours'.
     let ext_x: Vec<(usize, usize)> =
         ext.iter().map(|&(lo, hi)| if lo == hi { (0, 0) } else { (lo.saturating_sub(r), (hi + r).min(nx)) }).collect();
     let mut ext_xy = vec![(0usize, 0usize); nz * ny];
@@ -148,7 +168,7 @@ pub fn smooth_in_place(a: &mut Vec<f32>, tmp: &mut Vec<f32>, dims: [usize; 3], k
     }
     // The x and y passes write and the next pass reads only inside the rows' ranges, so
     // only those are zeroed; the last pass's result is read anywhere, so it is zeroed whole.
-    convolve_axis(a, tmp, dims, k, 2, &ext, Some(&ext_x));
+    convolve_axis(a, tmp, dims, k, 2, ext, Some(&ext_x));
     convolve_axis(tmp, a, dims, k, 1, &ext_x, Some(&ext_xy));
     convolve_axis(a, tmp, dims, k, 0, &ext_xy, None);
     std::mem::swap(a, tmp);

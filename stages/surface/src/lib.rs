@@ -313,8 +313,10 @@ fn surface_in_box(
     }
     sc.inside.clear();
     sc.inside.extend(sc.a.iter().map(|&v| v > 0.5));
-    let cubes = mc::active_cubes(&sc.inside, dims);
-    field::smooth_in_place(&mut sc.a, &mut sc.b, dims, &kernel);
+    // Each row's x-range holding grain voxels, shared by the cube search and the smoothing.
+    let ext = field::row_extents(&sc.a, dims);
+    let cubes = mc::active_cubes_in(&sc.inside, dims, &ext);
+    field::smooth_in_place_with_extents(&mut sc.a, &mut sc.b, dims, &kernel, &ext);
     let (smooth, inside) = (&sc.a[..], &sc.inside[..]);
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
     let o = labels.origin;

@@ -230,6 +230,23 @@ const NONE: u32 = u32::MAX;
 /// depend on the iso-value, so it is found once per grain and reused by every contour pass.
 pub fn active_cubes(inside: &[bool], dims: [usize; 3]) -> Vec<(u32, u8)> {
     let [nz, ny, nx] = dims;
+    let ext: Vec<(usize, usize)> = (0..nz * ny)
+        .map(|i| {
+            let s = &inside[i * nx..(i + 1) * nx];
+            match s.iter().position(|&v| v) {
+                None => (0, 0),
+                Some(lo) => (lo, nx - s.iter().rev().position(|&v| v).unwrap_or(0)),
+            }
+        })
+        .collect();
+    active_cubes_in(inside, dims, &ext)
+}
+
+/// [`active_cubes`] given each grid row's x-range [lo, hi) outside which it is all outside
+/// (lo == hi: none inside; a wider range gives the same cubes): rows whose four corner rows
+/// have nothing inside are skipped, and the others are scanned over their ranges only.
+pub fn active_cubes_in(inside: &[bool], dims: [usize; 3], ext: &[(usize, usize)]) -> Vec<(u32, u8)> {
+    let [nz, ny, nx] = dims;
     let plane = nx * ny;
     let mut out = Vec::new();
     if nz < 2 || ny < 2 || nx < 2 {
@@ -242,10 +259,23 @@ pub fn active_cubes(inside: &[bool], dims: [usize; 3]) -> Vec<(u32, u8)> {
         for y in 0..ny - 1 {
             let r0 = z * plane + y * nx;
             let rows = [r0, r0 + nx, r0 + plane, r0 + plane + nx];
+            let (mut lo, mut hi) = (nx, 0);
+            for r in rows {
+                let (l, h) = ext[r / nx];
+                if l < h {
+                    lo = lo.min(l);
+                    hi = hi.max(h);
+                }
+            }
+            if lo >= hi {
+                continue;
+            }
+            // Cubes x in [lo - 1, hi - 1] can touch an inside corner: corner columns lo - 1 ..= hi.
+            let (x0, x1) = (lo.saturating_sub(1), (hi + 1).min(nx));
             let [a, b, c, d] = rows.map(|r| &inside[r..r + nx]);
             let mut any = 0u8;
             let mut all = 0x55u8;
-            for x in 0..nx {
+            for x in x0..x1 {
                 let v = u8::from(a[x]) | u8::from(b[x]) << 2 | u8::from(c[x]) << 4 | u8::from(d[x]) << 6;
                 col[x] = v;
                 any |= v;
@@ -255,7 +285,7 @@ pub fn active_cubes(inside: &[bool], dims: [usize; 3]) -> Vec<(u32, u8)> {
             if any == 0 || all == 0x55 {
                 continue;
             }
-            for x in 0..nx - 1 {
+            for x in x0..x1 - 1 {
                 let case = col[x] | col[x + 1] << 1;
                 if case != 0 && case != 255 {
                     out.push(((r0 + x) as u32, case));
@@ -612,6 +642,39 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn active_cubes_from_row_ranges_match_every_cube_checked() {
+        // Sparse random blobs: empty rows, partial rows and full rows all occur.
+        let dims = [6, 7, 9];
+        let n = dims.iter().product::<usize>();
+        let mut state = 12345u64;
+        let inside: Vec<bool> = (0..n)
+            .map(|i| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let (y, z) = ((i / 9) % 7, i / 63);
+                (y == 3 && z == 2) || (y > 1 && z > 1 && state >> 61 == 0)
+            })
+            .collect();
+        let [nz, ny, nx] = dims;
+        let mut want = Vec::new();
+        for z in 0..nz - 1 {
+            for y in 0..ny - 1 {
+                for x in 0..nx - 1 {
+                    let r0 = (z * ny + y) * nx + x;
+                    let case = (0..8).fold(0u8, |c, k| {
+                        let o = corner_offset(k);
+                        c | u8::from(inside[r0 + o[0] + o[1] * nx + o[2] * nx * ny]) << k
+                    });
+                    if case != 0 && case != 255 {
+                        want.push((r0 as u32, case));
+                    }
+                }
+            }
+        }
+        assert!(!want.is_empty());
+        assert_eq!(active_cubes(&inside, dims), want);
     }
 
     #[test]
