@@ -200,12 +200,13 @@ fn merge_fuses_tets_into_fewer_convex_blocks() {
 }
 
 /// Regression: a small knife-edged grain (480 voxels of 1 µm, synthetic: a noisy ellipsoid cut
-/// by the volume corner, `tests/data/knife_edge_corner.tif`) whose remeshes at 0.85 × 5 µm and
-/// 0.8, 0.65, 0.5 × that all defeat boundary recovery (needle triangles of ~1°, sharp creases at
-/// the closed border), like 39 of 42 real CT grains that failed. The 0.4 × retry fills it, and
-/// mesh.json says which remesh was used.
+/// by the volume corner, `tests/data/knife_edge_corner.tif`). With bbm-surface's remesh before its
+/// quality pass, the remeshes at 0.85 × 5 µm and 0.8, 0.65, 0.5 × that all defeated boundary
+/// recovery (needles of ~1°, sharp creases at the closed border), like 39 of 42 real CT grains
+/// that failed, and only the 0.4 × retry filled it; with the quality pass it fills at once. Either
+/// way it must fill exactly, and a retry must be reported with the remesh that was used.
 #[test]
-fn knife_edged_corner_grain_fills_after_the_finer_remesh() {
+fn knife_edged_corner_grain_fills() {
     let d = tempfile::tempdir().unwrap();
     let tif = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/knife_edge_corner.tif");
     let out = d.path().join("out");
@@ -215,9 +216,11 @@ fn knife_edged_corner_grain_fills_after_the_finer_remesh() {
     let rep: MeshReport = serde_json::from_slice(&std::fs::read(out.join("mesh.json")).unwrap()).unwrap();
     assert_eq!(rep.grains.len(), 1);
     let g = &rep.grains[0];
-    let retry = g.surface.warnings.iter().find(|w| w.contains("could not be filled")).expect("a retry warning");
-    assert!(retry.contains("remeshed at 4.25 µm could not be filled"), "{retry}");
-    assert!(retry.contains("remeshed at 1.70 µm instead"), "{retry}");
+    if let Some(w) = g.surface.warnings.iter().find(|w| w.contains("could not be filled")) {
+        assert!(w.contains("remeshed at 4.25 µm could not be filled") && w.contains(" µm instead"), "{w}");
+    }
     assert!(g.blocks > 0);
     assert!((g.union_volume_um3 / g.surface_volume_um3 - 1.0).abs() < 1e-9);
+    // The voxel volume is 480 µm³; the remeshed surface keeps it within a few per cent.
+    assert!((g.surface_volume_um3 / 480.0 - 1.0).abs() < 0.1, "{}", g.surface_volume_um3);
 }
