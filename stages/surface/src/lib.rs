@@ -326,6 +326,7 @@ fn surface_in_box(
     let matching = opts.match_voxel_volume && opts.close_border;
     // Volume and area of the final mesh, where the matching already has them.
     let mut known = None;
+    let mut components = None;
     let mut iso = opts.iso;
     let mut passes = 1;
     let mesh = if !matching {
@@ -337,7 +338,7 @@ fn surface_in_box(
     } else {
         // Contour once; the secant steps then only move the vertices along their grid edges
         // (mc::reposition), which is what contouring again would do, minus the cube walk.
-        let (mut mesh, src, (mut v, a0)) = mc::contour_active_with_sources_volume_area(
+        let (mut mesh, src, (mut v, a0), comps) = mc::contour_active_with_sources_volume_area(
             smooth,
             inside,
             dims,
@@ -371,9 +372,15 @@ fn surface_in_box(
             (v, a) = mesh.volume_area();
         }
         known = Some((v, a));
+        components = Some(comps);
         mesh
     };
-    let topo = if opts.close_border { mesh.topology_closed_by_construction() } else { mesh.topology() };
+    let topo = match components {
+        // Moving vertices along their edges keeps the connectivity the contour counted.
+        Some(c) if opts.close_border => mesh.topology_closed_with_components(c),
+        _ if opts.close_border => mesh.topology_closed_by_construction(),
+        _ => mesh.topology(),
+    };
     let (volume, area) = known.unwrap_or_else(|| mesh.volume_area());
     let sphericity =
         if area > 0.0 { std::f64::consts::PI.cbrt() * (6.0 * volume.max(0.0)).powf(2.0 / 3.0) / area } else { 0.0 };

@@ -362,7 +362,8 @@ pub fn contour_active_with_sources(
 
 /// [`contour_active_with_sources`], also returning the mesh's enclosed volume and area
 /// (summed in triangle order as the triangles are made: the same bits as
-/// [`TriMesh::volume_area`] on the result).
+/// [`TriMesh::volume_area`] on the result) and its number of connected components (each
+/// loop's vertices joined in a union–find as the loop is made).
 #[allow(clippy::too_many_arguments)]
 pub fn contour_active_with_sources_volume_area(
     field: &[f32],
@@ -373,11 +374,11 @@ pub fn contour_active_with_sources_volume_area(
     margin: f32,
     spacing_xyz: [f64; 3],
     origin_xyz: [f64; 3],
-) -> (TriMesh, VertexSources, (f64, f64)) {
+) -> (TriMesh, VertexSources, (f64, f64), usize) {
     let mut src = VertexSources::default();
-    let (m, va) =
+    let (m, va, components) =
         contour_impl::<true>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src));
-    (m, src, va)
+    (m, src, va, components)
 }
 
 /// Move the vertices of a contour made by [`contour_active_with_sources`] to where the
@@ -454,8 +455,25 @@ fn contour_impl<const VA: bool>(
     spacing_xyz: [f64; 3],
     origin_xyz: [f64; 3],
     mut sources: Option<&mut VertexSources>,
-) -> (TriMesh, (f64, f64)) {
+) -> (TriMesh, (f64, f64), usize) {
     let tab = table();
+    // Union–find parents per vertex (with `VA`), path halving.
+    let mut parent: Vec<u32> = Vec::new();
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            let q = p[p[x as usize] as usize];
+            p[x as usize] = q;
+            x = q;
+        }
+        x
+    }
+    fn union(p: &mut [u32], a: u32, b: u32) {
+        let (ra, rb) = (find(p, a), find(p, b));
+        if ra != rb {
+            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+            p[hi as usize] = lo;
+        }
+    }
     let [_, ny, nx] = dims;
     let plane = nx * ny;
     let mut mesh = TriMesh::default();
@@ -555,6 +573,9 @@ fn contour_impl<const VA: bool>(
                         let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
                         p[axis] += t as f64;
                         cache[si] = mesh.vertices.len() as u32;
+                        if VA {
+                            parent.push(mesh.vertices.len() as u32);
+                        }
                         mesh.vertices.push([
                             origin_xyz[0] + p[0] * spacing_xyz[0],
                             origin_xyz[1] + p[1] * spacing_xyz[1],
@@ -571,6 +592,11 @@ fn contour_impl<const VA: bool>(
                 ids_buf[k] = vid[e];
             }
             let ids = &ids_buf[..len];
+            if VA {
+                for &i in &ids[1..] {
+                    union(&mut parent, ids[0], i);
+                }
+            }
             if fc.centre >> li & 1 == 1 {
                 let mut cpos = [0.0; 3];
                 for &i in ids {
@@ -581,6 +607,11 @@ fn contour_impl<const VA: bool>(
                 }
                 let ci = mesh.vertices.len() as u32;
                 mesh.vertices.push(cpos);
+                if VA {
+                    // The centre joins its loop's component.
+                    let root = find(&mut parent, ids[0]);
+                    parent.push(root);
+                }
                 if let Some(src) = sources.as_deref_mut() {
                     src.edge.push((u32::MAX, src.loops.len() as u32));
                     src.grid.push(([0; 3], 0));
@@ -612,7 +643,8 @@ fn contour_impl<const VA: bool>(
         }
     }
     CLAMPED.with(|c| c.set(val));
-    (mesh, (v6 / 6.0, 0.5 * a2))
+    let components = if VA { (0..parent.len() as u32).filter(|&v| parent[v as usize] == v).count() } else { 0 };
+    (mesh, (v6 / 6.0, 0.5 * a2), components)
 }
 
 #[cfg(test)]

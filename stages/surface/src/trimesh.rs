@@ -292,13 +292,22 @@ impl TriMesh {
         if !self.triangles.len().is_multiple_of(2) {
             return self.topology();
         }
-        let edges = self.triangles.len() * 3 / 2;
         let mut d = Dsu::new(self.vertices.len());
         for t in &self.triangles {
             d.union(t[0], t[1]);
             d.union(t[0], t[2]);
         }
         let components = (0..self.vertices.len() as u32).filter(|&v| d.0[v as usize] == v).count();
+        self.topology_closed_with_components(components)
+    }
+
+    /// [`Self::topology_closed_by_construction`] with the number of connected components
+    /// already known (the contour loop counts them as it makes the loops).
+    pub fn topology_closed_with_components(&self, components: usize) -> MeshTopology {
+        if !self.triangles.len().is_multiple_of(2) {
+            return self.topology();
+        }
+        let edges = self.triangles.len() * 3 / 2;
         let t = MeshTopology {
             edges,
             components,
