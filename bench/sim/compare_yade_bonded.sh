@@ -3,12 +3,13 @@
 # bonded) against YADE bonded spheres (CohFrictPhys) with the same body and bond counts, in one run
 # (docs/bench/sim.md). Installs Debian's yade with apt-get if missing (only here, never a build dependency).
 # Env: BLOCKS (bbm-mesh --blocks, default 6600), STEPS (timed steps, default 400), THREADS (bbm threads,
-# default "1 2"), YADE_STEPS (default 400).
+# default "1 2"), YADE_STEPS (default 400), LOB (1 = linear contact in parallel on intact bonded faces,
+# `bbm-scene --linear-on-bonded-faces`, PFC's linearpbond and the coming scene default; 0 = off; default 1).
 # Rates are interaction-steps per CPU-second of the whole step (both codes), with setup removed by
 # timing two run lengths and taking the difference.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-400}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}
+BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-400}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}; LOB=${LOB:-1}
 OUT=bench/out/sim/bonded
 mkdir -p "$OUT"
 if ! command -v yade >/dev/null 2>&1; then
@@ -23,10 +24,10 @@ BIN=${CARGO_TARGET_DIR:-target}/release
   "$BIN/bbm-phantom" cube --out "$OUT/phantom" --quiet
   "$BIN/bbm-mesh" "$OUT/phantom/cube.stl" --out "$OUT/mesh" --blocks "$BLOCKS" --threads 2 --quiet
 }
-python3 - "$BIN" "$OUT" "$STEPS" "$YADE_STEPS" $THREADS <<'PY'
+python3 - "$BIN" "$OUT" "$STEPS" "$YADE_STEPS" "$LOB" $THREADS <<'PY'
 import json, os, resource, subprocess, sys, re
-binp, out, steps, ysteps = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-threads = [int(t) for t in sys.argv[5:]]
+binp, out, steps, ysteps, lob = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), sys.argv[5] == "1"
+threads = [int(t) for t in sys.argv[6:]]
 blocks = json.load(open(f"{out}/mesh/blocks.json"))
 nb, nf = len(blocks["blocks"]), len(blocks["shared_faces"])
 
@@ -38,7 +39,8 @@ def bbm(t, n):
     """Loading at the paper's plate speed 0.035 m/s with density scaling 1e4, n steps; (cpu s, summary)."""
     sc = f"{out}/scene{n}"
     subprocess.run([f"{binp}/bbm-scene", f"{out}/mesh/blocks.json", "--out", sc, "--density-scaling", "1e4",
-                    "--settle-steps", "0", "--max-load-steps", str(n), "--history-every", "1000"],
+                    "--settle-steps", "0", "--max-load-steps", str(n), "--history-every", "1000"]
+                   + (["--linear-on-bonded-faces"] if lob else []),
                    check=True, stdout=subprocess.DEVNULL)
     c0 = cpu()
     subprocess.run([f"{binp}/bbm-simulate", f"{sc}/scene.json", "--out", f"{out}/run{t}_{n}", "--threads", str(t),
@@ -53,7 +55,7 @@ for t in threads:
     d_wall = s2["wall_time_s"] - s1["wall_time_s"]
     res[t] = (d_cs / d_cpu, 1e3 * d_cpu / steps, 1e3 * d_wall / steps, s2)
     bonds = s2["bonds"]["bonds_created"] if s2.get("bonds") else 0
-    print(f"bbm-sim threads={t}: {nb} blocks, {bonds} bonds, {d_cs / steps:.0f} contact evaluations/step, "
+    print(f"bbm-sim threads={t} linear_on_bonded_faces={lob}: {nb} blocks, {bonds} bonds, {d_cs / steps:.0f} contact evaluations/step, "
           f"{1e3 * d_cpu / steps:.3f} ms cpu/step, {1e3 * d_wall / steps:.3f} ms wall/step, "
           f"{d_cs / d_cpu:.3e} interaction-steps per cpu-s ({1e9 * d_cpu / d_cs:.0f} ns each), dt {s2['dt_s']:.3e} s")
 # YADE: a lattice nx*ny*nz = nb (closest to a cube), the same number of bonds
