@@ -79,8 +79,15 @@ impl LinearState {
 
     /// Deactivate; returns the elastic energy left in the contact (J), which a geometric
     /// contact law with changing area need not bring back to zero at separation.
+    ///
+    /// An inactive state is left as it is (no write: every far wall and every bonded face with a
+    /// gap calls this each step). Only its `normal` and `point` can differ from the default
+    /// there, and neither is read while inactive: the next [`linear_update`] rewrites all fields.
     pub fn deactivate(&mut self) -> f64 {
-        let left = if self.active { self.energy_j } else { 0.0 };
+        if !self.active {
+            return 0.0;
+        }
+        let left = self.energy_j;
         *self = LinearState { normal: self.normal, ..LinearState::default() };
         left
     }
