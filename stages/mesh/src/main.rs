@@ -206,19 +206,56 @@ fn fill_with_retry(g: &Grain, sizing: Sizing, base: &FillOptions) -> Result<(Tet
     Err(anyhow::Error::new(last).context(format!("also after remeshing finer than {target:.2} µm")))
 }
 
-/// The sphere of the grain's volume at its centroid (icosphere, refined by the mesher).
-fn equal_volume_sphere(m: &TriMesh) -> TriMesh {
+/// The sphere of the grain's volume at its centroid: the coarsest icosphere whose mean edge is
+/// at most `target_edge_um` (the surface edge the grain's own surface is remeshed to), remeshed
+/// isotropically to that edge like the grain, so the equivalent-sphere model gets blocks of the
+/// same size as the grain model it is compared with (an unrefined level-4 icosphere gave 2–6×
+/// the grain model's block count).
+fn equal_volume_sphere(m: &TriMesh, target_edge_um: f64) -> Result<TriMesh> {
     let v = m.signed_volume();
     let c = m.centroid();
-    let r = (3.0 * v / (4.0 * std::f64::consts::PI)).cbrt();
-    let mut s = bbm_blocks::geom::icosphere(4);
-    // Scale so the polyhedron (not the ideal sphere) has the grain's volume.
-    let k = (v / s.signed_volume()).cbrt();
-    for p in s.vertices.iter_mut() {
-        *p = [c[0] + k * p[0], c[1] + k * p[1], c[2] + k * p[2]];
+    let mut subdiv = 0;
+    let s = loop {
+        let mut s = bbm_blocks::geom::icosphere(subdiv);
+        // Scale so the polyhedron (not the ideal sphere) has the grain's volume.
+        let k = (v / s.signed_volume()).cbrt();
+        for p in s.vertices.iter_mut() {
+            *p = [c[0] + k * p[0], c[1] + k * p[1], c[2] + k * p[2]];
+        }
+        if mean_edge_um(&s) <= target_edge_um || subdiv >= 6 {
+            break s;
+        }
+        subdiv += 1;
+    };
+    bbm_surface::remesh::isotropic_remesh(&s, target_edge_um, &Default::default())
+        .with_context(|| format!("remeshing the equivalent sphere to {target_edge_um:.1} µm"))
+}
+
+/// Mean edge length of a closed triangle mesh (each edge counted from both of its triangles).
+fn mean_edge_um(m: &TriMesh) -> f64 {
+    let d = |a: [f64; 3], b: [f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    let total: f64 = m
+        .triangles
+        .iter()
+        .map(|t| {
+            let p = t.map(|i| m.vertices[i as usize]);
+            d(p[0], p[1]) + d(p[1], p[2]) + d(p[2], p[0])
+        })
+        .sum();
+    total / (3 * m.triangles.len()).max(1) as f64
+}
+
+/// The surface edge a grain is remeshed to: `--surface-edge-um`, or just below the block edge,
+/// or the mean edge of a regular tetrahedron of the mean block volume under `--blocks`.
+fn surface_target_um(args: &Args, grain_volume_um3: f64) -> f64 {
+    match (args.surface_edge_um, args.blocks) {
+        (Some(s), _) => s,
+        // Remeshed edges spread about ±20 % around the target: aim below the max
+        // edge so that the blocks' surface edges stay within it.
+        (None, None) => 0.85 * args.edge_um,
+        // Mean edge of a regular tetrahedron of the mean block volume.
+        (None, Some(n)) => (grain_volume_um3 / n as f64 * 6.0 * std::f64::consts::SQRT_2).cbrt(),
     }
-    let _ = r;
-    s
 }
 
 fn run(args: Args) -> Result<()> {
@@ -246,14 +283,7 @@ fn run(args: Args) -> Result<()> {
     if args.shape.is_none() {
         pool.install(|| {
             grains.par_iter_mut().filter(|g| g.voxel_um.is_some()).try_for_each(|g| -> Result<()> {
-                let target = match (args.surface_edge_um, args.blocks) {
-                    (Some(s), _) => s,
-                    // Remeshed edges spread about ±20 % around the target: aim below the max
-                    // edge so that the blocks' surface edges stay within it.
-                    (None, None) => 0.85 * args.edge_um,
-                    // Mean edge of a regular tetrahedron of the mean block volume.
-                    (None, Some(n)) => (g.mesh.signed_volume() / n as f64 * 6.0 * std::f64::consts::SQRT_2).cbrt(),
-                };
+                let target = surface_target_um(&args, g.mesh.signed_volume());
                 if !(target.is_finite() && target > 0.0) {
                     bail!("grain {}: surface edge {target} µm must be a positive length", g.label);
                 }
@@ -266,7 +296,8 @@ fn run(args: Args) -> Result<()> {
     }
     if args.shape.is_some() {
         for g in grains.iter_mut() {
-            g.mesh = equal_volume_sphere(&g.mesh);
+            let target = surface_target_um(&args, g.mesh.signed_volume());
+            g.mesh = equal_volume_sphere(&g.mesh, target).with_context(|| format!("grain {}", g.label))?;
         }
     }
     for g in &grains {

@@ -169,7 +169,41 @@ fn equal_volume_sphere_keeps_volume() {
     let rep: MeshReport = serde_json::from_slice(&std::fs::read(out.join("mesh.json")).unwrap()).unwrap();
     let g = &rep.grains[0];
     assert!((g.union_volume_um3 / 1.25e8 - 1.0).abs() < 0.01, "{}", g.union_volume_um3);
-    assert!(g.surface.sphericity > 0.99);
+    assert!(g.surface.sphericity > 0.98, "{}", g.surface.sphericity);
+}
+
+/// Regression: `--shape sphere` used a level-4 icosphere whatever the block edge, so the
+/// equivalent spheres of column3 got 2–6× the blocks of the grains they stand for.
+#[test]
+fn equal_volume_sphere_is_coarsened_to_the_block_scale() {
+    let d = tempfile::tempdir().unwrap();
+    let stl = d.path().join("cube.stl");
+    write_stl(&cube(500.0, [0.0; 3]), &stl);
+    let out = d.path().join("out");
+    let r = bin()
+        .arg(&stl)
+        .arg("--out")
+        .arg(&out)
+        .args(["--edge-um", "120", "--shape", "sphere", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let s = bbm_surface::io::read_stl(&out.join("surfaces/grain-1.stl"), &Default::default()).unwrap();
+    let len = |a: [f64; 3], b: [f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    let mean = s
+        .triangles
+        .iter()
+        .map(|t| {
+            let p = t.map(|i| s.vertices[i as usize]);
+            len(p[0], p[1]) + len(p[1], p[2]) + len(p[2], p[0])
+        })
+        .sum::<f64>()
+        / (3 * s.triangles.len()) as f64;
+    // The grain's own surface would be remeshed to 0.85 × 120 = 102 µm.
+    assert!((0.6 * 102.0..=1.3 * 102.0).contains(&mean), "mean surface edge {mean} µm");
+    let bf: BlocksFile = serde_json::from_slice(&std::fs::read(out.join("blocks.json")).unwrap()).unwrap();
+    // The level-4 icosphere (≈ 20 µm edges) gave 6,868 tets here; at the block scale ≈ 1,600.
+    assert!(bf.blocks.len() < 3000, "{} blocks", bf.blocks.len());
 }
 
 #[test]
