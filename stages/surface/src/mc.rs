@@ -467,13 +467,6 @@ fn contour_impl<const VA: bool>(
         }
         x
     }
-    fn union(p: &mut [u32], a: u32, b: u32) {
-        let (ra, rb) = (find(p, a), find(p, b));
-        if ra != rb {
-            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
-            p[hi as usize] = lo;
-        }
-    }
     let [_, ny, nx] = dims;
     let plane = nx * ny;
     let mut mesh = TriMesh::default();
@@ -593,8 +586,15 @@ fn contour_impl<const VA: bool>(
             }
             let ids = &ids_buf[..len];
             if VA {
+                // One find of the loop's first vertex, then each other vertex's set joins it.
+                let mut r = find(&mut parent, ids[0]);
                 for &i in &ids[1..] {
-                    union(&mut parent, ids[0], i);
+                    let ri = find(&mut parent, i);
+                    if ri != r {
+                        let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
+                        parent[hi as usize] = lo;
+                        r = lo;
+                    }
                 }
             }
             if fc.centre >> li & 1 == 1 {
