@@ -794,7 +794,8 @@ impl Model {
                     .enumerate()
                     .with_min_len(64)
                     .for_each(|(i, (st, out))| {
-                        let wb = WallBody {
+                        // the block view only for a wall in reach (most blocks have none)
+                        let wb = || WallBody {
                             pose: bodies[i].pose,
                             velocity: bodies[i].velocity,
                             omega: bodies[i].omega,
@@ -803,11 +804,12 @@ impl Model {
                             posed: posed[i].posed(),
                         };
                         let x = bodies[i].position();
+                        let r = shapes[i].bounding_radius_m;
                         for (k, w) in walls.iter().enumerate() {
-                            out[k] = if w.is_far(&x, wb.bounding_radius_m) {
+                            out[k] = if w.is_far(&x, r) {
                                 WallOut { residual_j: st[k].deactivate(), ..WallOut::default() }
                             } else {
-                                with_scratch(|s| evaluate_wall(&mut st[k], w, &wb, dt, s))
+                                with_scratch(|s| evaluate_wall(&mut st[k], w, &wb(), dt, s))
                             };
                         }
                     });
