@@ -26,7 +26,9 @@ column3: $(OUT)/column3/report.html
 
 $(OUT)/column3-spheres/%: PHANTOM_ARGS = column3 --seed 1 $(COLUMN3_PHANTOM_ARGS)
 $(OUT)/column3-spheres/%: MESH_ARGS = --edge-um $(COLUMN3_EDGE_UM) --shape sphere
-$(OUT)/column3-spheres/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 150 --overlap-tolerance-um 40 $(COLUMN3_SCENE_ARGS)
+# Equal-volume spheres at the grains' centroids overlap where the grains are not spheres (49 µm
+# between grains 0 and 1 at seed 1), more than remeshed grains do: a wider start tolerance.
+$(OUT)/column3-spheres/%: SCENE_ARGS = --mold-radius-um 500 --max-displacement-um 150 --overlap-tolerance-um 60 $(COLUMN3_SCENE_ARGS)
 column3-spheres: $(OUT)/column3-spheres/report.html
 
 # --- grain: one rough grain between plates (Fig. 2b, Table 2).
