@@ -3,9 +3,9 @@
 # --- demo: column3, coarse blocks, density scaling 1e4 and a 0.5 m/s plate so it finishes in
 # about a minute on 2 cores (the paper's 0.035 m/s with real density is the column3 target).
 DEMO_EDGE_UM ?= 150
-# 10 µm voxels (the paper's scans: 4.95 µm): faster, and bbm-surface's remesh refuses the 150 µm
-# target on some 4.95 µm grains (self-intersection check), which would stop the demo.
-DEMO_PHANTOM_ARGS ?= --voxel-um 10
+# The paper's 4.95 µm voxels (bbm-phantom's default; the remesh handles coarse targets on them
+# since this session). `DEMO_PHANTOM_ARGS=--voxel-um 10` is the faster setting the test uses.
+DEMO_PHANTOM_ARGS ?=
 DEMO_SCENE_ARGS ?=
 $(OUT)/demo/%: PHANTOM_ARGS = column3 --seed 1 $(DEMO_PHANTOM_ARGS)
 $(OUT)/demo/%: MESH_ARGS = --edge-um $(DEMO_EDGE_UM)
@@ -17,7 +17,7 @@ demo: $(OUT)/demo/report.html
 # 60 um blocks at 0.035 m/s with real density; that is ~10^5 steps of ~10^4 blocks, hours here, so the
 # default is 100 um blocks, density scaling 1e4 and a 0.5 m/s plate (override COLUMN3_* to go finer).
 COLUMN3_EDGE_UM ?= 100
-COLUMN3_PHANTOM_ARGS ?= --voxel-um 10
+COLUMN3_PHANTOM_ARGS ?=
 COLUMN3_SCENE_ARGS ?= --density-scaling 1e4 --plate-speed-m-per-s 0.5 --settle-steps 200
 $(OUT)/column3/%: PHANTOM_ARGS = column3 --seed 1 $(COLUMN3_PHANTOM_ARGS)
 $(OUT)/column3/%: MESH_ARGS = --edge-um $(COLUMN3_EDGE_UM)
