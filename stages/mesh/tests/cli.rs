@@ -152,20 +152,22 @@ fn min_edge_um_is_enforced_on_the_surface() {
     assert!(!surf.triangles.is_empty());
 }
 
+/// `bbm-mesh` on a 500 µm cube grain with `--shape sphere` at `edge_um`; returns the output folder.
+fn mesh_equal_volume_sphere(d: &Path, edge_um: &str) -> std::path::PathBuf {
+    let stl = d.join("cube.stl");
+    write_stl(&cube(500.0, [0.0; 3]), &stl);
+    let out = d.join("out");
+    let r =
+        bin().arg(&stl).arg("--out").arg(&out).args(["--edge-um", edge_um, "--shape", "sphere", "--quiet"]).output();
+    let r = r.unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    out
+}
+
 #[test]
 fn equal_volume_sphere_keeps_volume() {
     let d = tempfile::tempdir().unwrap();
-    let stl = d.path().join("cube.stl");
-    write_stl(&cube(500.0, [0.0; 3]), &stl);
-    let out = d.path().join("out");
-    let r = bin()
-        .arg(&stl)
-        .arg("--out")
-        .arg(&out)
-        .args(["--edge-um", "80", "--shape", "sphere", "--quiet"])
-        .output()
-        .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let out = mesh_equal_volume_sphere(d.path(), "80");
     let rep: MeshReport = serde_json::from_slice(&std::fs::read(out.join("mesh.json")).unwrap()).unwrap();
     let g = &rep.grains[0];
     assert!((g.union_volume_um3 / 1.25e8 - 1.0).abs() < 0.01, "{}", g.union_volume_um3);
@@ -177,17 +179,7 @@ fn equal_volume_sphere_keeps_volume() {
 #[test]
 fn equal_volume_sphere_is_coarsened_to_the_block_scale() {
     let d = tempfile::tempdir().unwrap();
-    let stl = d.path().join("cube.stl");
-    write_stl(&cube(500.0, [0.0; 3]), &stl);
-    let out = d.path().join("out");
-    let r = bin()
-        .arg(&stl)
-        .arg("--out")
-        .arg(&out)
-        .args(["--edge-um", "120", "--shape", "sphere", "--quiet"])
-        .output()
-        .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let out = mesh_equal_volume_sphere(d.path(), "120");
     let s = bbm_surface::io::read_stl(&out.join("surfaces/grain-1.stl"), &Default::default()).unwrap();
     let len = |a: [f64; 3], b: [f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
     let mean = s
