@@ -2,20 +2,9 @@
 
 use bbm_blocks::output::{block_volume, blocks_file, GrainBlocks};
 use bbm_blocks::{fill_sized, quality, FillOptions, Sizing};
-use bbm_surface::TriMesh;
+mod common;
+use common::cube;
 use std::collections::HashMap;
-
-/// The exact (side µm)³ cube, 12 outward triangles.
-pub fn cube(side: f64) -> TriMesh {
-    let v: Vec<[f64; 3]> =
-        (0..8).map(|i| [(i & 1) as f64 * side, ((i >> 1) & 1) as f64 * side, ((i >> 2) & 1) as f64 * side]).collect();
-    let q = |a: u32, b: u32, c: u32, d: u32| [[a, b, c], [a, c, d]];
-    let mut t = Vec::new();
-    for f in [q(0, 2, 3, 1), q(4, 5, 7, 6), q(0, 1, 5, 4), q(2, 6, 7, 3), q(0, 4, 6, 2), q(1, 3, 7, 5)] {
-        t.extend(f);
-    }
-    TriMesh { vertices: v, triangles: t }
-}
 
 #[test]
 fn cube_6600_blocks_tile_exactly() {

@@ -251,6 +251,18 @@ pub fn triangles_cross(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> bool {
 /// Pairs of triangles (i < j) that cross each other, excluding contacts at shared vertices
 /// and edges (exact predicates; coplanar overlaps are not detected). Brute force over a grid.
 pub fn self_intersections(mesh: &TriMesh) -> Vec<(u32, u32)> {
+    pairs_over_grid(mesh, |ti, pi, tj, pj| {
+        let shared = ti.iter().filter(|v| tj.contains(v)).count();
+        shared < 2 && triangles_cross(pi, pj)
+    })
+}
+
+/// Pairs of triangles (i < j) whose boxes share a grid cell and for which `hit` holds
+/// (called with each triangle's vertex indices and positions).
+fn pairs_over_grid(
+    mesh: &TriMesh,
+    hit: impl Fn(&[u32; 3], &[[f64; 3]; 3], &[u32; 3], &[[f64; 3]; 3]) -> bool,
+) -> Vec<(u32, u32)> {
     let grid = TriangleGrid::new(mesh, 0.0);
     let mut out = Vec::new();
     let mut cand = Vec::new();
@@ -261,17 +273,8 @@ pub fn self_intersections(mesh: &TriMesh) -> Vec<(u32, u32)> {
         let hi: [f64; 3] = std::array::from_fn(|k| pi.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max));
         grid.candidates(lo, hi, &mut cand);
         for &j in &cand {
-            let j = j as usize;
-            if j <= i {
-                continue;
-            }
-            let tj = mesh.triangles[j];
-            let shared = ti.iter().filter(|v| tj.contains(v)).count();
-            if shared >= 2 {
-                continue;
-            }
-            if triangles_cross(&pi, &mesh.triangle(j)) {
-                out.push((i as u32, j as u32));
+            if (j as usize) > i && hit(&ti, &pi, &mesh.triangles[j as usize], &mesh.triangle(j as usize)) {
+                out.push((i as u32, j));
             }
         }
     }
@@ -391,20 +394,5 @@ pub fn triangles_meet(ti: &[u32; 3], pi: &[[f64; 3]; 3], tj: &[u32; 3], pj: &[[f
 /// Pairs of triangles (i < j) that meet beyond their shared corners/edge by
 /// [`triangles_meet`] (bbm-blocks' closed test), over a grid.
 pub fn contacts(mesh: &TriMesh) -> Vec<(u32, u32)> {
-    let grid = TriangleGrid::new(mesh, 0.0);
-    let mut out = Vec::new();
-    let mut cand = Vec::new();
-    for i in 0..mesh.triangles.len() {
-        let ti = mesh.triangles[i];
-        let pi = mesh.triangle(i);
-        let lo: [f64; 3] = std::array::from_fn(|k| pi.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min));
-        let hi: [f64; 3] = std::array::from_fn(|k| pi.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max));
-        grid.candidates(lo, hi, &mut cand);
-        for &j in &cand {
-            if (j as usize) > i && triangles_meet(&ti, &pi, &mesh.triangles[j as usize], &mesh.triangle(j as usize)) {
-                out.push((i as u32, j));
-            }
-        }
-    }
-    out
+    pairs_over_grid(mesh, triangles_meet)
 }
