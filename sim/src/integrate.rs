@@ -77,6 +77,281 @@ pub fn local_damping(f: Vector3<f64>, v: Vector3<f64>, alpha: f64) -> Vector3<f6
     })
 }
 
+/// Four free bodies' kick, damping, drift and free rotation, component-major (lane `l` of every
+/// array is body `l`): what [`crate::model`]'s per-body integration does for a free body, with
+/// the same IEEE operations in the same order per lane (no fused multiply–add), so each lane's
+/// results are the bits of the scalar path. Inputs: `force`, `torque`, `mass` (gravitational),
+/// `inertial` (inertial mass), `inv_i`, `omega` (world angular velocity of the current pose);
+/// state updated in place: `velocity`, `pos`, `q` (i, j, k, w), `pi` (body-frame angular
+/// momentum); outputs: `omega` (the new pose's), `e` (damping, body work, −, kinetic, half-step
+/// contact work; entry 2 is left 0).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Free4 {
+    pub force: [[f64; 4]; 3],
+    pub torque: [[f64; 4]; 3],
+    pub mass: [f64; 4],
+    pub inertial: [f64; 4],
+    pub inv_i: [[f64; 4]; 3],
+    pub velocity: [[f64; 4]; 3],
+    pub pos: [[f64; 4]; 3],
+    pub q: [[f64; 4]; 4],
+    pub pi: [[f64; 4]; 3],
+    pub omega: [[f64; 4]; 3],
+    pub e: [[f64; 4]; 5],
+}
+
+/// Whether [`kick_drift_free4`] runs here (x86-64 with AVX; checked once).
+#[inline]
+pub fn free4_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Four free bodies at once ([`Free4`]); `h` is the kick's step (half the first), `dt` the
+/// drift's. The caller checks [`free4_available`] first (the scalar path otherwise).
+#[inline]
+pub fn kick_drift_free4(s: &mut Free4, dt: f64, h: f64, alpha: f64, g: &Vector3<f64>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        assert!(free4_available(), "kick_drift_free4 needs AVX");
+        // SAFETY: AVX is present (checked above).
+        unsafe { avx::kick_drift(s, dt, h, alpha, g) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (s, dt, h, alpha, g);
+        unreachable!("kick_drift_free4 without AVX");
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::Free4;
+    use nalgebra::Vector3;
+    use std::arch::x86_64::*;
+
+    type V = __m256d;
+    type V3 = [V; 3];
+
+    #[inline(always)]
+    unsafe fn ld(a: &[f64; 4]) -> V {
+        _mm256_loadu_pd(a.as_ptr())
+    }
+    #[inline(always)]
+    unsafe fn st(a: &mut [f64; 4], v: V) {
+        _mm256_storeu_pd(a.as_mut_ptr(), v)
+    }
+    #[inline(always)]
+    unsafe fn ld3(a: &[[f64; 4]; 3]) -> V3 {
+        [ld(&a[0]), ld(&a[1]), ld(&a[2])]
+    }
+    #[inline(always)]
+    unsafe fn st3(a: &mut [[f64; 4]; 3], v: V3) {
+        for k in 0..3 {
+            st(&mut a[k], v[k]);
+        }
+    }
+    #[inline(always)]
+    unsafe fn add(a: V, b: V) -> V {
+        _mm256_add_pd(a, b)
+    }
+    #[inline(always)]
+    unsafe fn sub(a: V, b: V) -> V {
+        _mm256_sub_pd(a, b)
+    }
+    #[inline(always)]
+    unsafe fn mul(a: V, b: V) -> V {
+        _mm256_mul_pd(a, b)
+    }
+    #[inline(always)]
+    unsafe fn splat(x: f64) -> V {
+        _mm256_set1_pd(x)
+    }
+    #[inline(always)]
+    unsafe fn neg(a: V) -> V {
+        _mm256_xor_pd(a, splat(-0.0))
+    }
+    #[inline(always)]
+    unsafe fn add3(a: V3, b: V3) -> V3 {
+        [add(a[0], b[0]), add(a[1], b[1]), add(a[2], b[2])]
+    }
+    #[inline(always)]
+    unsafe fn sub3(a: V3, b: V3) -> V3 {
+        [sub(a[0], b[0]), sub(a[1], b[1]), sub(a[2], b[2])]
+    }
+    #[inline(always)]
+    unsafe fn scale3(a: V3, k: V) -> V3 {
+        [mul(a[0], k), mul(a[1], k), mul(a[2], k)]
+    }
+    #[inline(always)]
+    unsafe fn cmul3(a: V3, b: V3) -> V3 {
+        [mul(a[0], b[0]), mul(a[1], b[1]), mul(a[2], b[2])]
+    }
+    /// nalgebra's `dot` for 3-vectors: (a₀b₀ + a₁b₁) + a₂b₂.
+    #[inline(always)]
+    unsafe fn dot3(a: V3, b: V3) -> V {
+        add(add(mul(a[0], b[0]), mul(a[1], b[1])), mul(a[2], b[2]))
+    }
+    /// nalgebra's `cross`.
+    #[inline(always)]
+    unsafe fn cross(a: V3, b: V3) -> V3 {
+        [
+            sub(mul(a[1], b[2]), mul(a[2], b[1])),
+            sub(mul(a[2], b[0]), mul(a[0], b[2])),
+            sub(mul(a[0], b[1]), mul(a[1], b[0])),
+        ]
+    }
+    /// nalgebra's `UnitQuaternion * Vector3`: t = 2(u × v); t·w + u × t + v.
+    #[inline(always)]
+    unsafe fn qrot(u: V3, w: V, v: V3) -> V3 {
+        let t = scale3(cross(u, v), splat(2.0));
+        let c = cross(u, t);
+        add3(add3(scale3(t, w), c), v)
+    }
+    /// [`super::local_damping`] per lane (α ≠ 0): f − α|f|·sign(v), sign(0) = sign(NaN) = 0.
+    #[inline(always)]
+    unsafe fn damp(f: V3, v: V3, alpha: f64) -> V3 {
+        let mut out = f;
+        for k in 0..3 {
+            let gt = _mm256_cmp_pd::<_CMP_GT_OQ>(v[k], splat(0.0));
+            let lt = _mm256_cmp_pd::<_CMP_LT_OQ>(v[k], splat(0.0));
+            let s = _mm256_or_pd(_mm256_and_pd(gt, splat(1.0)), _mm256_and_pd(lt, splat(-1.0)));
+            let abs = _mm256_andnot_pd(splat(-0.0), f[k]);
+            out[k] = sub(f[k], mul(mul(splat(alpha), abs), s));
+        }
+        out
+    }
+
+    /// One sub-flow of [`super::free_rotation`] about axis `K` over `h` (see `free_axis`).
+    #[inline(always)]
+    unsafe fn free_axis<const K: usize>(q: &mut [V; 4], pi: &mut V3, inv_i: &V3, h: f64) {
+        let phi = mul(mul(splat(h), pi[K]), inv_i[K]);
+        let moving = _mm256_cmp_pd::<_CMP_NEQ_UQ>(phi, splat(0.0));
+        if _mm256_movemask_pd(moving) == 0 {
+            return;
+        }
+        let x = mul(splat(0.5), phi);
+        // crate::bond::small_sin_cos: the Taylor terms where |x| < 1e-3, the library elsewhere
+        let p2 = mul(x, x);
+        let mut sh =
+            mul(x, sub(splat(1.0), mul(mul(p2, splat(1.0 / 6.0)), sub(splat(1.0), mul(p2, splat(1.0 / 20.0))))));
+        let mut ch = sub(splat(1.0), mul(mul(splat(0.5), p2), sub(splat(1.0), mul(p2, splat(1.0 / 12.0)))));
+        let small = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(splat(-0.0), x), splat(1e-3));
+        let big = _mm256_andnot_pd(small, moving);
+        let bm = _mm256_movemask_pd(big);
+        if bm != 0 {
+            let (mut xs, mut ss, mut cs) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+            st(&mut xs, x);
+            st(&mut ss, sh);
+            st(&mut cs, ch);
+            for l in 0..4 {
+                if bm & (1 << l) != 0 {
+                    (ss[l], cs[l]) = xs[l].sin_cos();
+                }
+            }
+            sh = ld(&ss);
+            ch = ld(&cs);
+        }
+        let s = mul(mul(splat(2.0), sh), ch);
+        let c = sub(mul(ch, ch), mul(sh, sh));
+        let (i, j) = ((K + 1) % 3, (K + 2) % 3);
+        let (pi_i, pi_j) = (pi[i], pi[j]);
+        // lanes with φ = 0 keep their values untouched (the scalar path returns early)
+        let sel = |old: V, new: V| _mm256_blendv_pd(old, new, moving);
+        pi[i] = sel(pi_i, add(mul(c, pi_i), mul(s, pi_j)));
+        pi[j] = sel(pi_j, add(mul(neg(s), pi_i), mul(c, pi_j)));
+        let [qx, qy, qz, qw] = *q;
+        let (nw, nx, ny, nz) = match K {
+            0 => (
+                sub(mul(qw, ch), mul(qx, sh)),
+                add(mul(qx, ch), mul(qw, sh)),
+                add(mul(qy, ch), mul(qz, sh)),
+                sub(mul(qz, ch), mul(qy, sh)),
+            ),
+            1 => (
+                sub(mul(qw, ch), mul(qy, sh)),
+                sub(mul(qx, ch), mul(qz, sh)),
+                add(mul(qy, ch), mul(qw, sh)),
+                add(mul(qz, ch), mul(qx, sh)),
+            ),
+            _ => (
+                sub(mul(qw, ch), mul(qz, sh)),
+                add(mul(qx, ch), mul(qy, sh)),
+                sub(mul(qy, ch), mul(qx, sh)),
+                add(mul(qz, ch), mul(qw, sh)),
+            ),
+        };
+        *q = [sel(qx, nx), sel(qy, ny), sel(qz, nz), sel(qw, nw)];
+    }
+
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn kick_drift(s: &mut Free4, dt: f64, h: f64, alpha: f64, g: &Vector3<f64>) {
+        let force = ld3(&s.force);
+        let torque = ld3(&s.torque);
+        let mass = ld(&s.mass);
+        let inv_i = ld3(&s.inv_i);
+        let vel = ld3(&s.velocity);
+        // translation
+        let fg = [mul(splat(g.x), mass), mul(splat(g.y), mass), mul(splat(g.z), mass)];
+        let f = add3(force, fg);
+        let inv_m = _mm256_div_pd(splat(1.0), ld(&s.inertial));
+        let v_est = add3(vel, scale3(f, mul(splat(0.5 * h), inv_m)));
+        let fd = if alpha == 0.0 { f } else { damp(f, v_est, alpha) };
+        let v_new = add3(vel, scale3(fd, mul(splat(h), inv_m)));
+        let v_mid = scale3(add3(vel, v_new), splat(0.5));
+        let hv = splat(h);
+        let mut e0 = mul(neg(dot3(sub3(fd, f), v_mid)), hv);
+        let e1 = mul(dot3(fg, v_mid), hv);
+        st3(&mut s.velocity, v_new);
+        let pos = add3(ld3(&s.pos), scale3(v_new, splat(dt)));
+        st3(&mut s.pos, pos);
+        // rotation
+        let mut q = [ld(&s.q[0]), ld(&s.q[1]), ld(&s.q[2]), ld(&s.q[3])];
+        let u = [q[0], q[1], q[2]];
+        let omega = ld3(&s.omega);
+        let pi = ld3(&s.pi);
+        let td = if alpha == 0.0 { torque } else { damp(torque, omega, alpha) };
+        // rot.inverse() * td: the conjugate's vector part is −u
+        let pi_new = add3(pi, scale3(qrot([neg(u[0]), neg(u[1]), neg(u[2])], q[3], td), hv));
+        let w_mid = scale3(qrot(u, q[3], cmul3(add3(pi, pi_new), inv_i)), splat(0.5));
+        e0 = sub(e0, mul(dot3(sub3(td, torque), w_mid), hv));
+        let mut pi = pi_new;
+        let hh = 0.5 * dt;
+        free_axis::<0>(&mut q, &mut pi, &inv_i, hh);
+        free_axis::<1>(&mut q, &mut pi, &inv_i, hh);
+        free_axis::<2>(&mut q, &mut pi, &inv_i, dt);
+        free_axis::<1>(&mut q, &mut pi, &inv_i, hh);
+        free_axis::<0>(&mut q, &mut pi, &inv_i, hh);
+        // renormalize_fast: |q|² as nalgebra's 4-dot ((i² + k²) + (j² + w²)), q·½(3 − |q|²)
+        let sq = add(add(mul(q[0], q[0]), mul(q[2], q[2])), add(mul(q[1], q[1]), mul(q[3], q[3])));
+        let k = mul(splat(0.5), sub(splat(3.0), sq));
+        for c in q.iter_mut() {
+            *c = mul(*c, k);
+        }
+        for (dst, &c) in s.q.iter_mut().zip(&q) {
+            st(dst, c);
+        }
+        st3(&mut s.pi, pi);
+        let w_new = qrot([q[0], q[1], q[2]], q[3], cmul3(pi, inv_i));
+        st3(&mut s.omega, w_new);
+        let e4 = mul(mul(splat(-0.5), add(dot3(force, v_new), dot3(torque, w_new))), splat(dt));
+        // Body::kinetic_energy_j: ½m|v|² + ½ (π∘I⁻¹)·π
+        let ke =
+            add(mul(mul(splat(0.5), ld(&s.inertial)), dot3(v_new, v_new)), mul(splat(0.5), dot3(cmul3(pi, inv_i), pi)));
+        st(&mut s.e[0], e0);
+        st(&mut s.e[1], e1);
+        st(&mut s.e[2], splat(0.0));
+        st(&mut s.e[3], ke);
+        st(&mut s.e[4], e4);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

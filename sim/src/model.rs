@@ -193,14 +193,23 @@ fn bond_step_linear(
 
 /// Kick, damp and drift one body (see [`Model::integrate`]); `e` receives its energy terms
 /// (damping, body work, boundary work of a prescribed body, kinetic, half-step contact work).
+/// Returns the new world angular velocity of a free body (the expression [`CacheCtx::body`]
+/// would evaluate again), `None` for a constrained one.
 #[inline]
-fn integrate_body(b: &mut Body, e: &mut [f64; 5], dt: f64, h: f64, alpha: f64, g: Vector3<f64>) {
+fn integrate_body(
+    b: &mut Body,
+    e: &mut [f64; 5],
+    dt: f64,
+    h: f64,
+    alpha: f64,
+    g: Vector3<f64>,
+) -> Option<Vector3<f64>> {
     *e = [0.0; 5];
     match b.fix {
         Fix::Fixed => {
             b.velocity = Vector3::zeros();
             b.ang_mom_body = Vector3::zeros();
-            return;
+            return None;
         }
         Fix::Velocity(v) => {
             b.velocity = v;
@@ -208,7 +217,7 @@ fn integrate_body(b: &mut Body, e: &mut [f64; 5], dt: f64, h: f64, alpha: f64, g
             e[2] = -b.force.dot(&v) * dt;
             e[4] = -0.5 * b.force.dot(&v) * dt;
             b.pose.translation.vector += v * dt;
-            return;
+            return None;
         }
         Fix::Free => {}
     }
@@ -236,6 +245,49 @@ fn integrate_body(b: &mut Body, e: &mut [f64; 5], dt: f64, h: f64, alpha: f64, g
     let w_new = q * b.ang_mom_body.component_mul(&b.inv_inertia);
     e[4] = -0.5 * (b.force.dot(&v_new) + b.torque.dot(&w_new)) * dt;
     e[3] = b.kinetic_energy_j();
+    Some(w_new)
+}
+
+/// [`integrate_body`] for four free bodies at once through the lane kernel
+/// ([`crate::integrate::kick_drift_free4`], the same bits per body).
+#[inline]
+fn integrate_free4(
+    bs: &mut [Body],
+    es: &mut [[f64; 5]],
+    omegas: &mut [Option<Vector3<f64>>; 4],
+    dt: f64,
+    h: f64,
+    alpha: f64,
+    g: &Vector3<f64>,
+) {
+    let mut s = crate::integrate::Free4::default();
+    for (l, b) in bs.iter().enumerate() {
+        let q = b.pose.rotation.coords;
+        let x = b.pose.translation.vector;
+        for k in 0..3 {
+            s.force[k][l] = b.force[k];
+            s.torque[k][l] = b.torque[k];
+            s.inv_i[k][l] = b.inv_inertia[k];
+            s.velocity[k][l] = b.velocity[k];
+            s.pos[k][l] = x[k];
+            s.pi[k][l] = b.ang_mom_body[k];
+            s.omega[k][l] = b.omega[k];
+        }
+        for k in 0..4 {
+            s.q[k][l] = q[k];
+        }
+        s.mass[l] = b.mass_kg;
+        s.inertial[l] = b.inertial_mass_kg;
+    }
+    crate::integrate::kick_drift_free4(&mut s, dt, h, alpha, g);
+    for (l, (b, e)) in bs.iter_mut().zip(es.iter_mut()).enumerate() {
+        b.velocity = Vector3::new(s.velocity[0][l], s.velocity[1][l], s.velocity[2][l]);
+        b.pose.translation.vector = Vector3::new(s.pos[0][l], s.pos[1][l], s.pos[2][l]);
+        b.ang_mom_body = Vector3::new(s.pi[0][l], s.pi[1][l], s.pi[2][l]);
+        *b.pose.rotation.as_mut_unchecked() = nalgebra::Quaternion::new(s.q[3][l], s.q[0][l], s.q[1][l], s.q[2][l]);
+        omegas[l] = Some(Vector3::new(s.omega[0][l], s.omega[1][l], s.omega[2][l]));
+        *e = [s.e[0][l], s.e[1][l], s.e[2][l], s.e[3][l], s.e[4][l]];
+    }
 }
 
 /// What the per-body cache update reads (see [`Model::update_caches`]).
@@ -247,9 +299,69 @@ struct CacheCtx<'a> {
     tet: &'a [bool],
 }
 
+/// The pose at which a body's tight box was last computed exactly, and how far its vertices may
+/// move from there with the box still inside the inflated box (squared, m²; < 0: no room).
+///
+/// A block with only intact bonds needs its tight box for one thing: the broad-phase trigger
+/// (the box left its inflated box). From the reference pose (x₀, q₀) every vertex p = R(q)v + x
+/// has moved by at most |x − x₀| + 2|q − q₀|·|v| (R(q)v = q v q̄, so ‖R(q) − R(q₀)‖ ≤ 2|q − q₀|
+/// for unit q, either sign of q₀), so while that bound stays below the room left between the
+/// reference box and the inflated box the exact box is inside too and need not be computed. The
+/// trigger fires at the same step as with the exact boxes (the bound only skips steps where the
+/// exact test would pass), and every box that is read (the sweep; the contact loop, for bodies
+/// with an unbonded contact) is made exact first: the results are the same bits.
+#[derive(Debug, Clone, Copy)]
+struct BoxRef {
+    x: Vector3<f64>,
+    q: [f64; 4],
+    room2: f64,
+    /// The tight box is that of the current pose.
+    exact: bool,
+}
+
+impl Default for BoxRef {
+    fn default() -> Self {
+        BoxRef { x: Vector3::zeros(), q: [0.0; 4], room2: -1.0, exact: false }
+    }
+}
+
+impl BoxRef {
+    /// Reference at the pose `(x, q)` whose exact box is `t`, inside `inflated` or not; the room
+    /// is shrunk by a rounding allowance far above the errors of posing a vertex (≈ 1e-16 of the
+    /// coordinates) and far below the broad-phase margin.
+    #[inline]
+    fn set(&mut self, x: &Vector3<f64>, q: &UnitQuaternion<f64>, t: &Aabb, inflated: &Aabb, rb: f64) {
+        let c = q.coords;
+        self.x = *x;
+        self.q = [c.x, c.y, c.z, c.w];
+        let mut room = f64::INFINITY;
+        for k in 0..3 {
+            room = room.min(t.min[k] - inflated.min[k]).min(inflated.max[k] - t.max[k]);
+        }
+        let slack = 1e-9 * (x.amax() + rb);
+        let room = room - slack;
+        self.room2 = if room > 0.0 { room * room } else { -1.0 };
+        self.exact = true;
+    }
+
+    /// The vertices of a block of bounding radius `rb` posed at `(x, q)` provably stay inside
+    /// the room of the reference pose.
+    #[inline]
+    fn holds(&self, x: &Vector3<f64>, q: &UnitQuaternion<f64>, rb: f64) -> bool {
+        let c = q.coords;
+        let dx = x - self.x;
+        let dq = [c.x - self.q[0], c.y - self.q[1], c.z - self.q[2], c.w - self.q[3]];
+        let dq2 = dq[0] * dq[0] + dq[1] * dq[1] + dq[2] * dq[2] + dq[3] * dq[3];
+        // (|dx| + 2|dq| rb)² ≤ 2(|dx|² + 4|dq|² rb²)
+        2.0 * (dx.norm_squared() + 4.0 * dq2 * rb * rb) < self.room2
+    }
+}
+
 impl CacheCtx<'_> {
-    /// Rotation matrix, pose cache (only where needed) or tight box, and world angular velocity
-    /// of body `i` at its current pose; true when the tight box left the inflated box.
+    /// Rotation matrix, pose cache (only where needed) or tight box (only where it may have left
+    /// the inflated box, [`BoxRef`]), and world angular velocity `omega` (computed by the caller
+    /// when given) of body `i` at its current pose; true when the tight box left the inflated box.
+    #[allow(clippy::too_many_arguments)]
     #[inline]
     fn body(
         &self,
@@ -259,20 +371,27 @@ impl CacheCtx<'_> {
         t: &mut Aabb,
         rm: &mut Matrix3<f64>,
         fresh: &mut bool,
+        br: &mut BoxRef,
+        omega: Option<Vector3<f64>>,
     ) -> bool {
         *rm = *b.pose.rotation.to_rotation_matrix().matrix();
         let s = &self.shapes[i];
         let x = b.pose.translation.vector;
         let need = self.unbonded[i]
             || (!self.tet[i] && self.walls.iter().any(|w| !w.is_far(&Point3::from(x), s.bounding_radius_m)));
+        *fresh = need;
+        b.omega = omega.unwrap_or_else(|| b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia));
+        let q = &b.pose.rotation;
         if need {
             p.update_with_matrix(s, rm, &x);
             *t = Aabb::of(&p.verts);
+        } else if br.holds(&x, q, s.bounding_radius_m) {
+            br.exact = false;
+            return false;
         } else {
             *t = posed_box(s, rm, &x);
         }
-        *fresh = need;
-        b.omega = b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia);
+        br.set(&x, q, t, &self.inflated[i], s.bounding_radius_m);
         !self.inflated[i].contains(t)
     }
 }
@@ -453,6 +572,9 @@ pub struct Model {
     /// Tight boxes of the current poses, and the inflated ones of the last broad phase.
     tight: Vec<Aabb>,
     inflated: Vec<Aabb>,
+    /// Per body: where its tight box was last computed exactly ([`BoxRef`]); a body with only
+    /// intact bonds skips the box while it provably stays inside its inflated box.
+    box_ref: Vec<BoxRef>,
     pub margin_m: f64,
     pub contacts: Vec<Contact>,
     /// Compact per-contact data aligned with `contacts`: the pair, and whether the contact is
@@ -635,6 +757,7 @@ impl Model {
             tet,
             tight: vec![Aabb { min: Point3::origin(), max: Point3::origin() }; n],
             inflated: vec![Aabb { min: Point3::origin(), max: Point3::origin() }; n],
+            box_ref: vec![BoxRef::default(); n],
             margin_m,
             contacts: bonded,
             keys: Vec::new(),
@@ -710,9 +833,10 @@ impl Model {
                 .zip(self.tight.par_iter_mut())
                 .zip(self.rotm.par_iter_mut())
                 .zip(self.fresh.par_iter_mut())
+                .zip(self.box_ref.par_iter_mut())
                 .enumerate()
                 .with_min_len(64)
-                .map(|(i, ((((b, p), t), rm), fr))| ctx.body(i, b, p, t, rm, fr))
+                .map(|(i, (((((b, p), t), rm), fr), br))| ctx.body(i, b, p, t, rm, fr, br, None))
                 .reduce(|| false, |x, y| x || y)
         });
         self.after_caches(any_out);
@@ -741,8 +865,21 @@ impl Model {
                 let x = self.bodies[i].pose.translation.vector;
                 self.posed[i].update_with_matrix(&self.shapes[i], &self.rotm[i], &x);
                 self.fresh[i] = true;
+                // the contact loop reads its tight box from now on
+                if !self.box_ref[i].exact {
+                    self.exact_box(i);
+                }
             }
         }
+    }
+
+    /// The exact tight box of body `i` at its current pose (the arithmetic of the cache pass),
+    /// with its [`BoxRef`] there.
+    fn exact_box(&mut self, i: usize) {
+        let (b, s) = (&self.bodies[i], &self.shapes[i]);
+        let x = b.pose.translation.vector;
+        self.tight[i] = posed_box(s, &self.rotm[i], &x);
+        self.box_ref[i].set(&x, &b.pose.rotation, &self.tight[i], &self.inflated[i], s.bounding_radius_m);
     }
 
     /// World vertices of block `i` at the current pose (the pose caches' arithmetic), m.
@@ -807,8 +944,18 @@ impl Model {
     /// Sort-and-sweep over the inflated boxes, then the fragment filter.
     fn rebuild_broadphase(&mut self) {
         let margin = self.margin_m;
+        for i in 0..self.bodies.len() {
+            if !self.box_ref[i].exact {
+                self.exact_box(i);
+            }
+        }
         for (inf, t) in self.inflated.iter_mut().zip(&self.tight) {
             *inf = t.inflate(margin);
+        }
+        for i in 0..self.bodies.len() {
+            let b = &self.bodies[i];
+            let rb = self.shapes[i].bounding_radius_m;
+            self.box_ref[i].set(&b.pose.translation.vector, &b.pose.rotation, &self.tight[i], &self.inflated[i], rb);
         }
         if self.fragment_breaks != self.breaks.len() {
             self.update_fragments();
@@ -1291,22 +1438,43 @@ impl Model {
             unbonded: &self.unbonded,
             tet: &self.tet,
         };
+        let simd = crate::integrate::free4_available();
+        // groups of four bodies: four free ones go through the lane kernel (the same bits as
+        // `integrate_body`), any other group body by body
         let any_out = self.pool.install(|| {
             self.bodies
-                .par_iter_mut()
-                .zip(per.par_iter_mut())
-                .zip(self.posed.par_iter_mut())
-                .zip(self.tight.par_iter_mut())
-                .zip(self.rotm.par_iter_mut())
-                .zip(self.fresh.par_iter_mut())
+                .par_chunks_mut(4)
+                .zip(per.par_chunks_mut(4))
+                .zip(self.posed.par_chunks_mut(4))
+                .zip(self.tight.par_chunks_mut(4))
+                .zip(self.rotm.par_chunks_mut(4))
+                .zip(self.fresh.par_chunks_mut(4))
+                .zip(self.box_ref.par_chunks_mut(4))
                 .enumerate()
-                .with_min_len(64)
-                .map(|(i, (((((b, e), p), t), rm), fr))| {
-                    integrate_body(b, e, dt, h, alpha, g);
-                    // the watchdog's velocity test, here where the new velocity is at hand
-                    let lim = 0.2 * ctx.shapes[i].bounding_radius_m;
-                    let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
-                    (ctx.body(i, b, p, t, rm, fr), if fast { i } else { usize::MAX })
+                .with_min_len(16)
+                .map(|(gi, ((((((bs, es), ps), ts), rms), frs), brs))| {
+                    let mut omegas = [None; 4];
+                    if simd && bs.len() == 4 && bs.iter().all(|b| b.fix == Fix::Free) {
+                        integrate_free4(bs, es, &mut omegas, dt, h, alpha, &g);
+                    } else {
+                        for (l, (b, e)) in bs.iter_mut().zip(es.iter_mut()).enumerate() {
+                            omegas[l] = integrate_body(b, e, dt, h, alpha, g);
+                        }
+                    }
+                    let mut out = (false, usize::MAX);
+                    for (l, (((((b, p), t), rm), fr), br)) in
+                        bs.iter_mut().zip(ps).zip(ts).zip(rms).zip(frs).zip(brs).enumerate()
+                    {
+                        let i = 4 * gi + l;
+                        // the watchdog's velocity test, here where the new velocity is at hand
+                        let lim = 0.2 * ctx.shapes[i].bounding_radius_m;
+                        let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
+                        out.0 |= ctx.body(i, b, p, t, rm, fr, br, omegas[l]);
+                        if fast && out.1 == usize::MAX {
+                            out.1 = i;
+                        }
+                    }
+                    out
                 })
                 .reduce(|| (false, usize::MAX), |x, y| (x.0 || y.0, x.1.min(y.1)))
         });
@@ -1502,5 +1670,89 @@ impl Model {
             .filter(|c| c.linear.active && self.bodies[c.a as usize].grain != self.bodies[c.b as usize].grain)
             .map(|c| (c.linear.overlap_m, c.a as usize, c.b as usize))
             .max_by(|x, y| x.0.total_cmp(&y.0))
+    }
+}
+
+#[cfg(test)]
+mod body_step_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn bits(b: &Body) -> Vec<u64> {
+        let mut v = Vec::new();
+        v.extend(b.velocity.iter().map(|x| x.to_bits()));
+        v.extend(b.pose.translation.vector.iter().map(|x| x.to_bits()));
+        v.extend(b.pose.rotation.coords.iter().map(|x| x.to_bits()));
+        v.extend(b.ang_mom_body.iter().map(|x| x.to_bits()));
+        v
+    }
+
+    /// A free body from 22 numbers in [−1, 1] (`zero` forces some components to ±0, the
+    /// φ = 0 and sign(v) = 0 branches); `spin` scales the angular momentum so that the free
+    /// rotation's half angles cover both sides of the Taylor threshold 1e-3.
+    fn body(x: &[f64], zero: u32, spin: f64) -> Body {
+        let z = |k: u32, v: f64| {
+            if zero & (1 << k) != 0 {
+                if v < 0.0 {
+                    -0.0
+                } else {
+                    0.0
+                }
+            } else {
+                v
+            }
+        };
+        let v3 = |o: usize, k: u32| Vector3::new(z(k, x[o]), z(k + 1, x[o + 1]), z(k + 2, x[o + 2]));
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(x[0] + 1.5, x[1], x[2], x[3]));
+        let inertia = Vector3::new(1.0 + x[4].abs(), 1.5 + x[5].abs(), 2.0 + x[6].abs()) * 1e-6;
+        Body {
+            block_id: 0,
+            grain: 0,
+            mass_kg: 1e-3 * (1.0 + x[7].abs()),
+            inertial_mass_kg: 1e-2 * (1.0 + x[8].abs()),
+            inertia,
+            inv_inertia: inertia.map(|i| 1.0 / i),
+            pose: Isometry3::from_parts(Translation3::new(x[9], x[10], x[11]), q),
+            velocity: v3(12, 0),
+            ang_mom_body: v3(15, 3) * spin,
+            omega: v3(18, 6) * 0.1,
+            fix: Fix::Free,
+            force: v3(19, 9),
+            torque: v3(16, 12) * 1e-3,
+            k_tr: Vector3::zeros(),
+            k_rot: Vector3::zeros(),
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The four-lane kick–drift gives every free body the bits of the scalar path
+        /// (`integrate_body`): state, energy terms and the new angular velocity.
+        #[test]
+        fn free4_lanes_equal_scalar_bodies(
+            xs in proptest::collection::vec(proptest::collection::vec(-1.0f64..1.0, 22), 4),
+            zeros in proptest::collection::vec(0u32..(1 << 15), 4),
+            spins in proptest::collection::vec(prop_oneof![Just(0.0), 1e-9f64..1e-6, 1e-4f64..1e-2], 4),
+            dt in prop_oneof![1e-8f64..1e-6, 1e-4f64..1e-2],
+            first in any::<bool>(),
+            damped in any::<bool>(),
+        ) {
+            prop_assume!(crate::integrate::free4_available());
+            let h = if first { 0.5 * dt } else { dt };
+            let alpha = if damped { 0.7 } else { 0.0 };
+            let g = Vector3::new(0.0, -0.0, -9.81);
+            let mut lanes: Vec<Body> = (0..4).map(|l| body(&xs[l], zeros[l], spins[l])).collect();
+            let mut scalar = lanes.clone();
+            let mut es = [[0.0; 5]; 4];
+            let mut omegas = [None; 4];
+            integrate_free4(&mut lanes, &mut es, &mut omegas, dt, h, alpha, &g);
+            for l in 0..4 {
+                let mut e = [0.0; 5];
+                let w = integrate_body(&mut scalar[l], &mut e, dt, h, alpha, g).unwrap();
+                prop_assert_eq!(bits(&lanes[l]), bits(&scalar[l]), "lane {}", l);
+                prop_assert_eq!(e.map(f64::to_bits), es[l].map(f64::to_bits), "energies of lane {}", l);
+                prop_assert_eq!(w.map(f64::to_bits), omegas[l].unwrap().map(f64::to_bits), "omega of lane {}", l);
+            }
+        }
     }
 }
