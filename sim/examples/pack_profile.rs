@@ -2,7 +2,9 @@
 //! `cargo build --release -p bbm-sim --example pack_profile` then
 //! `valgrind --tool=callgrind target/release/examples/pack_profile N INFLATE STEPS [TURN_RAD]`
 //! (TURN_RAD: each tetrahedron turned about its centroid, `pack_scene::pack_model_turned`).
-//! Prints the contact evaluations and active contacts so before/after runs can be compared.
+//! Prints the contact evaluations and active contacts so before/after runs can be compared,
+//! and a hash of every body's pose, velocity and angular momentum bits (a bit-identical change
+//! prints the same hash).
 
 #[path = "../benches/common/pack_scene.rs"]
 mod pack_scene;
@@ -23,8 +25,19 @@ fn main() {
         m.step().unwrap();
     }
     let c = m.counts();
+    // FNV-1a over the bits of every body's state
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for b in &m.bodies {
+        let q = b.pose.rotation.coords;
+        let t = b.pose.translation.vector;
+        for x in t.iter().chain(q.iter()).chain(b.velocity.iter()).chain(b.ang_mom_body.iter()) {
+            for byte in x.to_bits().to_le_bytes() {
+                h = (h ^ byte as u64).wrapping_mul(0x100_0000_01b3);
+            }
+        }
+    }
     println!(
-        "{} blocks, {} steps, {:.0} evaluations/step, {} active, kinetic {:.6e} J, strain {:.6e} J",
+        "{} blocks, {} steps, {:.0} evaluations/step, {} active, kinetic {:.6e} J, strain {:.6e} J, state {h:016x}",
         m.bodies.len(),
         steps,
         (m.contact_steps - c0) as f64 / steps as f64,

@@ -162,9 +162,8 @@ pub fn contact_geometry(
 ) -> Option<(Penetration, OverlapVolume)> {
     // no hint test for two tetrahedra: the pairs evaluated here overlap nearly always (live
     // contacts, or dead ones whose cached axis has just failed), and the SAT finds any separation
-    if let Some(p) = tet::TetPair::new(a, b) {
-        let pen = tet::sat(&p, eps_m, hint)?;
-        return Some((pen, tet::overlap(&p, tol_m)));
+    if let Some(r) = tet::contact(a, b, eps_m, hint, tol_m) {
+        return r;
     }
     if hint_separates(a, b, eps_m, *hint) {
         return None;
@@ -1114,6 +1113,45 @@ mod tests {
             };
             assert_tet_path_matches_general(&a, &b)?;
             assert_tet_path_matches_general(&b, &a)?;
+        }
+
+        /// The AVX2 build of the tetrahedron contact gives the portable build's bits (depth,
+        /// normal, cached axis, overlap volume and centroid): no fused multiply-add, no
+        /// reordering. Random tetrahedra in random poses, and face-sharing near-copies.
+        #[test]
+        fn tet_contact_avx2_matches_portable(
+            c in proptest::array::uniform12(-1.0f64..1.0),
+            d in proptest::array::uniform12(-1.0f64..1.0),
+            off in proptest::array::uniform3(-0.6f64..0.6),
+            ax in proptest::array::uniform3(-1.0f64..1.0), ang in 0.0f64..3.1,
+            near in proptest::bool::ANY,
+        ) {
+            let pts = |x: &[f64; 12]| std::array::from_fn(|i| Point3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]));
+            let va: [Point3<f64>; 4] = pts(&c);
+            let Some(ta) = tet_of(va) else { return Ok(()) };
+            let a = posed(&ta, Isometry3::identity());
+            // a near-copy of A (shared faces within rounding, the pack's case) or another tetrahedron
+            let vb: [Point3<f64>; 4] = if near { std::array::from_fn(|i| va[i] + Vector3::from(off) * 0.01) } else { pts(&d) };
+            let Some(tb) = tet_of(vb) else { return Ok(()) };
+            let rot = UnitQuaternion::from_scaled_axis(Vector3::from(ax).normalize() * if near { ang * 1e-3 } else { ang });
+            let b = posed(&tb, Isometry3::from_parts(Translation3::from(Vector3::from(off) * if near { 0.0 } else { 1.0 }), rot));
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let bits = |r: Option<Option<(Penetration, OverlapVolume)>>| {
+                    r.map(|o| o.map(|(p, v)| (p.depth.to_bits(), p.normal.map(f64::to_bits), v.volume.to_bits(), v.centroid.map(f64::to_bits))))
+                };
+                for (x, y) in [(&a, &b), (&b, &a)] {
+                    for eps in [0.0, 1e-12] {
+                        let (mut h1, mut h2) = (u32::MAX, u32::MAX);
+                        let portable = tet::contact_impl(&x.posed(), &y.posed(), eps, &mut h1, 1e-9);
+                        // SAFETY: the CPU has AVX2 (checked above).
+                        let wide = unsafe { tet::contact_avx2(&x.posed(), &y.posed(), eps, &mut h2, 1e-9) };
+                        prop_assert!(portable.is_some());
+                        prop_assert_eq!(bits(wide), bits(portable));
+                        prop_assert_eq!(h1, h2);
+                    }
+                }
+            }
         }
 
         /// Overlap volume is symmetric in A and B and its centroid lies in both.

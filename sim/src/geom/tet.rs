@@ -29,7 +29,7 @@ pub(super) struct TetRef<'a> {
 }
 
 impl<'a> TetRef<'a> {
-    #[inline]
+    #[inline(always)]
     fn of(p: &Posed<'a>) -> Option<TetRef<'a>> {
         Some(TetRef {
             v: p.verts.try_into().ok()?,
@@ -65,7 +65,7 @@ fn table(x: &TetRef, y: &TetRef) -> [[f64; 4]; 4] {
 
 impl<'a> TetPair<'a> {
     /// `None` unless both are tetrahedra with triangular faces.
-    #[inline]
+    #[inline(always)]
     pub(super) fn new(a: &Posed<'a>, b: &Posed<'a>) -> Option<TetPair<'a>> {
         let (a, b) = (TetRef::of(a)?, TetRef::of(b)?);
         Some(TetPair { a, b, ab: table(&a, &b), ba: table(&b, &a) })
@@ -101,6 +101,7 @@ pub(super) fn hint_separates(a: &Posed, b: &Posed, eps_m: f64, hint: u32) -> Opt
 /// The separating-axis test of [`super::penetration_cached`] after its hint test, for two
 /// tetrahedra (same axes in the same order, same early exits and hint updates).
 #[allow(clippy::needless_range_loop)] // one index into several tables
+#[inline(always)]
 pub(super) fn sat(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration> {
     let (a, b) = (&p.a, &p.b);
     let mut best = Penetration { depth: f64::INFINITY, normal: Vector3::zeros() };
@@ -292,6 +293,7 @@ fn clip_faces(
 /// vertex of the overlap itself, so the cone volumes are no larger than with the general
 /// path's reference (the midpoint of the centroids, ~R away) and the cancellation no worse.
 /// Agrees with the general path to rounding (test `tet_path_matches_general`).
+#[inline(always)]
 pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
     let outside = |row: &[f64; 4]| row[0].max(row[1]).max(row[2]).max(row[3]);
     let (mut w, mut apex, mut of_b) = (f64::INFINITY, 0usize, false);
@@ -335,4 +337,48 @@ pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
     clip_faces(&p.b, &p.a, &p.ba, &[0; 4], skip_b | b_covered, &r, &mut vol, &mut mom, &mut bb, &mut poly);
     let centroid = if vol > 0.0 { bb.clamp(r + mom / vol) } else { r };
     OverlapVolume { volume: vol.max(0.0), centroid }
+}
+
+/// [`super::contact_geometry`] for two tetrahedra (`None` for other shapes): the SAT, then the
+/// overlap of an overlapping pair. Built for AVX2 where the CPU has it (four lanes for the
+/// tables, the Gauss-map products and the interpolation); no fused multiply-add and no
+/// reordering, so both builds give the same bits (test `tet_contact_avx2_matches_portable`).
+#[inline]
+pub(super) fn contact(
+    a: &Posed,
+    b: &Posed,
+    eps_m: f64,
+    hint: &mut u32,
+    tol_m: f64,
+) -> Option<Option<(Penetration, OverlapVolume)>> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
+        return unsafe { contact_avx2(a, b, eps_m, hint, tol_m) };
+    }
+    contact_impl(a, b, eps_m, hint, tol_m)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn contact_avx2(
+    a: &Posed,
+    b: &Posed,
+    eps_m: f64,
+    hint: &mut u32,
+    tol_m: f64,
+) -> Option<Option<(Penetration, OverlapVolume)>> {
+    contact_impl(a, b, eps_m, hint, tol_m)
+}
+
+#[inline(always)]
+pub(super) fn contact_impl(
+    a: &Posed,
+    b: &Posed,
+    eps_m: f64,
+    hint: &mut u32,
+    tol_m: f64,
+) -> Option<Option<(Penetration, OverlapVolume)>> {
+    let p = TetPair::new(a, b)?;
+    Some(sat(&p, eps_m, hint).map(|pen| (pen, overlap(&p, tol_m))))
 }
