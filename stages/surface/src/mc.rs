@@ -223,8 +223,6 @@ pub(crate) fn table() -> &'static Table {
 /// so that a field value exactly at the iso-value cannot weld two vertices into one point.
 const T_EPS: f32 = 1e-3;
 
-const NONE: u32 = u32::MAX;
-
 /// Cubes of a (nz, ny, nx) grid whose corners are not all on one side: (linear index of
 /// corner 0, case bits), in memory order. With sign-preserving fields the set does not
 /// depend on the iso-value, so it is found once per grain and reused by every contour pass.
@@ -486,16 +484,34 @@ pub fn reposition(
     }
 }
 
-thread_local! {
-    /// Per-thread buffer of the sign-clamped field (reused across grains).
-    static CLAMPED: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
+/// Per-thread buffers of the cube walk, reused across grains (fresh ones cost page faults
+/// and fills per grain).
+#[derive(Default)]
+struct WalkBuffers {
+    /// The sign-clamped field.
+    val: Vec<f32>,
+    /// Per-slab edge-vertex cache (see [`contour_impl`]): `base + id + 1` of the vertex made
+    /// on that edge slot, valid only above the slot's current threshold, so it is never cleared.
+    cache: Vec<u32>,
+    /// Values stored in `cache` by earlier grains are all at most `base`.
+    base: u32,
+    /// Union–find parents per vertex.
+    parent: Vec<u32>,
 }
 
-/// The cube walk. Per cube: eight clamped corner values (from a field clamped once, in one
-/// vectorised pass), the ambiguous-face decisions, then the case's loops from fixed-size
-/// records; each edge vertex is looked up in one flat per-slab cache at a per-edge offset
-/// (x- and y-edges of the two slices by slice parity, z-edges between them), and made there
-/// on first use. With `VA`, the volume and area are summed as the triangles are made.
+thread_local! {
+    static WALK: std::cell::Cell<WalkBuffers> = std::cell::Cell::new(WalkBuffers::default());
+}
+
+/// The cube walk. Per cube: the clamped corner values it needs (from a field clamped once,
+/// in one vectorised pass), the ambiguous-face decisions, then the case's loops from
+/// fixed-size records; each edge vertex is looked up in one flat per-slab cache at a
+/// per-edge offset (x- and y-edges of the two slices by slice parity, z-edges between them),
+/// and made there on first use. Cache slots are never cleared: vertex ids grow in walk
+/// order, so a slot is valid iff its id was made since the first slab that could have made
+/// it (the previous slab for the lower slice's x- and y-edges, else the current one).
+/// With `VA`, the volume and area are summed as the triangles are made, and the vertices
+/// joined into components by a union–find.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn contour_impl<const VA: bool>(
@@ -510,8 +526,8 @@ fn contour_impl<const VA: bool>(
     mut sources: Option<&mut VertexSources>,
 ) -> (TriMesh, (f64, f64), usize) {
     let tab = table();
-    // Union–find parents per vertex (with `VA`), path halving.
-    let mut parent: Vec<u32> = Vec::new();
+    // Path halving.
+    #[inline(always)]
     fn find(p: &mut [u32], mut x: u32) -> u32 {
         while p[x as usize] != x {
             let q = p[p[x as usize] as usize];
@@ -531,9 +547,24 @@ fn contour_impl<const VA: bool>(
         src.grid.reserve(cubes.len() * 3 / 2 + 8);
     }
     let (hi, lo) = (iso + margin, iso - margin);
-    let mut val = CLAMPED.with(|c| c.take());
+    let mut wb = WALK.with(|c| c.take());
+    let mut val = std::mem::take(&mut wb.val);
     val.clear();
     val.extend(field.iter().zip(inside).map(|(&f, &ins)| if ins { f.max(hi) } else { f.min(lo) }));
+    let mut cache = std::mem::take(&mut wb.cache);
+    // At most 12 vertices per cube plus 4 centres (ids, plus one, must fit above `base`).
+    let most = cubes.len() as u64 * 16 + 1;
+    if cache.len() < 5 * plane || u64::from(wb.base) + most >= u64::from(u32::MAX) {
+        cache.clear();
+        cache.resize(5 * plane, 0);
+        wb.base = 0;
+    }
+    let base = wb.base;
+    let mut parent = std::mem::take(&mut wb.parent);
+    parent.clear();
+    if VA {
+        parent.reserve(cubes.len() * 3 / 2 + 8);
+    }
     // Corner offsets from corner 0, and per edge: its corners, axis, the offset of its lower
     // end in the (x, y) plane and which cache part it uses (0/1: x-/y-edges of the slice of
     // parity p at 2p, 2p + 1; 4: z-edges).
@@ -547,16 +578,18 @@ fn contour_impl<const VA: bool>(
     });
     let edge_dz: [usize; 12] = std::array::from_fn(|e| corner_offset(EDGES[e].0)[2]);
     let axis_of = |e: usize| e / 4;
-    let mut cache = vec![NONE; 5 * plane];
-    // Slots set per group: 0/1 the x- and y-edges of slices of parity 0/1, 2 the z-edges.
-    let mut touched: [Vec<u32>; 3] = Default::default();
     let mut eoff = [0usize; 12];
-    let mut egroup = [0usize; 12];
+    // Per edge: a cache slot holds a vertex of this slab's walk iff its value exceeds this.
+    let mut ethr = [0u32; 12];
     let (mut v6, mut a2) = (0.0f64, 0.0f64);
     let mut cur_z = usize::MAX;
+    // Vertex count when the current slab's walk began, and the previous slab's.
+    let mut slab_start = 0u32;
     // The current cube row: its first grid index and y (z is `cur_z`); cubes come in memory
     // order, so most need no division to find their coordinates.
     let (mut row0, mut cur_y) = (usize::MAX, 0usize);
+    let mut ids_buf = [0u32; 12];
+    let mut pos = [[0.0f64; 3]; 13];
     for &(lin, case) in cubes {
         let lin = lin as usize;
         if row0 == usize::MAX || lin - row0 >= nx {
@@ -564,27 +597,20 @@ fn contour_impl<const VA: bool>(
             cur_y = (lin - z * plane) / nx;
             row0 = z * plane + cur_y * nx;
             if z != cur_z {
-                // Moving up one slice keeps the old upper slice (now the lower one); the old
-                // lower slice's part becomes the new upper slice's and is cleared with the z-edges.
-                let up = cur_z != usize::MAX && z == cur_z + 1;
-                for (g, t) in touched.iter_mut().enumerate() {
-                    if up && g == (z & 1) {
-                        continue;
-                    }
-                    for &i in t.iter() {
-                        cache[i as usize] = NONE;
-                    }
-                    t.clear();
-                }
+                let nv = mesh.vertices.len() as u32;
+                // The lower slice's x- and y-edges were made in the previous slab, if that
+                // was the slab just below; everything else only from now on.
+                let lower = if cur_z != usize::MAX && z == cur_z + 1 { slab_start } else { nv };
+                slab_start = nv;
                 for e in 0..12 {
-                    let (part, group) = if e < 8 {
+                    let (part, first) = if e < 8 {
                         let p = (z + edge_dz[e]) & 1;
-                        (2 * p + usize::from(e >= 4), p)
+                        (2 * p + usize::from(e >= 4), if edge_dz[e] == 0 { lower } else { nv })
                     } else {
-                        (4, 2)
+                        (4, nv)
                     };
                     eoff[e] = part * plane + edge_xy[e];
-                    egroup[e] = group;
+                    ethr[e] = base + first;
                 }
                 cur_z = z;
             }
@@ -593,13 +619,12 @@ fn contour_impl<const VA: bool>(
         let x = lin - row0;
         let rxy = lin - z * plane;
         let c = &val[lin..lin + coff[7] + 1];
-        let v: [f32; 8] = std::array::from_fn(|k| c[coff[k]]);
         let case = case as usize;
         let mut join = 0usize;
         let (amb, na) = &tab.flat_ambiguous[case];
         for &(fi, ins, outs) in &amb[..*na as usize] {
-            let a = (v[ins[0] as usize] - iso) * (v[ins[1] as usize] - iso);
-            let b = (v[outs[0] as usize] - iso) * (v[outs[1] as usize] - iso);
+            let a = (c[coff[ins[0] as usize]] - iso) * (c[coff[ins[1] as usize]] - iso);
+            let b = (c[coff[outs[0] as usize]] - iso) * (c[coff[outs[1] as usize]] - iso);
             if a > b {
                 join |= 1 << fi;
             }
@@ -612,15 +637,15 @@ fn contour_impl<const VA: bool>(
             start += len;
             // Each crossed edge of the cube lies on exactly one of its loops (checked by the
             // table test), so no per-cube lookup is needed: only the per-slab cache.
-            let mut ids_buf = [0u32; 12];
-            let mut pos = [[0.0f64; 3]; 13];
+            // Bit k: vertex k of the loop is new.
+            let mut fresh = 0u32;
             for (k, &e) in edges.iter().enumerate() {
                 let e = e as usize;
                 let si = eoff[e] + rxy;
-                let id = cache[si];
-                if id == NONE {
+                let s = cache[si];
+                if s <= ethr[e] {
                     let (ca, cb) = EDGES[e];
-                    let (va, vb) = (v[ca], v[cb]);
+                    let (va, vb) = (c[coff[ca]], c[coff[cb]]);
                     let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
                     let oa = corner_offset(ca);
                     let axis = axis_of(e);
@@ -628,10 +653,7 @@ fn contour_impl<const VA: bool>(
                     let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
                     p[axis] += t as f64;
                     let id = mesh.vertices.len() as u32;
-                    cache[si] = id;
-                    if VA {
-                        parent.push(id);
-                    }
+                    cache[si] = base + id + 1;
                     let q = [
                         origin_xyz[0] + p[0] * spacing_xyz[0],
                         origin_xyz[1] + p[1] * spacing_xyz[1],
@@ -639,13 +661,14 @@ fn contour_impl<const VA: bool>(
                     ];
                     mesh.vertices.push(q);
                     pos[k] = q;
-                    touched[egroup[e]].push(si as u32);
+                    fresh |= 1 << k;
                     if let Some(src) = sources.as_deref_mut() {
                         src.edge.push(((lin + coff[ca]) as u32, (lin + coff[cb]) as u32));
                         src.grid.push((g.map(|q| q as u32), axis as u8));
                     }
                     ids_buf[k] = id;
                 } else {
+                    let id = s - base - 1;
                     ids_buf[k] = id;
                     if VA {
                         pos[k] = mesh.vertices[id as usize];
@@ -653,16 +676,35 @@ fn contour_impl<const VA: bool>(
                 }
             }
             let ids = &ids_buf[..len];
+            let mut root = 0u32;
             if VA {
-                // One find of the loop's first vertex, then each other vertex's set joins it.
-                let mut r = find(&mut parent, ids[0]);
-                for &i in &ids[1..] {
-                    let ri = find(&mut parent, i);
-                    if ri != r {
-                        let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
-                        parent[hi as usize] = lo;
-                        r = lo;
+                // The loop's old vertices' sets are joined (under the smallest root), and its
+                // new vertices hung under that root; a loop of new vertices only starts a set.
+                parent.resize(mesh.vertices.len(), 0);
+                let old = !fresh & ((1u32 << len) - 1);
+                root = if old == 0 {
+                    ids[0]
+                } else {
+                    let k0 = old.trailing_zeros() as usize;
+                    let mut r = find(&mut parent, ids[k0]);
+                    let mut rest = old & (old - 1);
+                    while rest != 0 {
+                        let k = rest.trailing_zeros() as usize;
+                        rest &= rest - 1;
+                        let ri = find(&mut parent, ids[k]);
+                        if ri != r {
+                            let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
+                            parent[hi as usize] = lo;
+                            r = lo;
+                        }
                     }
+                    r
+                };
+                let mut f = fresh;
+                while f != 0 {
+                    let k = f.trailing_zeros() as usize;
+                    f &= f - 1;
+                    parent[ids[k] as usize] = root;
                 }
             }
             if fc.centre >> li & 1 == 1 {
@@ -677,7 +719,6 @@ fn contour_impl<const VA: bool>(
                 mesh.vertices.push(cpos);
                 if VA {
                     // The centre joins its loop's component.
-                    let root = find(&mut parent, ids[0]);
                     parent.push(root);
                 }
                 if let Some(src) = sources.as_deref_mut() {
@@ -704,8 +745,12 @@ fn contour_impl<const VA: bool>(
             }
         }
     }
-    CLAMPED.with(|c| c.set(val));
     let components = if VA { (0..parent.len() as u32).filter(|&v| parent[v as usize] == v).count() } else { 0 };
+    wb.base = base + mesh.vertices.len() as u32 + 1;
+    wb.val = val;
+    wb.cache = cache;
+    wb.parent = parent;
+    WALK.with(|c| c.set(wb));
     (mesh, (v6 / 6.0, 0.5 * a2), components)
 }
 
@@ -800,6 +845,44 @@ mod tests {
         }
         assert!(single.iter().filter(|&&s| s).count() > 20 && ext.iter().zip(&single).any(|(e, &s)| e.0 < e.1 && !s));
         assert_eq!(active_cubes_in(&inside, dims, &ext, Some(&single)), active_cubes(&inside, dims));
+    }
+
+    #[test]
+    fn walk_buffers_reused_across_grains_of_other_sizes_give_the_same_contour() {
+        // The per-thread edge cache is never cleared: slots left by an earlier, larger or
+        // smaller grain (and a stamp base about to overflow) must not be taken for vertices.
+        let ball = |n: usize, c: f32, r: f32| -> Vec<f32> {
+            (0..n * n * n)
+                .map(|i| {
+                    let (z, y, x) = ((i / (n * n)) as f32, ((i / n) % n) as f32, (i % n) as f32);
+                    let d = ((x - c).powi(2) + (y - c * 0.9).powi(2) + (z - c * 1.1).powi(2)).sqrt();
+                    (1.0 - d / r).clamp(0.0, 1.0) + 0.05 * (x * 1.7 + y).sin()
+                })
+                .collect()
+        };
+        let run = |n: usize, f: &[f32]| {
+            let inside: Vec<bool> = f.iter().map(|&v| v > 0.5).collect();
+            let dims = [n, n, n];
+            let cubes = active_cubes(&inside, dims);
+            contour_active_volume_area(f, &inside, dims, &cubes, 0.5, 0.02, [1.0, 1.5, 2.0], [0.0, 1.0, 2.0])
+        };
+        let (small, big) = (ball(11, 5.2, 7.0), ball(17, 8.1, 11.0));
+        std::thread::spawn(move || {
+            let first = run(11, &small);
+            assert!(first.0.triangles.len() > 100);
+            let other = run(17, &big);
+            assert_eq!(run(11, &small), first);
+            assert_eq!(run(17, &big), other);
+            WALK.with(|c| {
+                let mut wb = c.take();
+                wb.base = u32::MAX - 10;
+                c.set(wb);
+            });
+            assert_eq!(run(11, &small), first, "after the stamp base wrapped");
+            assert_eq!(run(17, &big), other);
+        })
+        .join()
+        .unwrap();
     }
 
     #[test]
