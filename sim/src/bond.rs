@@ -23,6 +23,10 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
+/// The bonded step four bonds at a time (AVX2), bit-identical to the scalar path.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod simd;
+
 /// Bond group parameters (paper Table 1 defaults via `Default`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BondParams {

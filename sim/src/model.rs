@@ -191,6 +191,47 @@ fn bond_step_linear(
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+thread_local! {
+    /// Per thread: the intact bonds of the chunk being evaluated and their batched results.
+    static BATCH: std::cell::RefCell<(Vec<u32>, Vec<crate::bond::simd::BondOut>)> =
+        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// The contact-order part of the batched bonded step ([`crate::bond::simd`]): the energy terms
+/// added to `sums` in the order of [`bond_step`] / [`bond_step_linear`], the break recorded, and
+/// the scatter record.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut ChunkSums, index: usize) -> Scatter {
+    if lob {
+        if let Some(ev) = r.broke {
+            sums.broke.push((index as u32, ev));
+        }
+        sums.slip += r.slip_j;
+        sums.residual += r.residual_j;
+        sums.strain += r.strain_j;
+        sums.bond_strain += r.bond_strain_j;
+    } else {
+        if let Some(res) = r.residual_first_j {
+            sums.residual += res;
+        }
+        if let Some(ev) = r.broke {
+            sums.broke.push((index as u32, ev));
+            return Scatter::default();
+        }
+        sums.bond_strain += r.bond_strain_j;
+    }
+    Scatter {
+        force_on_b: r.force_on_b,
+        torque_on_a: r.torque_on_a,
+        torque_on_b: r.torque_on_b,
+        k_tr: r.k_tr,
+        k_rot_a: r.k_rot_a,
+        k_rot_b: r.k_rot_b,
+    }
+}
+
 /// Kick, damp and drift one body (see [`Model::integrate`]); `e` receives its energy terms
 /// (damping, body work, boundary work of a prescribed body, kinetic, half-step contact work).
 #[inline]
@@ -538,6 +579,10 @@ pub struct Model {
     /// largest energy input so far (1.5). A run starting from large overlaps of vertex contacts,
     /// whose initial strain energy ½N·d is only an estimate, may need more (or ∞: velocity test only).
     pub watchdog_energy_factor: f64,
+    /// Step the intact bonds four at a time with AVX2 where the CPU has it
+    /// (`crate::bond::simd`; the same bits as one at a time). Default true; false runs the
+    /// scalar reference path (`bond_step`).
+    pub batch_bonds: bool,
 }
 
 /// Counts of contacts by kind at the current step.
@@ -680,6 +725,7 @@ impl Model {
             threads: threads.max(1),
             linear_on_bonded_faces: true,
             watchdog_energy_factor: 1.5,
+            batch_bonds: true,
         };
         m.update_caches();
         m.compute_forces();
@@ -910,6 +956,8 @@ impl Model {
         let lob = self.linear_on_bonded_faces;
         let fresh = &self.fresh;
         let tet = &self.tet;
+        #[cfg(target_arch = "x86_64")]
+        let batch = self.batch_bonds && crate::bond::simd::available();
         let view = |i: usize| BodyView {
             pose: &bodies[i].pose,
             rot: &rotm[i],
@@ -931,6 +979,28 @@ impl Model {
                 .enumerate()
                 .map(|(k, ((((cs, sts), lives), scs), kys))| {
                     let mut sums = ChunkSums::default();
+                    // intact bonds (always live): their whole bonded step first, four at a time
+                    // (each reads only the poses and its own record, so the order is free); their
+                    // energies and scatter records below, in contact order
+                    #[cfg(target_arch = "x86_64")]
+                    let mut batched = BATCH.with_borrow_mut(std::mem::take);
+                    #[cfg(target_arch = "x86_64")]
+                    if batch {
+                        let (sel, out) = (&mut batched.0, &mut batched.1);
+                        sel.clear();
+                        for (j, (c, &live)) in cs.iter().zip(lives.iter()).enumerate() {
+                            if live && c.bond.as_ref().is_some_and(|b| b.is_intact()) {
+                                sel.push(j as u32);
+                            }
+                        }
+                        let lin = if lob { Some(&lp) } else { None };
+                        let pass = crate::bond::simd::Pass { bodies, rotm, shapes, dt_s: dt, lob: lin };
+                        // SAFETY: AVX2 is available (`batch`); `sel` lists intact bonded contacts of
+                        // `cs`, and `kys` holds their pairs (valid body indices).
+                        unsafe { crate::bond::simd::step_bonds(cs, kys, sel, &pass, out) };
+                    }
+                    #[cfg(target_arch = "x86_64")]
+                    let mut next_batched = 0;
                     // the pair from the compact keys: a far, dead candidate never touches its record
                     for (j, ((((c, st), live), sc), &(a, b))) in cs
                         .iter_mut()
@@ -947,6 +1017,16 @@ impl Model {
                             continue;
                         }
                         sums.evaluated += 1;
+                        #[cfg(target_arch = "x86_64")]
+                        if batch && batched.0.get(next_batched) == Some(&(j as u32)) {
+                            let r = &batched.1[next_batched];
+                            next_batched += 1;
+                            *sc = batched_bond_sums(r, lob, &mut sums, k * CHUNK + j);
+                            *st = 3;
+                            sums.hits.push((k * CHUNK + j) as u32);
+                            *live = true;
+                            continue;
+                        }
                         let bonded_intact = c.bond.as_ref().is_some_and(|b| b.is_intact());
                         if bonded_intact {
                             let lin = if lob { Some(&lp) } else { None };
@@ -1010,6 +1090,8 @@ impl Model {
                             }
                         };
                     }
+                    #[cfg(target_arch = "x86_64")]
+                    BATCH.with_borrow_mut(|b| *b = batched);
                     sums
                 })
                 .collect()
