@@ -6,19 +6,41 @@
 //! - ImageDescription of page 0: `ImageJ=1.11a\nimages=N\nslices=N\nunit=micron\nspacing=Z\n`,
 //!   where `spacing` is the z step in `unit`s.
 //!
+//! - the origin (centre of voxel (0,0,0)): ImageJ's `xorigin`/`yorigin`/`zorigin`, in voxels and with
+//!   ImageJ's sign (a voxel index i sits at (i − xorigin)·x_um), so Fiji shows bbm's coordinates; and
+//!   `bbm_origin_um=x,y,z`, the same in µm written exactly (ImageJ ignores keys it does not know), read
+//!   first because the voxel form does not round-trip every f64.
+//!
 //! Without a length unit (ImageJ `unit=pixel`, no description and ResolutionUnit none, or no
 //! resolution tags at all) the voxel size is unknown and read as 1 (one voxel = one length unit),
 //! as Fiji shows it.
 
-use crate::Spacing;
+use crate::{Origin, Spacing};
 
 /// Page-0 ImageDescription written by bbm (ImageJ's own layout, so Fiji reads the stack as z slices).
-pub(crate) fn description(nz: usize, spacing: &Spacing) -> String {
+/// A nonzero origin adds ImageJ's origin keys and bbm's exact `bbm_origin_um` (module docs).
+pub(crate) fn description(nz: usize, spacing: &Spacing, origin: &Origin) -> String {
     let mut s = String::from("ImageJ=1.11a\n");
     if nz > 1 {
         s.push_str(&format!("images={nz}\nslices={nz}\n"));
     }
     s.push_str(&format!("unit=micron\nspacing={}\nloop=false\n", fmt_f64(spacing.z_um)));
+    if *origin != Origin::default() {
+        // ImageJ: pixel i sits at (i − xorigin)·pixelWidth, so xorigin = −origin/pixelWidth.
+        let px = |o: f64, w: f64| fmt_f64(if o == 0.0 { 0.0 } else { -o / w });
+        s.push_str(&format!(
+            "xorigin={}\nyorigin={}\nzorigin={}\n",
+            px(origin.x_um, spacing.x_um),
+            px(origin.y_um, spacing.y_um),
+            px(origin.z_um, spacing.z_um)
+        ));
+        s.push_str(&format!(
+            "bbm_origin_um={},{},{}\n",
+            fmt_f64(origin.x_um),
+            fmt_f64(origin.y_um),
+            fmt_f64(origin.z_um)
+        ));
+    }
     s
 }
 
@@ -77,6 +99,10 @@ pub(crate) struct ImageJInfo {
     pub images: Option<u64>,
     pub channels: Option<u64>,
     pub frames: Option<u64>,
+    /// ImageJ's `xorigin`, `yorigin`, `zorigin` (voxels, ImageJ's sign); a missing one is 0.
+    pub origin_voxels: Option<[f64; 3]>,
+    /// bbm's exact `bbm_origin_um` (x, y, z).
+    pub origin_um: Option<[f64; 3]>,
 }
 
 /// Parse an ImageJ ImageDescription; `None` if it is not one.
@@ -94,6 +120,18 @@ pub(crate) fn parse_description(desc: &str) -> Option<ImageJInfo> {
             "images" => info.images = v.parse().ok(),
             "channels" => info.channels = v.parse().ok(),
             "frames" => info.frames = v.parse().ok(),
+            k @ ("xorigin" | "yorigin" | "zorigin") => {
+                if let Ok(x) = v.parse::<f64>() {
+                    let o = info.origin_voxels.get_or_insert([0.0; 3]);
+                    o[usize::from(k.as_bytes()[0] - b'x')] = x;
+                }
+            }
+            "bbm_origin_um" => {
+                let xyz: Vec<f64> = v.split(',').filter_map(|t| t.trim().parse().ok()).collect();
+                if let [x, y, z] = xyz[..] {
+                    info.origin_um = Some([x, y, z]);
+                }
+            }
             _ => {}
         }
     }
@@ -147,6 +185,20 @@ pub(crate) fn spacing_from_tags(
     Spacing { x_um: x, y_um: y, z_um: z }
 }
 
+/// The origin (centre of voxel (0,0,0), µm) from a parsed description and the file's spacing:
+/// bbm's exact key if present, else ImageJ's origin in voxels, else zero. Non-finite values read as 0.
+pub(crate) fn origin_from(info: Option<&ImageJInfo>, spacing: &Spacing) -> Origin {
+    let fin = |v: f64| if v.is_finite() { v } else { 0.0 };
+    match info {
+        Some(ImageJInfo { origin_um: Some([x, y, z]), .. }) => Origin { x_um: fin(*x), y_um: fin(*y), z_um: fin(*z) },
+        Some(ImageJInfo { origin_voxels: Some([x, y, z]), .. }) => {
+            let um = |o: f64, w: f64| if o == 0.0 { 0.0 } else { fin(-o * w) };
+            Origin { x_um: um(*x, spacing.x_um), y_um: um(*y, spacing.y_um), z_um: um(*z, spacing.z_um) }
+        }
+        _ => Origin::default(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,13 +216,33 @@ mod tests {
     #[test]
     fn description_round_trips_spacing() {
         let sp = Spacing { x_um: 2.0, y_um: 2.0, z_um: 4.95 };
-        let d = description(7, &sp);
+        let d = description(7, &sp, &Origin::default());
+        assert!(!d.contains("origin"), "a zero origin writes no origin keys: {d}");
         let info = parse_description(&d).unwrap();
         assert_eq!(info.images, Some(7));
         assert_eq!(info.spacing, Some(4.95));
         assert_eq!(um_per_unit(info.unit.as_deref().unwrap()), Some(1.0));
         let got = spacing_from_tags(Some(&info), Some(1), Some(0.5), Some(0.5));
         assert_eq!(got, sp);
+    }
+
+    #[test]
+    fn description_round_trips_origin_exactly_and_in_imagej_form() {
+        let sp = Spacing { x_um: 4.95, y_um: 4.95, z_um: 2.0 };
+        let o = Origin { x_um: 1234.5678, y_um: -0.1, z_um: 0.0 };
+        let d = description(3, &sp, &o);
+        let info = parse_description(&d).unwrap();
+        assert_eq!(origin_from(Some(&info), &sp), o);
+        // Fiji and others write only ImageJ's keys: the voxel form, close to rounding.
+        let ij = ImageJInfo { origin_um: None, ..info };
+        let back = origin_from(Some(&ij), &sp);
+        for (a, b) in [(back.x_um, o.x_um), (back.y_um, o.y_um), (back.z_um, o.z_um)] {
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{back:?} vs {o:?}");
+        }
+        let fiji = parse_description("ImageJ=1.54f\nunit=micron\nxorigin=10\nzorigin=-2\n").unwrap();
+        let got = origin_from(Some(&fiji), &Spacing { x_um: 2.0, y_um: 2.0, z_um: 3.0 });
+        assert_eq!(got, Origin { x_um: -20.0, y_um: 0.0, z_um: 6.0 });
+        assert_eq!(origin_from(None, &sp), Origin::default());
     }
 
     #[test]

@@ -323,6 +323,7 @@ fn read_tiff_from<R: Read + Seek, R2: Read + Seek>(
             }
         }
     }
+    let origin = imagej::origin_from(ij.as_ref(), &spacing);
     let mut pages = vec![scan_page(&mut dec, file_len, path, 0)?];
     while dec.more_images() {
         let nz = pages.len();
@@ -380,20 +381,24 @@ fn read_tiff_from<R: Read + Seek, R2: Read + Seek>(
             .and_then(|_| r2.read_exact(&mut magic))
             .map_err(|e| VolumeError::io(path, e))?;
         let big_endian = &magic == b"MM";
-        return match pages[0].dtype {
+        let mut vol = match pages[0].dtype {
             Dtype::U8 => read_plain::<u8, R2>(r2, &pages, big_endian, spacing, path).map(AnyVolume::U8),
             Dtype::U16 => read_plain::<u16, R2>(r2, &pages, big_endian, spacing, path).map(AnyVolume::U16),
             Dtype::U32 => read_plain::<u32, R2>(r2, &pages, big_endian, spacing, path).map(AnyVolume::U32),
             Dtype::F32 => read_plain::<f32, R2>(r2, &pages, big_endian, spacing, path).map(AnyVolume::F32),
-        };
+        }?;
+        vol.set_origin(origin);
+        return Ok(vol);
     }
     let (first, nz) = (&pages[0], pages.len());
-    match first.dtype {
+    let mut vol = match first.dtype {
         Dtype::U8 => decode_all::<u8, R>(&mut dec, first, nz, spacing, path, file_len).map(AnyVolume::U8),
         Dtype::U16 => decode_all::<u16, R>(&mut dec, first, nz, spacing, path, file_len).map(AnyVolume::U16),
         Dtype::U32 => decode_all::<u32, R>(&mut dec, first, nz, spacing, path, file_len).map(AnyVolume::U32),
         Dtype::F32 => decode_all::<f32, R>(&mut dec, first, nz, spacing, path, file_len).map(AnyVolume::F32),
-    }
+    }?;
+    vol.set_origin(origin);
+    Ok(vol)
 }
 
 fn decode_all<T: Voxel, R: Read + Seek>(

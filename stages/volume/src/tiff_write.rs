@@ -163,7 +163,7 @@ pub(crate) fn write_stack<T: Voxel>(
     }
 
     // IFDs.
-    let desc = imagej::description(nz, &vol.spacing);
+    let desc = imagej::description(nz, &vol.spacing, &vol.origin);
     let mut desc_bytes = desc.into_bytes();
     desc_bytes.push(0);
     let xr = imagej::resolution_for(vol.spacing.x_um);

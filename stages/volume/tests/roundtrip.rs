@@ -27,12 +27,15 @@ fn check_all_formats<T: Voxel>(vol: Volume<T>) {
     assert_eq!(back.dtype(), T::DTYPE);
     assert_eq!(back.as_typed::<T>().unwrap().data, vol.data);
     assert_close(back.spacing(), vol.spacing);
+    assert_eq!(back.origin(), vol.origin, "TIFF keeps the origin (bbm_origin_um, exact)");
 
     let big = dir.path().join("big.tif");
     write_tiff_with(&vol, &big, &TiffWriteOptions { kind: TiffKindChoice::Big }).unwrap();
     let bytes = std::fs::read(&big).unwrap();
     assert_eq!(&bytes[2..4], &[43, 0], "BigTIFF magic");
-    assert_eq!(read_volume(&big).unwrap().as_typed::<T>().unwrap().data, vol.data);
+    let back_big = read_volume(&big).unwrap();
+    assert_eq!(back_big.as_typed::<T>().unwrap().data, vol.data);
+    assert_eq!(back_big.origin(), vol.origin);
 
     let raw = dir.path().join("v.raw");
     any.write_raw(&raw).unwrap();
