@@ -15,7 +15,8 @@
 //! the world angular momentum R(q)π exactly, so L and |π| are conserved to rounding; the
 //! kinetic energy is conserved with a bounded O(Δt²) error and no drift (symplectic).
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use crate::model::Body;
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 /// Rotate (q, π) freely for time `h` about principal axis `K` (exact sub-flow). One half-angle
 /// sin/cos (a Taylor series for the tiny angles of a step) gives both the quaternion factor and
@@ -77,29 +78,6 @@ pub fn local_damping(f: Vector3<f64>, v: Vector3<f64>, alpha: f64) -> Vector3<f6
     })
 }
 
-/// Four free bodies' kick, damping, drift and free rotation, component-major (lane `l` of every
-/// array is body `l`): what [`crate::model`]'s per-body integration does for a free body, with
-/// the same IEEE operations in the same order per lane (no fused multiply–add), so each lane's
-/// results are the bits of the scalar path. Inputs: `force`, `torque`, `mass` (gravitational),
-/// `inertial` (inertial mass), `inv_i`, `omega` (world angular velocity of the current pose);
-/// state updated in place: `velocity`, `pos`, `q` (i, j, k, w), `pi` (body-frame angular
-/// momentum); outputs: `omega` (the new pose's), `e` (damping, body work, −, kinetic, half-step
-/// contact work; entry 2 is left 0).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Free4 {
-    pub force: [[f64; 4]; 3],
-    pub torque: [[f64; 4]; 3],
-    pub mass: [f64; 4],
-    pub inertial: [f64; 4],
-    pub inv_i: [[f64; 4]; 3],
-    pub velocity: [[f64; 4]; 3],
-    pub pos: [[f64; 4]; 3],
-    pub q: [[f64; 4]; 4],
-    pub pi: [[f64; 4]; 3],
-    pub omega: [[f64; 4]; 3],
-    pub e: [[f64; 4]; 5],
-}
-
 /// Whether [`kick_drift_free4`] runs here (x86-64 with AVX; checked once).
 #[inline]
 pub fn free4_available() -> bool {
@@ -113,27 +91,42 @@ pub fn free4_available() -> bool {
     }
 }
 
-/// Four free bodies at once ([`Free4`]); `h` is the kick's step (half the first), `dt` the
-/// drift's. The caller checks [`free4_available`] first (the scalar path otherwise).
+/// Four free bodies' kick, damping, drift and free rotation at once, one body per AVX lane:
+/// what the model's per-body integration (`integrate_body`) does for a free body, with the
+/// same IEEE operations in the same order per lane (no fused multiply–add; nalgebra's
+/// quaternion rotation, cross and dot products written out in its order), so each body gets
+/// the bits of the scalar path. Also writes each body's new world angular velocity (`omega`),
+/// the rotation matrix of its new pose (nalgebra's `to_rotation_matrix`, same bits) into `rm`
+/// and its energy terms into `e` (damping, body work, 0, kinetic, half-step contact work).
+/// `h` is the kick's step (half the first), `dt` the drift's. The caller checks
+/// [`free4_available`] and that the four bodies are free.
 #[inline]
-pub fn kick_drift_free4(s: &mut Free4, dt: f64, h: f64, alpha: f64, g: &Vector3<f64>) {
+pub fn kick_drift_free4(
+    bs: &mut [Body; 4],
+    e: &mut [[f64; 5]; 4],
+    rm: &mut [Matrix3<f64>; 4],
+    dt: f64,
+    h: f64,
+    alpha: f64,
+    g: &Vector3<f64>,
+) {
     #[cfg(target_arch = "x86_64")]
     {
         assert!(free4_available(), "kick_drift_free4 needs AVX");
         // SAFETY: AVX is present (checked above).
-        unsafe { avx::kick_drift(s, dt, h, alpha, g) }
+        unsafe { avx::kick_drift(bs, e, rm, dt, h, alpha, g) }
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (s, dt, h, alpha, g);
+        let _ = (bs, e, rm, dt, h, alpha, g);
         unreachable!("kick_drift_free4 without AVX");
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::Free4;
-    use nalgebra::Vector3;
+    use crate::model::Body;
+    use nalgebra::{Matrix3, Vector3};
     use std::arch::x86_64::*;
 
     type V = __m256d;
@@ -146,16 +139,6 @@ mod avx {
     #[inline(always)]
     unsafe fn st(a: &mut [f64; 4], v: V) {
         _mm256_storeu_pd(a.as_mut_ptr(), v)
-    }
-    #[inline(always)]
-    unsafe fn ld3(a: &[[f64; 4]; 3]) -> V3 {
-        [ld(&a[0]), ld(&a[1]), ld(&a[2])]
-    }
-    #[inline(always)]
-    unsafe fn st3(a: &mut [[f64; 4]; 3], v: V3) {
-        for k in 0..3 {
-            st(&mut a[k], v[k]);
-        }
     }
     #[inline(always)]
     unsafe fn add(a: V, b: V) -> V {
@@ -290,17 +273,45 @@ mod avx {
         *q = [sel(qx, nx), sel(qy, ny), sel(qz, nz), sel(qw, nw)];
     }
 
+    /// Lane l = `f(bs[l])`.
+    #[inline(always)]
+    unsafe fn gather(bs: &[Body; 4], f: impl Fn(&Body) -> f64) -> V {
+        _mm256_set_pd(f(&bs[3]), f(&bs[2]), f(&bs[1]), f(&bs[0]))
+    }
+    #[inline(always)]
+    unsafe fn gather3(bs: &[Body; 4], f: impl Fn(&Body) -> &Vector3<f64>) -> V3 {
+        [gather(bs, |b| f(b).x), gather(bs, |b| f(b).y), gather(bs, |b| f(b).z)]
+    }
+
     #[target_feature(enable = "avx")]
-    pub(super) unsafe fn kick_drift(s: &mut Free4, dt: f64, h: f64, alpha: f64, g: &Vector3<f64>) {
-        let force = ld3(&s.force);
-        let torque = ld3(&s.torque);
-        let mass = ld(&s.mass);
-        let inv_i = ld3(&s.inv_i);
-        let vel = ld3(&s.velocity);
+    pub(super) unsafe fn kick_drift(
+        bs: &mut [Body; 4],
+        e: &mut [[f64; 5]; 4],
+        rm: &mut [Matrix3<f64>; 4],
+        dt: f64,
+        h: f64,
+        alpha: f64,
+        g: &Vector3<f64>,
+    ) {
+        let force = gather3(bs, |b| &b.force);
+        let torque = gather3(bs, |b| &b.torque);
+        let mass = gather(bs, |b| b.mass_kg);
+        let inertial = gather(bs, |b| b.inertial_mass_kg);
+        let inv_i = gather3(bs, |b| &b.inv_inertia);
+        let vel = gather3(bs, |b| &b.velocity);
+        let x0 = gather3(bs, |b| &b.pose.translation.vector);
+        let mut q = [
+            gather(bs, |b| b.pose.rotation.coords.x),
+            gather(bs, |b| b.pose.rotation.coords.y),
+            gather(bs, |b| b.pose.rotation.coords.z),
+            gather(bs, |b| b.pose.rotation.coords.w),
+        ];
+        let omega = gather3(bs, |b| &b.omega);
+        let pi = gather3(bs, |b| &b.ang_mom_body);
         // translation
         let fg = [mul(splat(g.x), mass), mul(splat(g.y), mass), mul(splat(g.z), mass)];
         let f = add3(force, fg);
-        let inv_m = _mm256_div_pd(splat(1.0), ld(&s.inertial));
+        let inv_m = _mm256_div_pd(splat(1.0), inertial);
         let v_est = add3(vel, scale3(f, mul(splat(0.5 * h), inv_m)));
         let fd = if alpha == 0.0 { f } else { damp(f, v_est, alpha) };
         let v_new = add3(vel, scale3(fd, mul(splat(h), inv_m)));
@@ -308,14 +319,9 @@ mod avx {
         let hv = splat(h);
         let mut e0 = mul(neg(dot3(sub3(fd, f), v_mid)), hv);
         let e1 = mul(dot3(fg, v_mid), hv);
-        st3(&mut s.velocity, v_new);
-        let pos = add3(ld3(&s.pos), scale3(v_new, splat(dt)));
-        st3(&mut s.pos, pos);
+        let pos = add3(x0, scale3(v_new, splat(dt)));
         // rotation
-        let mut q = [ld(&s.q[0]), ld(&s.q[1]), ld(&s.q[2]), ld(&s.q[3])];
         let u = [q[0], q[1], q[2]];
-        let omega = ld3(&s.omega);
-        let pi = ld3(&s.pi);
         let td = if alpha == 0.0 { torque } else { damp(torque, omega, alpha) };
         // rot.inverse() * td: the conjugate's vector part is −u
         let pi_new = add3(pi, scale3(qrot([neg(u[0]), neg(u[1]), neg(u[2])], q[3], td), hv));
@@ -334,21 +340,66 @@ mod avx {
         for c in q.iter_mut() {
             *c = mul(*c, k);
         }
-        for (dst, &c) in s.q.iter_mut().zip(&q) {
-            st(dst, c);
-        }
-        st3(&mut s.pi, pi);
         let w_new = qrot([q[0], q[1], q[2]], q[3], cmul3(pi, inv_i));
-        st3(&mut s.omega, w_new);
         let e4 = mul(mul(splat(-0.5), add(dot3(force, v_new), dot3(torque, w_new))), splat(dt));
         // Body::kinetic_energy_j: ½m|v|² + ½ (π∘I⁻¹)·π
-        let ke =
-            add(mul(mul(splat(0.5), ld(&s.inertial)), dot3(v_new, v_new)), mul(splat(0.5), dot3(cmul3(pi, inv_i), pi)));
-        st(&mut s.e[0], e0);
-        st(&mut s.e[1], e1);
-        st(&mut s.e[2], splat(0.0));
-        st(&mut s.e[3], ke);
-        st(&mut s.e[4], e4);
+        let ke = add(mul(mul(splat(0.5), inertial), dot3(v_new, v_new)), mul(splat(0.5), dot3(cmul3(pi, inv_i), pi)));
+        // UnitQuaternion::to_rotation_matrix of the new pose
+        let [i, j, kk, w] = q;
+        let two = splat(2.0);
+        let (ww, ii, jj, k2) = (mul(w, w), mul(i, i), mul(j, j), mul(kk, kk));
+        let (ij, wk, wj) = (mul(mul(i, j), two), mul(mul(w, kk), two), mul(mul(w, j), two));
+        let (ik, jk, wi) = (mul(mul(i, kk), two), mul(mul(j, kk), two), mul(mul(w, i), two));
+        let m = [
+            [sub(sub(add(ww, ii), jj), k2), sub(ij, wk), add(wj, ik)],
+            [add(wk, ij), sub(add(sub(ww, ii), jj), k2), sub(jk, wi)],
+            [sub(ik, wj), add(wi, jk), add(sub(sub(ww, ii), jj), k2)],
+        ];
+        // write back: each vector's four lanes straight into the four bodies' fields
+        let [b0, b1, b2, b3] = bs.each_mut();
+        macro_rules! put4 {
+            ($v:expr, $($f:tt)+) => {
+                put($v, [&mut b0.$($f)+, &mut b1.$($f)+, &mut b2.$($f)+, &mut b3.$($f)+])
+            };
+        }
+        put4!(v_new[0], velocity.x);
+        put4!(v_new[1], velocity.y);
+        put4!(v_new[2], velocity.z);
+        put4!(pos[0], pose.translation.vector.x);
+        put4!(pos[1], pose.translation.vector.y);
+        put4!(pos[2], pose.translation.vector.z);
+        put4!(pi[0], ang_mom_body.x);
+        put4!(pi[1], ang_mom_body.y);
+        put4!(pi[2], ang_mom_body.z);
+        put4!(q[0], pose.rotation.as_mut_unchecked().coords.x);
+        put4!(q[1], pose.rotation.as_mut_unchecked().coords.y);
+        put4!(q[2], pose.rotation.as_mut_unchecked().coords.z);
+        put4!(q[3], pose.rotation.as_mut_unchecked().coords.w);
+        put4!(w_new[0], omega.x);
+        put4!(w_new[1], omega.y);
+        put4!(w_new[2], omega.z);
+        let [e0_, e1_, e2_, e3_] = e.each_mut();
+        for (k, v) in [e0, e1, splat(0.0), ke, e4].into_iter().enumerate() {
+            put(v, [&mut e0_[k], &mut e1_[k], &mut e2_[k], &mut e3_[k]]);
+        }
+        let [r0, r1, r2, r3] = rm.each_mut();
+        for (r, row) in m.iter().enumerate() {
+            for (c, &v) in row.iter().enumerate() {
+                put(v, [&mut r0[(r, c)], &mut r1[(r, c)], &mut r2[(r, c)], &mut r3[(r, c)]]);
+            }
+        }
+    }
+
+    /// Lane l of `v` into `d[l]`.
+    #[inline(always)]
+    unsafe fn put(v: V, d: [&mut f64; 4]) {
+        let lo = _mm256_castpd256_pd128(v);
+        let hi = _mm256_extractf128_pd::<1>(v);
+        let [a, b, c, e] = d;
+        _mm_storel_pd(a, lo);
+        _mm_storeh_pd(b, lo);
+        _mm_storel_pd(c, hi);
+        _mm_storeh_pd(e, hi);
     }
 }
 

@@ -234,23 +234,14 @@ fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut Chunk
 
 /// Kick, damp and drift one body (see [`Model::integrate`]); `e` receives its energy terms
 /// (damping, body work, boundary work of a prescribed body, kinetic, half-step contact work).
-/// Returns the new world angular velocity of a free body (the expression [`CacheCtx::body`]
-/// would evaluate again), `None` for a constrained one.
 #[inline]
-fn integrate_body(
-    b: &mut Body,
-    e: &mut [f64; 5],
-    dt: f64,
-    h: f64,
-    alpha: f64,
-    g: Vector3<f64>,
-) -> Option<Vector3<f64>> {
+fn integrate_body(b: &mut Body, e: &mut [f64; 5], dt: f64, h: f64, alpha: f64, g: Vector3<f64>) {
     *e = [0.0; 5];
     match b.fix {
         Fix::Fixed => {
             b.velocity = Vector3::zeros();
             b.ang_mom_body = Vector3::zeros();
-            return None;
+            return;
         }
         Fix::Velocity(v) => {
             b.velocity = v;
@@ -258,7 +249,7 @@ fn integrate_body(
             e[2] = -b.force.dot(&v) * dt;
             e[4] = -0.5 * b.force.dot(&v) * dt;
             b.pose.translation.vector += v * dt;
-            return None;
+            return;
         }
         Fix::Free => {}
     }
@@ -286,49 +277,6 @@ fn integrate_body(
     let w_new = q * b.ang_mom_body.component_mul(&b.inv_inertia);
     e[4] = -0.5 * (b.force.dot(&v_new) + b.torque.dot(&w_new)) * dt;
     e[3] = b.kinetic_energy_j();
-    Some(w_new)
-}
-
-/// [`integrate_body`] for four free bodies at once through the lane kernel
-/// ([`crate::integrate::kick_drift_free4`], the same bits per body).
-#[inline]
-fn integrate_free4(
-    bs: &mut [Body],
-    es: &mut [[f64; 5]],
-    omegas: &mut [Option<Vector3<f64>>; 4],
-    dt: f64,
-    h: f64,
-    alpha: f64,
-    g: &Vector3<f64>,
-) {
-    let mut s = crate::integrate::Free4::default();
-    for (l, b) in bs.iter().enumerate() {
-        let q = b.pose.rotation.coords;
-        let x = b.pose.translation.vector;
-        for k in 0..3 {
-            s.force[k][l] = b.force[k];
-            s.torque[k][l] = b.torque[k];
-            s.inv_i[k][l] = b.inv_inertia[k];
-            s.velocity[k][l] = b.velocity[k];
-            s.pos[k][l] = x[k];
-            s.pi[k][l] = b.ang_mom_body[k];
-            s.omega[k][l] = b.omega[k];
-        }
-        for k in 0..4 {
-            s.q[k][l] = q[k];
-        }
-        s.mass[l] = b.mass_kg;
-        s.inertial[l] = b.inertial_mass_kg;
-    }
-    crate::integrate::kick_drift_free4(&mut s, dt, h, alpha, g);
-    for (l, (b, e)) in bs.iter_mut().zip(es.iter_mut()).enumerate() {
-        b.velocity = Vector3::new(s.velocity[0][l], s.velocity[1][l], s.velocity[2][l]);
-        b.pose.translation.vector = Vector3::new(s.pos[0][l], s.pos[1][l], s.pos[2][l]);
-        b.ang_mom_body = Vector3::new(s.pi[0][l], s.pi[1][l], s.pi[2][l]);
-        *b.pose.rotation.as_mut_unchecked() = nalgebra::Quaternion::new(s.q[3][l], s.q[0][l], s.q[1][l], s.q[2][l]);
-        omegas[l] = Some(Vector3::new(s.omega[0][l], s.omega[1][l], s.omega[2][l]));
-        *e = [s.e[0][l], s.e[1][l], s.e[2][l], s.e[3][l], s.e[4][l]];
-    }
 }
 
 /// What the per-body cache update reads (see [`Model::update_caches`]).
@@ -399,9 +347,9 @@ impl BoxRef {
 }
 
 impl CacheCtx<'_> {
-    /// Rotation matrix, pose cache (only where needed) or tight box (only where it may have left
-    /// the inflated box, [`BoxRef`]), and world angular velocity `omega` (computed by the caller
-    /// when given) of body `i` at its current pose; true when the tight box left the inflated box.
+    /// Rotation matrix and world angular velocity (unless `pre`: the caller has set both), pose
+    /// cache (only where needed) or tight box (only where it may have left the inflated box,
+    /// [`BoxRef`]) of body `i` at its current pose; true when the tight box left the inflated box.
     #[allow(clippy::too_many_arguments)]
     #[inline]
     fn body(
@@ -413,15 +361,17 @@ impl CacheCtx<'_> {
         rm: &mut Matrix3<f64>,
         fresh: &mut bool,
         br: &mut BoxRef,
-        omega: Option<Vector3<f64>>,
+        pre: bool,
     ) -> bool {
-        *rm = *b.pose.rotation.to_rotation_matrix().matrix();
+        if !pre {
+            *rm = *b.pose.rotation.to_rotation_matrix().matrix();
+            b.omega = b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia);
+        }
         let s = &self.shapes[i];
         let x = b.pose.translation.vector;
         let need = self.unbonded[i]
             || (!self.tet[i] && self.walls.iter().any(|w| !w.is_far(&Point3::from(x), s.bounding_radius_m)));
         *fresh = need;
-        b.omega = omega.unwrap_or_else(|| b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia));
         let q = &b.pose.rotation;
         if need {
             p.update_with_matrix(s, rm, &x);
@@ -452,6 +402,75 @@ fn posed_box(s: &Shape, r: &Matrix3<f64>, t: &Vector3<f64>) -> Aabb {
         }
     }
     Aabb { min, max }
+}
+
+/// The contact part of a body's gather: its scatter records (`entries`: `contact << 1 | side`,
+/// in contact order; a contact with status 0 skipped unless `compact`) summed into force,
+/// torque and the two stiffness sums, in order.
+#[inline]
+fn gather_contacts(entries: &[u32], status: &[u8], scatter: &[Scatter], compact: bool) -> [Vector3<f64>; 4] {
+    let mut f = Vector3::zeros();
+    let mut t = Vector3::zeros();
+    let mut ktr = Vector3::zeros();
+    let mut krot = Vector3::zeros();
+    for &e in entries {
+        let ci = (e >> 1) as usize;
+        if !compact && status[ci] == 0 {
+            continue;
+        }
+        let sc = &scatter[ci];
+        if e & 1 == 0 {
+            f -= sc.force_on_b;
+            t += sc.torque_on_a;
+            krot += sc.k_rot_a;
+        } else {
+            f += sc.force_on_b;
+            t += sc.torque_on_b;
+            krot += sc.k_rot_b;
+        }
+        ktr += sc.k_tr;
+    }
+    [f, t, ktr, krot]
+}
+
+/// [`gather_contacts`] with each 3-vector in an AVX register (lanes x, y, z, 0; masked loads of
+/// the record's fields): the same additions per component in the same order, the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn gather_contacts_avx(entries: &[u32], status: &[u8], scatter: &[Scatter], compact: bool) -> [Vector3<f64>; 4] {
+    use std::arch::x86_64::*;
+    use std::mem::{offset_of, size_of};
+    let mask = _mm256_set_epi64x(0, -1, -1, -1);
+    let base = scatter.as_ptr() as *const u8;
+    let n = scatter.len();
+    // a masked load reads only the field's three f64 (x, y, z contiguous in a Vector3)
+    let ld = |ci: usize, off: usize| _mm256_maskload_pd(base.add(ci * size_of::<Scatter>() + off) as *const f64, mask);
+    let (mut f, mut t, mut ktr, mut krot) =
+        (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
+    for &e in entries {
+        let ci = (e >> 1) as usize;
+        assert!(ci < n, "gather entry out of range");
+        if !compact && status[ci] == 0 {
+            continue;
+        }
+        let fv = ld(ci, offset_of!(Scatter, force_on_b));
+        if e & 1 == 0 {
+            f = _mm256_sub_pd(f, fv);
+            t = _mm256_add_pd(t, ld(ci, offset_of!(Scatter, torque_on_a)));
+            krot = _mm256_add_pd(krot, ld(ci, offset_of!(Scatter, k_rot_a)));
+        } else {
+            f = _mm256_add_pd(f, fv);
+            t = _mm256_add_pd(t, ld(ci, offset_of!(Scatter, torque_on_b)));
+            krot = _mm256_add_pd(krot, ld(ci, offset_of!(Scatter, k_rot_b)));
+        }
+        ktr = _mm256_add_pd(ktr, ld(ci, offset_of!(Scatter, k_tr)));
+    }
+    let out = |v: __m256d| {
+        let mut a = [0.0; 4];
+        _mm256_storeu_pd(a.as_mut_ptr(), v);
+        Vector3::new(a[0], a[1], a[2])
+    };
+    [out(f), out(t), out(ktr), out(krot)]
 }
 
 /// Gershgorin translational stiffness per world axis of a contact with normal `n`.
@@ -651,6 +670,13 @@ pub struct Model {
     /// pair that is not live is skipped without touching its state or output (they are already
     /// what the far path would write): most blocks are far from every wall.
     wall_live: Vec<bool>,
+    /// Per body: bit k set when its bounding sphere reaches wall k (`!is_far`) at the poses and
+    /// wall positions of the last integration pass (valid while `wall_near_valid` and the walls
+    /// are still at `wall_near_shapes`): the wall pass then visits only these blocks and those
+    /// with a live pair.
+    wall_near: Vec<u8>,
+    wall_near_valid: bool,
+    wall_near_shapes: Vec<crate::wall::WallShape>,
     /// The half-step contact work added to `energy.strain_j` by the last integration, J.
     half_step_j: f64,
     /// Force exerted by each wall on the blocks this step, N.
@@ -823,6 +849,9 @@ impl Model {
             wall_states: vec![LinearState::default(); n * nw],
             wall_out: vec![WallOut::default(); n * nw],
             wall_live: vec![false; n * nw],
+            wall_near: vec![0; n],
+            wall_near_valid: false,
+            wall_near_shapes: Vec::new(),
             params,
             time_s: 0.0,
             step: 0,
@@ -882,7 +911,7 @@ impl Model {
                 .zip(self.box_ref.par_iter_mut())
                 .enumerate()
                 .with_min_len(64)
-                .map(|(i, (((((b, p), t), rm), fr), br))| ctx.body(i, b, p, t, rm, fr, br, None))
+                .map(|(i, (((((b, p), t), rm), fr), br))| ctx.body(i, b, p, t, rm, fr, br, false))
                 .reduce(|| false, |x, y| x || y)
         });
         self.after_caches(any_out);
@@ -890,6 +919,7 @@ impl Model {
 
     /// The broad-phase part of [`Model::update_caches`], once every body's caches are fresh:
     /// a new sweep when a tight box left its inflated box, else the fragment split after breaks.
+    #[inline(never)]
     fn after_caches(&mut self, any_out: bool) {
         if any_out || self.needs_rebuild {
             self.rebuild_broadphase();
@@ -1102,7 +1132,6 @@ impl Model {
         let lp = self.params.linear;
         let lob = self.linear_on_bonded_faces;
         let fresh = &self.fresh;
-        let tet = &self.tet;
         #[cfg(target_arch = "x86_64")]
         let batch = self.batch_bonds && crate::bond::simd::available();
         let view = |i: usize| BodyView {
@@ -1243,149 +1272,9 @@ impl Model {
                 })
                 .collect()
         });
+        self.wall_pass(dt);
+        self.gather(&chunks);
         let nw = self.walls.len();
-        if nw > 0 {
-            let walls = &self.walls;
-            self.pool.install(|| {
-                self.wall_states
-                    .par_chunks_mut(nw)
-                    .zip(self.wall_out.par_chunks_mut(nw))
-                    .zip(self.wall_live.par_chunks_mut(nw))
-                    .enumerate()
-                    .with_min_len(64)
-                    .for_each(|(i, ((st, out), live))| {
-                        // the block view only for a wall in reach (most blocks have none)
-                        let wb = || WallBody {
-                            pose: bodies[i].pose,
-                            velocity: bodies[i].velocity,
-                            omega: bodies[i].omega,
-                            enclosing_radius_m: shapes[i].enclosing_radius_m,
-                            bounding_radius_m: shapes[i].bounding_radius_m,
-                            posed: posed[i].posed(),
-                        };
-                        let x = bodies[i].position();
-                        let r = shapes[i].bounding_radius_m;
-                        for (k, w) in walls.iter().enumerate() {
-                            let far = w.is_far(&x, r);
-                            if far && !live[k] {
-                                continue;
-                            }
-                            out[k] = if far {
-                                WallOut { residual_j: st[k].deactivate(), ..WallOut::default() }
-                            } else if tet[i] {
-                                let (rm, t) = (&rotm[i], &x.coords);
-                                let v = &shapes[i].verts;
-                                let tb = crate::plate::TetBody {
-                                    verts: [0, 1, 2, 3].map(|k| Point3::from(rm * v[k].coords + t)),
-                                    centroid: x,
-                                    velocity: bodies[i].velocity,
-                                    omega: bodies[i].omega,
-                                    enclosing_radius_m: shapes[i].enclosing_radius_m,
-                                };
-                                crate::plate::evaluate_wall_tet(&mut st[k], w, &tb, dt)
-                            } else {
-                                debug_assert!(fresh[i], "pose cache of a block at a wall is stale");
-                                with_scratch(|s| evaluate_wall(&mut st[k], w, &wb(), dt, s))
-                            };
-                            live[k] = st[k].active || out[k] != WallOut::default();
-                        }
-                    });
-            });
-        }
-        // ---- gather per body, fixed order: its contacts in contact order, then its walls ----
-        // Few contacts to gather (most candidates far): a CSR over those alone, same entries in
-        // the same order as `adj` filtered by status ≠ 0, so the sums are bit-identical.
-        let nh: usize = chunks.iter().map(|c| c.hits.len()).sum();
-        let compact = 4 * nh < self.contacts.len();
-        if compact {
-            let n = self.bodies.len();
-            let (hs, ha) = (&mut self.hit_start, &mut self.hit_adj);
-            hs.clear();
-            hs.resize(n + 1, 0);
-            for &ci in chunks.iter().flat_map(|c| &c.hits) {
-                let (a, b) = self.keys[ci as usize];
-                hs[a as usize + 1] += 1;
-                hs[b as usize + 1] += 1;
-            }
-            for i in 0..n {
-                hs[i + 1] += hs[i];
-            }
-            ha.clear();
-            ha.resize(2 * nh, 0);
-            // fill from each body's start, then shift the starts back (hs[i] ends as start of i+1)
-            for &ci in chunks.iter().flat_map(|c| &c.hits) {
-                let (a, b) = self.keys[ci as usize];
-                ha[hs[a as usize] as usize] = ci << 1;
-                hs[a as usize] += 1;
-                ha[hs[b as usize] as usize] = (ci << 1) | 1;
-                hs[b as usize] += 1;
-            }
-            for i in (0..n).rev() {
-                hs[i + 1] = hs[i];
-            }
-            hs[0] = 0;
-        }
-        let status = &self.status;
-        let scatter = &self.scatter;
-        let (adj, adj_start) = if compact { (&self.hit_adj, &self.hit_start) } else { (&self.adj, &self.adj_start) };
-        let wall_states = &self.wall_states;
-        let wall_out = &self.wall_out;
-        let wall_live = &self.wall_live;
-        let k_floor = &self.k_floor;
-        let mut dt_cand = std::mem::take(&mut self.dt_cand);
-        dt_cand.resize(self.bodies.len(), (0.0, 0, false));
-        self.pool.install(|| {
-            self.bodies.par_iter_mut().zip(dt_cand.par_iter_mut()).enumerate().with_min_len(256).for_each(
-                |(i, (b, dc))| {
-                    let mut f = Vector3::zeros();
-                    let mut t = Vector3::zeros();
-                    let mut ktr = Vector3::zeros();
-                    let mut krot = Vector3::zeros();
-                    for &e in &adj[adj_start[i] as usize..adj_start[i + 1] as usize] {
-                        let ci = (e >> 1) as usize;
-                        if !compact && status[ci] == 0 {
-                            continue;
-                        }
-                        let sc = &scatter[ci];
-                        if e & 1 == 0 {
-                            f -= sc.force_on_b;
-                            t += sc.torque_on_a;
-                            krot += sc.k_rot_a;
-                        } else {
-                            f += sc.force_on_b;
-                            t += sc.torque_on_b;
-                            krot += sc.k_rot_b;
-                        }
-                        ktr += sc.k_tr;
-                    }
-                    for k in 0..nw {
-                        if !wall_live[i * nw + k] {
-                            continue;
-                        }
-                        let o = &wall_out[i * nw + k];
-                        if o.k_normal == 0.0 {
-                            continue;
-                        }
-                        let st = &wall_states[i * nw + k];
-                        f += o.force_on_block;
-                        t += o.torque_on_block;
-                        ktr += gersh(&st.normal, o.k_normal, o.k_shear);
-                        let r = st.point - b.pose.translation.vector;
-                        krot += rot_k(&r.coords, o.k_normal.max(o.k_shear), shapes[i].bounding_radius_m);
-                    }
-                    b.force = f;
-                    b.torque = t;
-                    b.k_tr = ktr;
-                    b.k_rot = krot;
-                    // this body's time-step candidate (Δt², 0 = translation / 1 = rotation), for choose_dt
-                    let (kf, kfr) = k_floor[i];
-                    let dtt2 = b.inertial_mass_kg / b.k_tr.max().max(kf);
-                    let dtr2 = b.inertia.min() / b.k_rot.max().max(kfr);
-                    *dc = if dtr2 < dtt2 { (dtr2, 1, b.is_free()) } else { (dtt2, 0, b.is_free()) };
-                },
-            );
-        });
-        self.dt_cand = dt_cand;
         let mut strain = 0.0;
         let mut bond_strain = 0.0;
         let mut slip = 0.0;
@@ -1457,8 +1346,171 @@ impl Model {
         }
     }
 
+    /// Block–wall contacts of every block at the current poses (part of
+    /// [`Model::compute_forces`]; kept out of line so that profiles show it).
+    #[inline(never)]
+    fn wall_pass(&mut self, dt: f64) {
+        let (bodies, shapes, posed, rotm, tet, fresh) =
+            (&self.bodies, &self.shapes, &self.posed, &self.rotm, &self.tet, &self.fresh);
+        let nw = self.walls.len();
+        if nw > 0 {
+            let walls = &self.walls;
+            // The blocks to visit: with the reach masks of the integration pass (the same `is_far`
+            // test at the same poses and wall positions), only those in reach of a wall or with a
+            // live pair; every other block's pairs are far and not live, which the loop below
+            // skips untouched anyway.
+            let near = &self.wall_near;
+            let use_near = self.wall_near_valid
+                && near.len() == bodies.len()
+                && self.wall_near_shapes.len() == nw
+                && walls.iter().zip(&self.wall_near_shapes).all(|(w, s)| w.shape == *s);
+            let mut todo: Vec<_> = self
+                .wall_states
+                .chunks_mut(nw)
+                .zip(self.wall_out.chunks_mut(nw))
+                .zip(self.wall_live.chunks_mut(nw))
+                .enumerate()
+                .filter(|(i, (_, live))| !use_near || near[*i] != 0 || live.iter().any(|&l| l))
+                .collect();
+            self.pool.install(|| {
+                todo.par_iter_mut().with_min_len(16).for_each(|(i, ((st, out), live))| {
+                    let i = *i;
+                    // the block view only for a wall in reach (most blocks have none)
+                    let wb = || WallBody {
+                        pose: bodies[i].pose,
+                        velocity: bodies[i].velocity,
+                        omega: bodies[i].omega,
+                        enclosing_radius_m: shapes[i].enclosing_radius_m,
+                        bounding_radius_m: shapes[i].bounding_radius_m,
+                        posed: posed[i].posed(),
+                    };
+                    let x = bodies[i].position();
+                    let r = shapes[i].bounding_radius_m;
+                    for (k, w) in walls.iter().enumerate() {
+                        let far = w.is_far(&x, r);
+                        if far && !live[k] {
+                            continue;
+                        }
+                        out[k] = if far {
+                            WallOut { residual_j: st[k].deactivate(), ..WallOut::default() }
+                        } else if tet[i] {
+                            let (rm, t) = (&rotm[i], &x.coords);
+                            let v = &shapes[i].verts;
+                            let tb = crate::plate::TetBody {
+                                verts: [0, 1, 2, 3].map(|k| Point3::from(rm * v[k].coords + t)),
+                                centroid: x,
+                                velocity: bodies[i].velocity,
+                                omega: bodies[i].omega,
+                                enclosing_radius_m: shapes[i].enclosing_radius_m,
+                            };
+                            crate::plate::evaluate_wall_tet(&mut st[k], w, &tb, dt)
+                        } else {
+                            debug_assert!(fresh[i], "pose cache of a block at a wall is stale");
+                            with_scratch(|s| evaluate_wall(&mut st[k], w, &wb(), dt, s))
+                        };
+                        live[k] = st[k].active || out[k] != WallOut::default();
+                    }
+                });
+            });
+        }
+    }
+
+    /// The per-body gather of [`Model::compute_forces`] (forces, torques, stiffness sums and the
+    /// time-step candidates) from this step's scatter records and wall outputs.
+    #[inline(never)]
+    fn gather(&mut self, chunks: &[ChunkSums]) {
+        let nw = self.walls.len();
+        let shapes = &self.shapes;
+        // ---- gather per body, fixed order: its contacts in contact order, then its walls ----
+        // Few contacts to gather (most candidates far): a CSR over those alone, same entries in
+        // the same order as `adj` filtered by status ≠ 0, so the sums are bit-identical.
+        let nh: usize = chunks.iter().map(|c| c.hits.len()).sum();
+        let compact = 4 * nh < self.contacts.len();
+        if compact {
+            let n = self.bodies.len();
+            let (hs, ha) = (&mut self.hit_start, &mut self.hit_adj);
+            hs.clear();
+            hs.resize(n + 1, 0);
+            for &ci in chunks.iter().flat_map(|c| &c.hits) {
+                let (a, b) = self.keys[ci as usize];
+                hs[a as usize + 1] += 1;
+                hs[b as usize + 1] += 1;
+            }
+            for i in 0..n {
+                hs[i + 1] += hs[i];
+            }
+            ha.clear();
+            ha.resize(2 * nh, 0);
+            // fill from each body's start, then shift the starts back (hs[i] ends as start of i+1)
+            for &ci in chunks.iter().flat_map(|c| &c.hits) {
+                let (a, b) = self.keys[ci as usize];
+                ha[hs[a as usize] as usize] = ci << 1;
+                hs[a as usize] += 1;
+                ha[hs[b as usize] as usize] = (ci << 1) | 1;
+                hs[b as usize] += 1;
+            }
+            for i in (0..n).rev() {
+                hs[i + 1] = hs[i];
+            }
+            hs[0] = 0;
+        }
+        let status = &self.status;
+        let scatter = &self.scatter;
+        let (adj, adj_start) = if compact { (&self.hit_adj, &self.hit_start) } else { (&self.adj, &self.adj_start) };
+        let wall_states = &self.wall_states;
+        let wall_out = &self.wall_out;
+        let wall_live = &self.wall_live;
+        let k_floor = &self.k_floor;
+        let mut dt_cand = std::mem::take(&mut self.dt_cand);
+        dt_cand.resize(self.bodies.len(), (0.0, 0, false));
+        #[cfg(target_arch = "x86_64")]
+        let avx = crate::integrate::free4_available();
+        self.pool.install(|| {
+            self.bodies.par_iter_mut().zip(dt_cand.par_iter_mut()).enumerate().with_min_len(256).for_each(
+                |(i, (b, dc))| {
+                    let entries = &adj[adj_start[i] as usize..adj_start[i + 1] as usize];
+                    #[cfg(target_arch = "x86_64")]
+                    let [mut f, mut t, mut ktr, mut krot] = if avx {
+                        // SAFETY: AVX is present (`avx`)
+                        unsafe { gather_contacts_avx(entries, status, scatter, compact) }
+                    } else {
+                        gather_contacts(entries, status, scatter, compact)
+                    };
+                    #[cfg(not(target_arch = "x86_64"))]
+                    let [mut f, mut t, mut ktr, mut krot] = gather_contacts(entries, status, scatter, compact);
+                    for k in 0..nw {
+                        if !wall_live[i * nw + k] {
+                            continue;
+                        }
+                        let o = &wall_out[i * nw + k];
+                        if o.k_normal == 0.0 {
+                            continue;
+                        }
+                        let st = &wall_states[i * nw + k];
+                        f += o.force_on_block;
+                        t += o.torque_on_block;
+                        ktr += gersh(&st.normal, o.k_normal, o.k_shear);
+                        let r = st.point - b.pose.translation.vector;
+                        krot += rot_k(&r.coords, o.k_normal.max(o.k_shear), shapes[i].bounding_radius_m);
+                    }
+                    b.force = f;
+                    b.torque = t;
+                    b.k_tr = ktr;
+                    b.k_rot = krot;
+                    // this body's time-step candidate (Δt², 0 = translation / 1 = rotation), for choose_dt
+                    let (kf, kfr) = k_floor[i];
+                    let dtt2 = b.inertial_mass_kg / b.k_tr.max().max(kf);
+                    let dtr2 = b.inertia.min() / b.k_rot.max().max(kfr);
+                    *dc = if dtr2 < dtt2 { (dtr2, 1, b.is_free()) } else { (dtt2, 0, b.is_free()) };
+                },
+            );
+        });
+        self.dt_cand = dt_cand;
+    }
+
     /// Critical time step from the current contact stiffnesses (with the a-priori floor), and
     /// the step for the next advance.
+    #[inline(never)]
     fn choose_dt(&mut self) {
         // the per-body candidates (Δt², 0 = translation / 1 = rotation, free) of the last gather
         let cand = &self.dt_cand;
@@ -1500,6 +1552,7 @@ impl Model {
     /// Each moved body's caches are refreshed in the same pass (one sweep over the bodies
     /// instead of two); returns whether a tight box left its inflated box (for
     /// [`Model::after_caches`]).
+    #[inline(never)]
     fn integrate(&mut self) -> bool {
         let dt = self.dt_s;
         let h = if self.step == 0 { 0.5 * dt } else { dt };
@@ -1532,26 +1585,44 @@ impl Model {
                 .zip(self.rotm.par_chunks_mut(4))
                 .zip(self.fresh.par_chunks_mut(4))
                 .zip(self.box_ref.par_chunks_mut(4))
+                .zip(self.wall_near.par_chunks_mut(4))
                 .enumerate()
                 .with_min_len(16)
-                .map(|(gi, ((((((bs, es), ps), ts), rms), frs), brs))| {
-                    let mut omegas = [None; 4];
-                    if simd && bs.len() == 4 && bs.iter().all(|b| b.fix == Fix::Free) {
-                        integrate_free4(bs, es, &mut omegas, dt, h, alpha, &g);
+                .map(|(gi, (((((((bs, es), ps), ts), rms), frs), brs), nears))| {
+                    // per body: its new ω and rotation matrix are already set (by the lane kernel)
+                    let mut pre = [false; 4];
+                    let lanes = simd && bs.len() == 4 && bs.iter().all(|b| b.fix == Fix::Free);
+                    if let (true, Ok(b4), Ok(e4), Ok(r4)) = (
+                        lanes,
+                        <&mut [Body; 4]>::try_from(&mut *bs),
+                        <&mut [[f64; 5]; 4]>::try_from(&mut *es),
+                        <&mut [Matrix3<f64>; 4]>::try_from(&mut *rms),
+                    ) {
+                        crate::integrate::kick_drift_free4(b4, e4, r4, dt, h, alpha, &g);
+                        pre = [true; 4];
                     } else {
-                        for (l, (b, e)) in bs.iter_mut().zip(es.iter_mut()).enumerate() {
-                            omegas[l] = integrate_body(b, e, dt, h, alpha, g);
+                        for (b, e) in bs.iter_mut().zip(es.iter_mut()) {
+                            integrate_body(b, e, dt, h, alpha, g);
                         }
                     }
                     let mut out = (false, usize::MAX);
-                    for (l, (((((b, p), t), rm), fr), br)) in
-                        bs.iter_mut().zip(ps).zip(ts).zip(rms).zip(frs).zip(brs).enumerate()
+                    for (l, ((((((b, p), t), rm), fr), br), near)) in
+                        bs.iter_mut().zip(ps).zip(ts).zip(rms).zip(frs).zip(brs).zip(nears).enumerate()
                     {
                         let i = 4 * gi + l;
+                        // the walls this block's sphere reaches (for the next wall pass)
+                        let (x, r) = (b.position(), ctx.shapes[i].bounding_radius_m);
+                        *near = ctx.walls.iter().enumerate().fold(0u8, |m, (k, w)| {
+                            if k < 8 && !w.is_far(&x, r) {
+                                m | (1 << k)
+                            } else {
+                                m
+                            }
+                        });
                         // the watchdog's velocity test, here where the new velocity is at hand
                         let lim = 0.2 * ctx.shapes[i].bounding_radius_m;
                         let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
-                        out.0 |= ctx.body(i, b, p, t, rm, fr, br, omegas[l]);
+                        out.0 |= ctx.body(i, b, p, t, rm, fr, br, pre[l]);
                         if fast && out.1 == usize::MAX {
                             out.1 = i;
                         }
@@ -1561,6 +1632,9 @@ impl Model {
                 .reduce(|| (false, usize::MAX), |x, y| (x.0 || y.0, x.1.min(y.1)))
         });
         let (any_out, first_fast) = any_out;
+        self.wall_near_valid = self.walls.len() <= 8;
+        self.wall_near_shapes.clear();
+        self.wall_near_shapes.extend(self.walls.iter().map(|w| w.shape));
         self.first_fast = (first_fast != usize::MAX).then_some(first_fast);
         let mut damp = 0.0;
         let mut body_w = 0.0;
@@ -1611,6 +1685,7 @@ impl Model {
         self.watchdog()
     }
 
+    #[inline(never)]
     fn watchdog(&mut self) -> Result<(), SimError> {
         self.input_peak_j = self.input_peak_j.max(self.energy.input_j());
         let unstable = |reason: String| SimError::Unstable {
@@ -1823,17 +1898,22 @@ mod body_step_tests {
             let h = if first { 0.5 * dt } else { dt };
             let alpha = if damped { 0.7 } else { 0.0 };
             let g = Vector3::new(0.0, -0.0, -9.81);
-            let mut lanes: Vec<Body> = (0..4).map(|l| body(&xs[l], zeros[l], spins[l])).collect();
+            let mut lanes: [Body; 4] = std::array::from_fn(|l| body(&xs[l], zeros[l], spins[l]));
             let mut scalar = lanes.clone();
             let mut es = [[0.0; 5]; 4];
-            let mut omegas = [None; 4];
-            integrate_free4(&mut lanes, &mut es, &mut omegas, dt, h, alpha, &g);
+            let mut rms = [Matrix3::zeros(); 4];
+            crate::integrate::kick_drift_free4(&mut lanes, &mut es, &mut rms, dt, h, alpha, &g);
             for l in 0..4 {
                 let mut e = [0.0; 5];
-                let w = integrate_body(&mut scalar[l], &mut e, dt, h, alpha, g).unwrap();
-                prop_assert_eq!(bits(&lanes[l]), bits(&scalar[l]), "lane {}", l);
+                let b = &mut scalar[l];
+                integrate_body(b, &mut e, dt, h, alpha, g);
+                // what CacheCtx::body computes for a body the kernel did not handle
+                let w = b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia);
+                let rm = *b.pose.rotation.to_rotation_matrix().matrix();
+                prop_assert_eq!(bits(&lanes[l]), bits(b), "lane {}", l);
                 prop_assert_eq!(e.map(f64::to_bits), es[l].map(f64::to_bits), "energies of lane {}", l);
-                prop_assert_eq!(w.map(f64::to_bits), omegas[l].unwrap().map(f64::to_bits), "omega of lane {}", l);
+                prop_assert_eq!(w.map(f64::to_bits), lanes[l].omega.map(f64::to_bits), "omega of lane {}", l);
+                prop_assert_eq!(rm.map(f64::to_bits), rms[l].map(f64::to_bits), "rotation matrix of lane {}", l);
             }
         }
     }

@@ -125,7 +125,15 @@ pub struct TetBody {
 /// wall (the caller has done the `is_far` test): the same plane, depth, stiffness and linear
 /// law, with the overlap from [`tet_halfspace_overlap`].
 pub fn evaluate_wall_tet(st: &mut LinearState, w: &Wall, b: &TetBody, dt: f64) -> WallOut {
-    let (p, n, _) = w.local_plane(&b.verts);
+    // a plate is its own plane (`local_plane`'s vertex minimum is not needed: the overlap below
+    // measures the same distances); the mold's tangent plane depends on the vertices
+    let (p, n) = match w.shape {
+        crate::wall::WallShape::Plane { point, normal } => (point, normal),
+        crate::wall::WallShape::Cylinder { .. } => {
+            let (p, n, _) = w.local_plane(&b.verts);
+            (p, n)
+        }
+    };
     let (ov, min_dist) = tet_halfspace_overlap(&b.verts, &p, &n);
     if min_dist >= 0.0 || ov.volume <= 0.0 {
         return WallOut { residual_j: st.deactivate(), ..WallOut::default() };
