@@ -167,7 +167,11 @@ pub struct BondGeometry {
 }
 
 /// One linear-parallel bond. Cheap to update (no allocation, two square roots per step).
+///
+/// `repr(C)`: the state block (normal, normal force, shear force, twist, bending moment, then
+/// the tensile strength) is 12 consecutive f64, which [`simd`] writes four bonds at a time.
 #[derive(Debug, Clone, PartialEq)]
+#[repr(C)]
 pub struct Bond {
     // Cross-section (fixed at bonding).
     face_area_m2: f64,
@@ -185,7 +189,6 @@ pub struct Bond {
     k_twist_nm_per_rad: f64,
     /// K̄b = k̄n Ī, N m/rad.
     k_bend_nm_per_rad: f64,
-    tensile_strength_pa: f64,
     shear_strength_pa: f64,
     // Reciprocals for the per-step stress and energy (no division in the step): 1/Ā, R̄/Ī, R̄/J̄,
     // and ½/K̄n, ½/K̄s, ½/K̄t, ½/K̄b.
@@ -204,6 +207,7 @@ pub struct Bond {
     shear_force_n: Vector3<f64>,
     twist_moment_nm: f64,
     bending_moment_nm: Vector3<f64>,
+    tensile_strength_pa: f64,
     broken: Option<BreakMode>,
 }
 

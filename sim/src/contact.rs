@@ -15,9 +15,12 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
 /// State of the linear (frictional, no-tension) part of a contact.
+///
+/// `repr(C)`, the f64 fields first: 15 consecutive f64 and the two flags in the 16th word, which
+/// the batched bonded step (`crate::bond::simd`) writes four contacts at a time.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 pub struct LinearState {
-    pub active: bool,
     /// Unit normal A → B (for walls: wall → block).
     pub normal: Vector3<f64>,
     /// Contact point (overlap centroid), m.
@@ -33,10 +36,11 @@ pub struct LinearState {
     pub normal_force_n: f64,
     /// Shear force S acting on B, N (in the contact plane).
     pub shear_force_n: Vector3<f64>,
-    pub slipping: bool,
     /// Elastic energy stored in the contact: the accumulated work of its normal and shear
     /// springs (trapezoid rule per step), J. Equals ½(N²/kn + |S|²/ks) when kn, ks are constant.
     pub energy_j: f64,
+    pub active: bool,
+    pub slipping: bool,
 }
 
 impl Default for LinearState {

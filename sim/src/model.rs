@@ -205,7 +205,7 @@ thread_local! {
 #[inline]
 fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut ChunkSums, index: usize) -> Scatter {
     if lob {
-        if let Some(ev) = r.broke {
+        if let Some(ev) = r.broke() {
             sums.broke.push((index as u32, ev));
         }
         sums.slip += r.slip_j;
@@ -213,10 +213,10 @@ fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut Chunk
         sums.strain += r.strain_j;
         sums.bond_strain += r.bond_strain_j;
     } else {
-        if let Some(res) = r.residual_first_j {
-            sums.residual += res;
+        if r.residual_first {
+            sums.residual += r.residual_first_j;
         }
-        if let Some(ev) = r.broke {
+        if let Some(ev) = r.broke() {
             sums.broke.push((index as u32, ev));
             return Scatter::default();
         }

@@ -31,7 +31,9 @@ use nalgebra::{Matrix3, Point3, Vector3};
 use std::arch::x86_64::*;
 
 /// What one intact bond hands back to the contact loop: its scatter values and energy terms.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// `repr(C)`: 28 consecutive f64 (written four bonds at a time), then a flag.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(32))]
 pub(crate) struct BondOut {
     pub force_on_b: Vector3<f64>,
     pub torque_on_a: Vector3<f64>,
@@ -43,14 +45,57 @@ pub(crate) struct BondOut {
     pub slip_j: f64,
     /// Energy left by a linear part that closed, J (with the linear part on bonded faces).
     pub residual_j: f64,
-    /// Without the linear part on bonded faces: the residual of an active linear state that the
-    /// bonded path deactivates first.
-    pub residual_first_j: Option<f64>,
     /// Strain energy of the linear part after the step, J.
     pub strain_j: f64,
     /// Strain energy of the bond after the step, J.
     pub bond_strain_j: f64,
-    pub broke: Option<BreakEvent>,
+    /// Strain energy a bond that broke released, J.
+    pub released_j: f64,
+    /// Bond point (where a break is recorded), m.
+    pub point: Point3<f64>,
+    /// 0 intact, 1 broke in tension, 2 broke in shear.
+    pub mode: f64,
+    /// Without the linear part on bonded faces: the residual of an active linear state that the
+    /// bonded path deactivates first (when `residual_first`).
+    pub residual_first_j: f64,
+    pub residual_first: bool,
+}
+
+impl Default for BondOut {
+    fn default() -> Self {
+        let z = Vector3::zeros();
+        BondOut {
+            force_on_b: z,
+            torque_on_a: z,
+            torque_on_b: z,
+            k_tr: z,
+            k_rot_a: z,
+            k_rot_b: z,
+            slip_j: 0.0,
+            residual_j: 0.0,
+            strain_j: 0.0,
+            bond_strain_j: 0.0,
+            released_j: 0.0,
+            point: Point3::origin(),
+            mode: 0.0,
+            residual_first_j: 0.0,
+            residual_first: false,
+        }
+    }
+}
+
+impl BondOut {
+    /// The break this step, if any.
+    pub fn broke(&self) -> Option<BreakEvent> {
+        let mode = if self.mode == 1.0 {
+            BreakMode::Tension
+        } else if self.mode == 2.0 {
+            BreakMode::Shear
+        } else {
+            return None;
+        };
+        Some(BreakEvent { mode, released_energy_j: self.released_j, point: self.point })
+    }
 }
 
 /// The data every bond of one pass reads besides its contact record.
@@ -68,88 +113,77 @@ pub(crate) fn available() -> bool {
     std::arch::is_x86_feature_detected!("avx2")
 }
 
-/// Byte offset of `field` inside `base`.
-fn off<T, F>(base: &T, field: &F) -> usize {
-    field as *const F as usize - base as *const T as usize
-}
+use super::Bond;
+use std::mem::offset_of;
 
-/// Byte offsets of the fields the kernel reads, inside their records.
-#[derive(Clone, Copy)]
-struct Offsets {
-    // contact record: the bond
-    pia: usize,
-    pib: usize,
-    nia: usize,
-    nib: usize,
-    normal: usize,
-    fnorm: usize,
-    shear: usize,
-    twist: usize,
-    bend: usize,
-    kn: usize,
-    ks: usize,
-    kt: usize,
-    kb: usize,
-    inv_area: usize,
-    r_over_i: usize,
-    r_over_j: usize,
-    tensile: usize,
-    shear_strength: usize,
-    half_inv_k: usize,
-    face: usize,
-    // contact record: the linear part
-    l_normal: usize,
-    l_overlap: usize,
-    l_fnorm: usize,
-    l_shear: usize,
-    l_energy: usize,
-    // body record
-    b_x: usize,
-    b_v: usize,
-    b_w: usize,
-    // shape record
-    s_enc: usize,
-    s_bound: usize,
-}
+// Byte offsets of the fields the kernel reads and writes (constants: folded into the gathers'
+// and stores' addressing).
+const B_PIA: usize = offset_of!(Bond, point_in_a);
+const B_PIB: usize = offset_of!(Bond, point_in_b);
+const B_NIA: usize = offset_of!(Bond, normal_in_a);
+const B_NIB: usize = offset_of!(Bond, normal_in_b);
+const B_STATE: usize = offset_of!(Bond, normal);
+const B_FNORM: usize = offset_of!(Bond, normal_force_n);
+const B_SHEAR: usize = offset_of!(Bond, shear_force_n);
+const B_TWIST: usize = offset_of!(Bond, twist_moment_nm);
+const B_BEND: usize = offset_of!(Bond, bending_moment_nm);
+const B_TENSILE: usize = offset_of!(Bond, tensile_strength_pa);
+const B_KN: usize = offset_of!(Bond, k_normal_n_per_m);
+const B_KS: usize = offset_of!(Bond, k_shear_n_per_m);
+const B_KT: usize = offset_of!(Bond, k_twist_nm_per_rad);
+const B_KB: usize = offset_of!(Bond, k_bend_nm_per_rad);
+const B_INV_AREA: usize = offset_of!(Bond, inv_area);
+const B_R_OVER_I: usize = offset_of!(Bond, r_over_i);
+const B_R_OVER_J: usize = offset_of!(Bond, r_over_j);
+const B_SHEAR_STRENGTH: usize = offset_of!(Bond, shear_strength_pa);
+const B_HALF_INV_K: usize = offset_of!(Bond, half_inv_k);
+const B_FACE: usize = offset_of!(Bond, face_area_m2);
+// the state block is 12 consecutive f64 (Bond is repr(C))
+const _: () = assert!(
+    B_FNORM == B_STATE + 24
+        && B_SHEAR == B_STATE + 32
+        && B_TWIST == B_STATE + 56
+        && B_BEND == B_STATE + 64
+        && B_TENSILE == B_STATE + 88
+);
+const L_BASE: usize = offset_of!(Contact, linear);
+const L_NORMAL: usize = L_BASE + offset_of!(LinearState, normal);
+const L_AREA: usize = L_BASE + offset_of!(LinearState, area_m2);
+const L_OVERLAP: usize = L_BASE + offset_of!(LinearState, overlap_m);
+const L_KN: usize = L_BASE + offset_of!(LinearState, kn_n_per_m);
+const L_KS: usize = L_BASE + offset_of!(LinearState, ks_n_per_m);
+const L_FNORM: usize = L_BASE + offset_of!(LinearState, normal_force_n);
+const L_SHEAR: usize = L_BASE + offset_of!(LinearState, shear_force_n);
+const L_ENERGY: usize = L_BASE + offset_of!(LinearState, energy_j);
+const L_ACTIVE: usize = L_BASE + offset_of!(LinearState, active);
+const L_SLIPPING: usize = L_BASE + offset_of!(LinearState, slipping);
+// 15 consecutive f64 then the two flags (LinearState is repr(C))
+const _: () = assert!(
+    offset_of!(LinearState, point) == 24
+        && offset_of!(LinearState, area_m2) == 48
+        && offset_of!(LinearState, overlap_m) == 56
+        && offset_of!(LinearState, kn_n_per_m) == 64
+        && offset_of!(LinearState, ks_n_per_m) == 72
+        && offset_of!(LinearState, normal_force_n) == 80
+        && offset_of!(LinearState, shear_force_n) == 88
+        && offset_of!(LinearState, energy_j) == 112
+        && offset_of!(LinearState, active) == 120
+        && offset_of!(LinearState, slipping) == 121
+        && std::mem::size_of::<LinearState>() == 128
+);
+const C_OUT_FORCE: usize = offset_of!(Contact, out) + offset_of!(crate::contact::ContactOut, force_on_b);
+const BODY_X: usize = offset_of!(Body, pose.translation.vector);
+const BODY_V: usize = offset_of!(Body, velocity);
+const BODY_W: usize = offset_of!(Body, omega);
+const SHAPE_ENC: usize = offset_of!(Shape, enclosing_radius_m);
+const SHAPE_BOUND: usize = offset_of!(Shape, bounding_radius_m);
+const _: () = assert!(
+    std::mem::size_of::<BondOut>() == 256
+        && offset_of!(BondOut, slip_j) == 144
+        && offset_of!(BondOut, point) == 184
+        && offset_of!(BondOut, residual_first) == 224
+);
 
-impl Offsets {
-    fn new(c: &Contact, body: &Body, shape: &Shape) -> Offsets {
-        let b = c.bond.as_ref().expect("an intact bond");
-        let l = &c.linear;
-        Offsets {
-            pia: off(c, &b.point_in_a),
-            pib: off(c, &b.point_in_b),
-            nia: off(c, &b.normal_in_a),
-            nib: off(c, &b.normal_in_b),
-            normal: off(c, &b.normal),
-            fnorm: off(c, &b.normal_force_n),
-            shear: off(c, &b.shear_force_n),
-            twist: off(c, &b.twist_moment_nm),
-            bend: off(c, &b.bending_moment_nm),
-            kn: off(c, &b.k_normal_n_per_m),
-            ks: off(c, &b.k_shear_n_per_m),
-            kt: off(c, &b.k_twist_nm_per_rad),
-            kb: off(c, &b.k_bend_nm_per_rad),
-            inv_area: off(c, &b.inv_area),
-            r_over_i: off(c, &b.r_over_i),
-            r_over_j: off(c, &b.r_over_j),
-            tensile: off(c, &b.tensile_strength_pa),
-            shear_strength: off(c, &b.shear_strength_pa),
-            half_inv_k: off(c, &b.half_inv_k),
-            face: off(c, &b.face_area_m2),
-            l_normal: off(c, &l.normal),
-            l_overlap: off(c, &l.overlap_m),
-            l_fnorm: off(c, &l.normal_force_n),
-            l_shear: off(c, &l.shear_force_n),
-            l_energy: off(c, &l.energy_j),
-            b_x: off(body, &body.pose.translation.vector),
-            b_v: off(body, &body.velocity),
-            b_w: off(body, &body.omega),
-            s_enc: off(shape, &shape.enclosing_radius_m),
-            s_bound: off(shape, &shape.bounding_radius_m),
-        }
-    }
-}
 
 type D = __m256d;
 
@@ -361,11 +395,38 @@ unsafe fn rot_k(r: V3, k: D, rmax: D, krot: D) -> V3 {
     let (x2, y2, z2) = (mul(r.x, r.x), mul(r.y, r.y), mul(r.z, r.z));
     V3 { x: add(mul(add(y2, z2), k), krot), y: add(mul(add(x2, z2), k), krot), z: add(mul(add(x2, y2), k), krot) }
 }
+
+/// 4 × 4 transpose: `r[k]` holds field k of four bonds; the result's `[l]` holds bond l's four
+/// fields, to be stored with one 256-bit store.
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn vlanes(v: V3) -> [Vector3<f64>; 4] {
-    let (x, y, z) = (lanes(v.x), lanes(v.y), lanes(v.z));
-    [0, 1, 2, 3].map(|l| Vector3::new(x[l], y[l], z[l]))
+unsafe fn transpose(r: [D; 4]) -> [D; 4] {
+    let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+    let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+    let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+    let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+    [
+        _mm256_permute2f128_pd::<0x20>(t0, t2),
+        _mm256_permute2f128_pd::<0x20>(t1, t3),
+        _mm256_permute2f128_pd::<0x31>(t0, t2),
+        _mm256_permute2f128_pd::<0x31>(t1, t3),
+    ]
+}
+
+/// Stores four fields of each of the first `valid` bonds at `dst[l] + off` (32 bytes each).
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn store4(dst: [*mut u8; 4], valid: usize, off: usize, r: [D; 4]) {
+    let t = transpose(r);
+    if valid == 4 {
+        for l in 0..4 {
+            _mm256_storeu_pd(dst[l].add(off) as *mut f64, t[l]);
+        }
+    } else {
+        for l in 0..valid {
+            _mm256_storeu_pd(dst[l].add(off) as *mut f64, t[l]);
+        }
+    }
 }
 
 /// The bonded step of every intact bond `sel` (indices into the chunk `cs`, whose pairs are
@@ -377,21 +438,18 @@ unsafe fn vlanes(v: V3) -> [Vector3<f64>; 4] {
 /// The CPU must have AVX2 ([`available`]); every `sel` entry must index an intact bonded
 /// contact of `cs`, and `keys` must hold each contact's pair, valid body indices of `p`.
 #[target_feature(enable = "avx2")]
-pub(crate) unsafe fn step_bonds(
-    cs: &mut [Contact],
-    keys: &[(u32, u32)],
-    sel: &[u32],
-    p: &Pass,
-    out: &mut Vec<BondOut>,
-) {
-    out.clear();
+pub(crate) unsafe fn step_bonds(cs: &mut [Contact], keys: &[(u32, u32)], sel: &[u32], p: &Pass, out: &mut Vec<BondOut>) {
     let Some(&first) = sel.first() else { return };
-    out.resize(sel.len(), BondOut::default());
-    let o = Offsets::new(&cs[first as usize], &p.bodies[0], &p.shapes[0]);
+    if out.len() < sel.len() {
+        out.resize(sel.len(), BondOut::default());
+    }
+    // where the bond sits inside a contact record (the payload of `Some`)
+    let c0 = &cs[first as usize];
+    let bond_off = c0.bond.as_ref().expect("an intact bond") as *const Bond as usize - c0 as *const Contact as usize;
     for (g, group) in sel.chunks(4).enumerate() {
-        let n = group.len();
-        let js = [0, 1, 2, 3].map(|l| group[l.min(n - 1)]);
-        group4(cs, keys, js, n, p, &o, &mut out[4 * g..4 * g + n]);
+        let valid = group.len();
+        let js = [0, 1, 2, 3].map(|l| group[l.min(valid - 1)]);
+        group4(cs.as_mut_ptr(), bond_off, keys, js, valid, p, out.as_mut_ptr().add(4 * g));
     }
 }
 
@@ -404,26 +462,31 @@ unsafe fn idx4(v: [usize; 4], stride: usize) -> __m256i {
 #[inline]
 #[target_feature(enable = "avx2")]
 unsafe fn group4(
-    cs: &mut [Contact],
+    cp: *mut Contact,
+    bond_off: usize,
     keys: &[(u32, u32)],
     js: [u32; 4],
     valid: usize,
     p: &Pass,
-    o: &Offsets,
-    out: &mut [BondOut],
+    out: *mut BondOut,
 ) {
     let ju = js.map(|j| j as usize);
     let ab = ju.map(|j| keys[j]);
     let ia = ab.map(|(a, _)| a as usize);
     let ib = ab.map(|(_, b)| b as usize);
-    let cbase = cs.as_ptr() as *const u8;
+    let cbase = cp as *const u8;
+    let bbase = cbase.add(bond_off);
     let ic = idx4(ju, std::mem::size_of::<Contact>());
-    let bbase = p.bodies.as_ptr() as *const u8;
+    let body = p.bodies.as_ptr() as *const u8;
     let (xa_i, xb_i) = (idx4(ia, std::mem::size_of::<Body>()), idx4(ib, std::mem::size_of::<Body>()));
     let rbase = p.rotm.as_ptr() as *const u8;
     let (ra_i, rb_i) = (idx4(ia, std::mem::size_of::<Matrix3<f64>>()), idx4(ib, std::mem::size_of::<Matrix3<f64>>()));
     let sbase = p.shapes.as_ptr() as *const u8;
     let (sa_i, sb_i) = (idx4(ia, std::mem::size_of::<Shape>()), idx4(ib, std::mem::size_of::<Shape>()));
+    // destinations, lane by lane
+    let rec = ju.map(|j| cp.add(j) as *mut u8);
+    let brec = rec.map(|r| r.add(bond_off));
+    let orec = [0, 1, 2, 3].map(|l| out.add(l.min(valid - 1)) as *mut u8);
     // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes
     let mat = |idx: __m256i| {
         let e = |i: usize, j: usize| gather(rbase, (3 * j + i) * 8, idx);
@@ -434,29 +497,30 @@ unsafe fn group4(
     let half = splat(0.5);
 
     // ---- geometry (Bond::current_geometry_rm) ----
-    let ra = mat(ra_i);
-    let rb = mat(rb_i);
-    let xa = gather3(bbase, o.b_x, xa_i);
-    let xb = gather3(bbase, o.b_x, xb_i);
-    let pa = vadd(matvec(&ra, gather3(cbase, o.pia, ic)), xa);
-    let pb = vadd(matvec(&rb, gather3(cbase, o.pib, ic)), xb);
-    let s = vadd(matvec(&ra, gather3(cbase, o.nia, ic)), matvec(&rb, gather3(cbase, o.nib, ic)));
-    let n = vdiv(s, sqrt(dot(s, s)));
-    let point = vscale(vadd(pa, pb), half);
+    let xa = gather3(body, BODY_X, xa_i);
+    let xb = gather3(body, BODY_X, xb_i);
+    let (n, point) = {
+        let ra = mat(ra_i);
+        let rb = mat(rb_i);
+        let pa = vadd(matvec(&ra, gather3(bbase, B_PIA, ic)), xa);
+        let pb = vadd(matvec(&rb, gather3(bbase, B_PIB, ic)), xb);
+        let s = vadd(matvec(&ra, gather3(bbase, B_NIA, ic)), matvec(&rb, gather3(bbase, B_NIB, ic)));
+        (vdiv(s, sqrt(dot(s, s))), vscale(vadd(pa, pb), half))
+    };
 
     // ---- kinematics (BondKinematics::from_motion) ----
-    let va = gather3(bbase, o.b_v, xa_i);
-    let vb = gather3(bbase, o.b_v, xb_i);
-    let wa = gather3(bbase, o.b_w, xa_i);
-    let wb = gather3(bbase, o.b_w, xb_i);
-    let dt = splat(p.dt_s);
     let ra_arm = vsub(point, xa);
     let rb_arm = vsub(point, xb);
-    let ua = vadd(va, cross(wa, ra_arm));
-    let ub = vadd(vb, cross(wb, rb_arm));
-    let du = vscale(vsub(ub, ua), dt);
-    let dth = vscale(vsub(wb, wa), dt);
-    let phi = mul(mul(half, dot(vadd(wa, wb), n)), dt);
+    let dt = splat(p.dt_s);
+    let (du, dth, phi) = {
+        let va = gather3(body, BODY_V, xa_i);
+        let vb = gather3(body, BODY_V, xb_i);
+        let wa = gather3(body, BODY_W, xa_i);
+        let wb = gather3(body, BODY_W, xb_i);
+        let ua = vadd(va, cross(wa, ra_arm));
+        let ub = vadd(vb, cross(wb, rb_arm));
+        (vscale(vsub(ub, ua), dt), vscale(vsub(wb, wa), dt), mul(mul(half, dot(vadd(wa, wb), n)), dt))
+    };
     // small_sin_cos: the Taylor branch in lanes, the library call per lane outside its range
     let (sn, co) = if mask_bits(lt(abs(phi), splat(1e-3))) == 0b1111 {
         let p2 = mul(phi, phi);
@@ -471,54 +535,61 @@ unsafe fn group4(
     let phi_zero = eq(phi, zero);
 
     // ---- the bond law (Bond::update, intact) ----
-    let n_old = gather3(cbase, o.normal, ic);
-    let mut sf = gather3(cbase, o.shear, ic);
-    let mut bm = gather3(cbase, o.bend, ic);
-    let k = cross(n_old, n);
-    let c = dot(n_old, n);
-    let tilt = and(gt(dot(k, k), zero), gt(c, splat(-0.5)));
-    let inv = div(one, add(one, c));
-    let tilted = |v: V3| vadd(vadd(vscale(v, c), cross(k, v)), vscale(k, mul(dot(k, v), inv)));
-    sf = vsel(tilt, tilted(sf), sf);
-    bm = vsel(tilt, tilted(bm), bm);
-    let twirled = |v: V3| vadd(vscale(v, co), vscale(cross(n, v), sn));
-    sf = vsel(phi_zero, sf, twirled(sf));
-    bm = vsel(phi_zero, bm, twirled(bm));
-    sf = vsub(sf, vscale(n, dot(n, sf)));
-    bm = vsub(bm, vscale(n, dot(n, bm)));
     let du_n = dot(n, du);
     let du_s = vsub(du, vscale(n, du_n));
-    let dth_t = dot(n, dth);
-    let dth_b = vsub(dth, vscale(n, dth_t));
-    let kn = gather(cbase, o.kn, ic);
-    let ks = gather(cbase, o.ks, ic);
-    let kt = gather(cbase, o.kt, ic);
-    let kb = gather(cbase, o.kb, ic);
-    let mut fnorm = sub(gather(cbase, o.fnorm, ic), mul(kn, du_n));
-    sf = vsub(sf, vscale(du_s, ks));
-    let mut mt = sub(gather(cbase, o.twist, ic), mul(kt, dth_t));
-    bm = vsub(bm, vscale(dth_b, kb));
-    let inv_area = gather(cbase, o.inv_area, ic);
-    let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), gather(cbase, o.r_over_i, ic)));
-    let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), gather(cbase, o.r_over_j, ic)));
-    let tension = gt(sigma, gather(cbase, o.tensile, ic));
-    let shear = andnot(tension, gt(tau, gather(cbase, o.shear_strength, ic)));
-    let broke = or(tension, shear);
-    let h = [0, 1, 2, 3].map(|i| gather(cbase, o.half_inv_k + 8 * i, ic));
-    let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
-        add(
-            add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),
-            mul(dot(bm, bm), h[3]),
-        )
+    let kn = gather(bbase, B_KN, ic);
+    let ks = gather(bbase, B_KS, ic);
+    let kt = gather(bbase, B_KT, ic);
+    let kb = gather(bbase, B_KB, ic);
+    let (fnorm, sf, mt, bm, tension, broke, released, bond_strain) = {
+        let n_old = gather3(bbase, B_STATE, ic);
+        let mut sf = gather3(bbase, B_SHEAR, ic);
+        let mut bm = gather3(bbase, B_BEND, ic);
+        let k = cross(n_old, n);
+        let c = dot(n_old, n);
+        let tilt = and(gt(dot(k, k), zero), gt(c, splat(-0.5)));
+        let inv = div(one, add(one, c));
+        let tilted = |v: V3| vadd(vadd(vscale(v, c), cross(k, v)), vscale(k, mul(dot(k, v), inv)));
+        sf = vsel(tilt, tilted(sf), sf);
+        bm = vsel(tilt, tilted(bm), bm);
+        let twirled = |v: V3| vadd(vscale(v, co), vscale(cross(n, v), sn));
+        sf = vsel(phi_zero, sf, twirled(sf));
+        bm = vsel(phi_zero, bm, twirled(bm));
+        sf = vsub(sf, vscale(n, dot(n, sf)));
+        bm = vsub(bm, vscale(n, dot(n, bm)));
+        let dth_t = dot(n, dth);
+        let dth_b = vsub(dth, vscale(n, dth_t));
+        let fnorm = sub(gather(bbase, B_FNORM, ic), mul(kn, du_n));
+        sf = vsub(sf, vscale(du_s, ks));
+        let mt = sub(gather(bbase, B_TWIST, ic), mul(kt, dth_t));
+        bm = vsub(bm, vscale(dth_b, kb));
+        let inv_area = gather(bbase, B_INV_AREA, ic);
+        let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), gather(bbase, B_R_OVER_I, ic)));
+        let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), gather(bbase, B_R_OVER_J, ic)));
+        let tensile = gather(bbase, B_TENSILE, ic);
+        let tension = gt(sigma, tensile);
+        let shear = andnot(tension, gt(tau, gather(bbase, B_SHEAR_STRENGTH, ic)));
+        let broke = or(tension, shear);
+        let h = [0, 1, 2, 3].map(|i| gather(bbase, B_HALF_INV_K + 8 * i, ic));
+        let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
+            add(
+                add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),
+                mul(dot(bm, bm), h[3]),
+            )
+        };
+        let released = strain(fnorm, sf, mt, bm);
+        let fnorm = sel(broke, zero, fnorm);
+        let sf = vsel(broke, vzero(), sf);
+        let mt = sel(broke, zero, mt);
+        let bm = vsel(broke, vzero(), bm);
+        let bond_strain = strain(fnorm, sf, mt, bm);
+        // the bond's state block: normal, normal force, shear force, twist, bending, tensile strength
+        store4(brec, valid, B_STATE, [n.x, n.y, n.z, fnorm]);
+        store4(brec, valid, B_SHEAR, [sf.x, sf.y, sf.z, mt]);
+        store4(brec, valid, B_BEND, [bm.x, bm.y, bm.z, tensile]);
+        (fnorm, sf, mt, bm, tension, broke, released, bond_strain)
     };
-    let released = strain(fnorm, sf, mt, bm);
-    fnorm = sel(broke, zero, fnorm);
-    sf = vsel(broke, vzero(), sf);
-    mt = sel(broke, zero, mt);
-    bm = vsel(broke, vzero(), bm);
-    let bond_strain = strain(fnorm, sf, mt, bm);
     let broke_bits = mask_bits(broke);
-    let tension_bits = mask_bits(tension);
 
     // ---- forces on B, torques (bond_step / bond_step_linear) ----
     let mut f = vadd(vscale(n, fnorm), sf);
@@ -527,28 +598,37 @@ unsafe fn group4(
     let mut torque_a = vsub(vneg(cross(ra_arm, f)), m);
     let k_rot = fmax(kt, kb);
     let (mut kn_all, mut ks_all) = (kn, ks);
+    let (mut slip_out, mut residual_out, mut strain_out) = (zero, zero, zero);
 
     // ---- the linear part in parallel on the bonded face (contact::linear_update) ----
-    let mut lin = None;
+    let mut was = [false; 4];
     if let Some(lp) = p.lob {
-        let was = ju.map(|j| cs[j].linear.active);
+        let flags = ju.map(|j| {
+            let r = cbase.add(j * std::mem::size_of::<Contact>());
+            (*(r.add(L_ACTIVE) as *const bool), *(r.add(L_SLIPPING) as *const bool))
+        });
+        was = flags.map(|f| f.0);
         let m64 = |b: bool| if b { -1i64 } else { 0 };
         let active = _mm256_castsi256_pd(_mm256_set_epi64x(m64(was[3]), m64(was[2]), m64(was[1]), m64(was[0])));
-        let depth = sub(gather(cbase, o.l_overlap, ic), du_n);
+        let old_slipping =
+            _mm256_set_epi64x(m64(flags[3].1), m64(flags[2].1), m64(flags[1].1), m64(flags[0].1));
+        let depth = sub(gather(cbase, L_OVERLAP, ic), du_n);
         let pos = gt(depth, zero);
-        let face = gather(cbase, o.face, ic);
-        let kl = div(mul(face, splat(lp.modulus_pa)), add(gather(sbase, o.s_enc, sa_i), gather(sbase, o.s_enc, sb_i)));
+        let face = gather(bbase, B_FACE, ic);
+        let kl = div(mul(face, splat(lp.modulus_pa)), add(gather(sbase, SHAPE_ENC, sa_i), gather(sbase, SHAPE_ENC, sb_i)));
         let ksl = div(kl, splat(lp.stiffness_ratio));
         // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
-        let l_n = gather3(cbase, o.l_normal, ic);
-        let l_s = gather3(cbase, o.l_shear, ic);
-        let k2 = cross(l_n, n);
-        let c2 = dot(l_n, n);
-        let minimal = vadd(vadd(vscale(l_s, c2), cross(k2, l_s)), vscale(k2, div(dot(k2, l_s), add(one, c2))));
-        let s1 = vsel(le(c2, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
-        let about = vadd(vadd(vscale(s1, co), vscale(cross(n, s1), sn)), vscale(n, mul(dot(n, s1), sub(one, co))));
-        let s2 = vsel(phi_zero, s1, about);
-        let s_rot = vsel(active, vsub(s2, vscale(n, dot(n, s2))), vzero());
+        let l_s = gather3(cbase, L_SHEAR, ic);
+        let s_rot = {
+            let l_n = gather3(cbase, L_NORMAL, ic);
+            let k2 = cross(l_n, n);
+            let c2 = dot(l_n, n);
+            let minimal = vadd(vadd(vscale(l_s, c2), cross(k2, l_s)), vscale(k2, div(dot(k2, l_s), add(one, c2))));
+            let s1 = vsel(le(c2, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
+            let about = vadd(vadd(vscale(s1, co), vscale(cross(n, s1), sn)), vscale(n, mul(dot(n, s1), sub(one, co))));
+            let s2 = vsel(phi_zero, s1, about);
+            vsel(active, vsub(s2, vscale(n, dot(n, s2))), vzero())
+        };
         let n_force = max0(mul(kl, depth));
         let trial = vsub(s_rot, vscale(du_s, ksl));
         let limit = mul(splat(lp.friction), n_force);
@@ -559,8 +639,10 @@ unsafe fn group4(
         let du_slip = vsel(slips, vadd(du_s, vdiv(vsub(s_new, s_rot), ksl)), vzero());
         let slip_j = sel(slips, max0(mul(splat(-0.5), dot(vadd(s_rot, s_new), du_slip))), zero);
         let elastic = vsub(du_s, du_slip);
+        let l_fnorm = gather(cbase, L_FNORM, ic);
+        let l_energy = gather(cbase, L_ENERGY, ic);
         let e_kept = sub(
-            sub(gather(cbase, o.l_energy, ic), mul(mul(half, add(gather(cbase, o.l_fnorm, ic), n_force)), du_n)),
+            sub(l_energy, mul(mul(half, add(l_fnorm, n_force)), du_n)),
             mul(half, dot(vadd(s_rot, s_new), elastic)),
         );
         let e_fresh = sub(mul(mul(half, n_force), max0(depth)), mul(half, dot(s_new, elastic)));
@@ -571,102 +653,71 @@ unsafe fn group4(
         torque_a = vsel(pos, vsub(torque_a, cross(ra_arm, fl)), torque_a);
         kn_all = sel(pos, add(kn, kl), kn);
         ks_all = sel(pos, add(ks, ksl), ks);
-        lin = Some((
-            was,
-            mask_bits(pos),
-            mask_bits(slipping),
-            lanes(depth),
-            lanes(face),
-            lanes(kl),
-            lanes(ksl),
-            lanes(n_force),
-            vlanes(s_new),
-            lanes(energy),
-            lanes(slip_j),
-        ));
+        slip_out = sel(pos, slip_j, zero);
+        residual_out = andnot(pos, and(active, l_energy));
+        strain_out = sel(pos, energy, zero);
+        // the new linear state: updated where the face is compressed; else deactivated (an active
+        // one reset to the defaults) with the bond's normal, point and the face's overlap
+        let kept = |v: D| sel(pos, zero, andnot(active, v)); // closed: 0 if it was active, else as it was
+        let area = sel(pos, face, kept(gather(cbase, L_AREA, ic)));
+        let lkn = sel(pos, kl, kept(gather(cbase, L_KN, ic)));
+        let lks = sel(pos, ksl, kept(gather(cbase, L_KS, ic)));
+        let lfn = sel(pos, n_force, kept(l_fnorm));
+        let lsf = V3 { x: sel(pos, s_new.x, kept(l_s.x)), y: sel(pos, s_new.y, kept(l_s.y)), z: sel(pos, s_new.z, kept(l_s.z)) };
+        let len = sel(pos, energy, kept(l_energy));
+        // flags word: active (byte 0) = compressed, slipping (byte 1)
+        let posi = _mm256_castpd_si256(pos);
+        let slip_i = _mm256_or_si256(
+            _mm256_and_si256(posi, _mm256_castpd_si256(slipping)),
+            _mm256_andnot_si256(posi, _mm256_andnot_si256(_mm256_castpd_si256(active), old_slipping)),
+        );
+        let word = _mm256_or_si256(
+            _mm256_and_si256(posi, _mm256_set1_epi64x(1)),
+            _mm256_and_si256(slip_i, _mm256_set1_epi64x(1 << 8)),
+        );
+        store4(rec, valid, L_NORMAL, [n.x, n.y, n.z, point.x]);
+        store4(rec, valid, L_NORMAL + 32, [point.y, point.z, area, depth]);
+        store4(rec, valid, L_NORMAL + 64, [lkn, lks, lfn, lsf.x]);
+        store4(rec, valid, L_NORMAL + 96, [lsf.y, lsf.z, len, _mm256_castsi256_pd(word)]);
     }
     let kmax = fmax(kn_all, ks_all);
     let k_tr = gersh(n, kn_all, ks_all);
-    let k_rot_a = rot_k(ra_arm, kmax, gather(sbase, o.s_bound, sa_i), k_rot);
-    let k_rot_b = rot_k(rb_arm, kmax, gather(sbase, o.s_bound, sb_i), k_rot);
+    let k_rot_a = rot_k(ra_arm, kmax, gather(sbase, SHAPE_BOUND, sa_i), k_rot);
+    let k_rot_b = rot_k(rb_arm, kmax, gather(sbase, SHAPE_BOUND, sb_i), k_rot);
 
-    // ---- write back, lane by lane ----
-    let (nl, pl) = (vlanes(n), vlanes(point));
-    let (sfl, bml) = (vlanes(sf), vlanes(bm));
-    let (fnl, mtl, rel, bsl) = (lanes(fnorm), lanes(mt), lanes(released), lanes(bond_strain));
-    let (fl, tal, tbl) = (vlanes(f), vlanes(torque_a), vlanes(torque_b));
-    let (ktl, kal, kbl) = (vlanes(k_tr), vlanes(k_rot_a), vlanes(k_rot_b));
+    // ---- the scatter values and energy terms ----
+    let mode = sel(tension, one, sel(broke, splat(2.0), zero));
+    store4(orec, valid, 0, [f.x, f.y, f.z, torque_a.x]);
+    store4(orec, valid, 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
+    store4(orec, valid, 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
+    store4(orec, valid, 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
+    store4(orec, valid, 128, [k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
+    store4(orec, valid, 160, [strain_out, bond_strain, released, point.x]);
+    store4(orec, valid, 192, [point.y, point.z, mode, zero]);
+    // the contact record's force on B (3 words), lane by lane
+    let fl = transpose([f.x, f.y, f.z, zero]);
     for l in 0..valid {
-        let c = &mut cs[ju[l]];
-        let o = &mut out[l];
-        let bond = c.bond.as_mut().expect("an intact bond");
-        bond.normal = nl[l];
-        bond.normal_force_n = fnl[l];
-        bond.shear_force_n = sfl[l];
-        bond.twist_moment_nm = mtl[l];
-        bond.bending_moment_nm = bml[l];
-        let mode = if broke_bits & (1 << l) == 0 {
-            None
-        } else if tension_bits & (1 << l) != 0 {
-            Some(BreakMode::Tension)
-        } else {
-            Some(BreakMode::Shear)
-        };
-        if let Some(mode) = mode {
-            bond.broken = Some(mode);
-            o.broke = Some(BreakEvent { mode, released_energy_j: rel[l], point: Point3::from(pl[l]) });
+        let d = rec[l].add(C_OUT_FORCE) as *mut f64;
+        _mm_storeu_pd(d, _mm256_castpd256_pd128(fl[l]));
+        _mm_store_sd(d.add(2), _mm256_extractf128_pd::<1>(fl[l]));
+    }
+    // rare, per lane: breaks, and without the linear part an active linear state to close
+    for l in 0..valid {
+        let o = &mut *out.add(l);
+        o.residual_first = false;
+        let c = &mut *cp.add(ju[l]);
+        if p.lob.is_none() && c.linear.active {
+            o.residual_first = true;
+            o.residual_first_j = c.linear.deactivate();
         }
-        *o = BondOut {
-            force_on_b: fl[l],
-            torque_on_a: tal[l],
-            torque_on_b: tbl[l],
-            k_tr: ktl[l],
-            k_rot_a: kal[l],
-            k_rot_b: kbl[l],
-            bond_strain_j: bsl[l],
-            ..*o
-        };
-        match &lin {
-            Some((was, pos, slipping, depth, face, kl, ksl, n_force, s_new, energy, slip_j)) => {
-                if mode.is_some() {
-                    c.fresh_break = !was[l];
-                }
-                if pos & (1 << l) != 0 {
-                    c.linear = LinearState {
-                        active: true,
-                        normal: nl[l],
-                        point: Point3::from(pl[l]),
-                        area_m2: face[l],
-                        overlap_m: depth[l],
-                        kn_n_per_m: kl[l],
-                        ks_n_per_m: ksl[l],
-                        normal_force_n: n_force[l],
-                        shear_force_n: s_new[l],
-                        slipping: slipping & (1 << l) != 0,
-                        energy_j: energy[l],
-                    };
-                    o.slip_j = slip_j[l];
-                    o.strain_j = energy[l];
-                } else {
-                    o.residual_j = c.linear.deactivate();
-                    c.linear.normal = nl[l];
-                    c.linear.point = Point3::from(pl[l]);
-                    c.linear.overlap_m = depth[l];
-                }
-                c.out.force_on_b = fl[l];
-            }
-            None => {
-                if c.linear.active {
-                    o.residual_first_j = Some(c.linear.deactivate());
-                }
-                if mode.is_some() {
-                    c.fresh_break = true;
-                    c.out = Default::default();
-                    let broke = o.broke;
-                    *o = BondOut { residual_first_j: o.residual_first_j, broke, ..BondOut::default() };
-                } else {
-                    c.out.force_on_b = fl[l];
-                }
+        if broke_bits & (1 << l) != 0 {
+            let bond = c.bond.as_mut().expect("an intact bond");
+            bond.broken = o.broke().map(|e| e.mode);
+            if p.lob.is_some() {
+                c.fresh_break = !was[l];
+            } else {
+                c.fresh_break = true;
+                c.out = Default::default();
             }
         }
     }
