@@ -70,8 +70,12 @@ fn convolve_axis(
         }
         _ => {
             let n = if axis == 0 { nz } else { ny };
-            for z in 0..nz {
-                for y in 0..ny {
+            // Along z, y outermost: consecutive output rows then share four of their five
+            // source rows (still in L1); the same sums either way.
+            let (outer, inner) = if axis == 0 { (ny, nz) } else { (nz, ny) };
+            for o in 0..outer {
+                for q in 0..inner {
+                    let (z, y) = if axis == 0 { (q, o) } else { (o, q) };
                     let i = if axis == 0 { z } else { y };
                     // Output row (z, y) gathers source rows at offset j - r along `axis`.
                     let d0 = row(z, y);
@@ -133,6 +137,7 @@ pub fn row_extents(a: &[f32], dims: [usize; 3]) -> Vec<(usize, usize)> {
 }
 
 /// [`smooth_in_place`] of a non-negative `a` given its [`row_extents`] `ext` (or wider ranges).
+/// Only the values of `a` inside those ranges are read: outside them it may hold anything.
 #[inline(always)]
 pub fn smooth_in_place_with_extents(
     a: &mut Vec<f32>,

@@ -340,9 +340,16 @@ fn surface_in_box_impl(
     let n = dims.iter().product();
     // Per-thread buffers, reused across grains (fresh arrays cost page faults per grain).
     let mut sc = SCRATCH.with(|c| c.take());
-    sc.a.clear();
-    sc.a.resize(n, 0.0);
     let replicate = !opts.close_border && touches_border;
+    if labels.data.as_slice().is_some() && !replicate && kernel.len() > 1 {
+        // The row crop below writes each row's grain range, and the smoothing reads only
+        // those ranges: the rest of the buffer may keep the last grain's values.
+        sc.a.truncate(n);
+        sc.a.resize(n, 0.0);
+    } else {
+        sc.a.clear();
+        sc.a.resize(n, 0.0);
+    }
     // Each row's x-range holding grain voxels, shared by the cube search and the smoothing.
     let ext = match labels.data.as_slice() {
         Some(flat) if !replicate => {
@@ -607,6 +614,36 @@ mod tests {
             }
             assert!(portable.watertight && portable.manifold, "label {l}");
         }
+    }
+
+    #[test]
+    fn a_grain_surface_does_not_depend_on_the_grains_made_before_it_on_the_thread() {
+        // The per-thread buffers keep the last grain's values outside the ranges a grain
+        // writes; a big grain first, then a small one, must give the small one's fresh result.
+        let data = ndarray::Array3::from_shape_fn((26, 24, 25), |(z, y, x)| {
+            let d = |c: [f64; 3]| (x as f64 - c[0]).powi(2) + (y as f64 - c[1]).powi(2) + (z as f64 - c[2]).powi(2);
+            if d([12.0, 11.0, 12.5]) < 90.0 + 10.0 * (x as f64 * 0.8).sin() {
+                1
+            } else if d([20.5, 20.0, 21.0]) < 7.0 {
+                2
+            } else {
+                0
+            }
+        });
+        let v = std::sync::Arc::new(Volume::new(data, bbm_volume::Spacing::isotropic(2.0)));
+        let opts = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+        let fresh = |labels: Vec<u32>| {
+            let v = v.clone();
+            std::thread::spawn(move || labels.iter().map(|&l| grain_surface(&v, l, &opts).unwrap()).collect::<Vec<_>>())
+                .join()
+                .unwrap()
+        };
+        let alone = fresh(vec![2]);
+        let after = fresh(vec![1, 2, 1, 2]);
+        assert!(after[0].triangles > 4 * alone[0].triangles);
+        assert_eq!(after[1], alone[0]);
+        assert_eq!(after[3], alone[0]);
+        assert_eq!(after[2], after[0]);
     }
 
     #[test]

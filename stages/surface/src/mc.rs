@@ -84,15 +84,20 @@ pub(crate) struct Table {
     pub ambiguous: Vec<Vec<AmbiguousFace>>,
     /// `loops` in fixed-size records, as the contour loop reads them.
     flat: Vec<FlatCase>,
+    /// `flat[case * 64]` (no face joined) of each case with `na` set: the record of most
+    /// cubes, in a table small enough to stay cached.
+    flat0: Vec<FlatCase>,
     /// `ambiguous` in fixed-size records.
     flat_ambiguous: Vec<([AmbiguousFace; 6], u8)>,
 }
 
 /// One entry of [`Table::loops`] without pointers: `n` loops, loop `i` has `lens[i]` edges
-/// (consecutive in `edges`) and is capped around a centroid iff bit `i` of `centre` is set.
+/// (consecutive in `edges`) and is capped around a centroid iff bit `i` of `centre` is set;
+/// `na` is the case's number of ambiguous faces (set in [`Table::flat0`] only).
 #[derive(Debug, Clone, Copy, Default)]
 struct FlatCase {
     n: u8,
+    na: u8,
     lens: [u8; 4],
     centre: u8,
     edges: [u8; 12],
@@ -206,7 +211,8 @@ pub(crate) fn table() -> &'static Table {
             }
             ambiguous.push(amb);
         }
-        let flat = loops.iter().map(|l| flatten(l)).collect();
+        let flat: Vec<FlatCase> = loops.iter().map(|l| flatten(l)).collect();
+        let flat0 = (0..256).map(|case| FlatCase { na: ambiguous[case].len() as u8, ..flat[case * 64] }).collect();
         let flat_ambiguous = ambiguous
             .iter()
             .map(|a: &Vec<AmbiguousFace>| {
@@ -215,7 +221,7 @@ pub(crate) fn table() -> &'static Table {
                 (f, a.len() as u8)
             })
             .collect();
-        Table { loops, ambiguous, flat, flat_ambiguous }
+        Table { loops, ambiguous, flat, flat0, flat_ambiguous }
     })
 }
 
@@ -620,16 +626,19 @@ fn contour_impl<const VA: bool>(
         let rxy = lin - z * plane;
         let c = &val[lin..lin + coff[7] + 1];
         let case = case as usize;
-        let mut join = 0usize;
-        let (amb, na) = &tab.flat_ambiguous[case];
-        for &(fi, ins, outs) in &amb[..*na as usize] {
-            let a = (c[coff[ins[0] as usize]] - iso) * (c[coff[ins[1] as usize]] - iso);
-            let b = (c[coff[outs[0] as usize]] - iso) * (c[coff[outs[1] as usize]] - iso);
-            if a > b {
-                join |= 1 << fi;
+        let mut fc = &tab.flat0[case];
+        if fc.na > 0 {
+            let mut join = 0usize;
+            let (amb, na) = &tab.flat_ambiguous[case];
+            for &(fi, ins, outs) in &amb[..*na as usize] {
+                let a = (c[coff[ins[0] as usize]] - iso) * (c[coff[ins[1] as usize]] - iso);
+                let b = (c[coff[outs[0] as usize]] - iso) * (c[coff[outs[1] as usize]] - iso);
+                if a > b {
+                    join |= 1 << fi;
+                }
             }
+            fc = &tab.flat[case * 64 + join];
         }
-        let fc = &tab.flat[case * 64 + join];
         let mut start = 0usize;
         for li in 0..fc.n as usize {
             let len = fc.lens[li] as usize;
@@ -660,6 +669,10 @@ fn contour_impl<const VA: bool>(
                         origin_xyz[2] + p[2] * spacing_xyz[2],
                     ];
                     mesh.vertices.push(q);
+                    if VA {
+                        // Set to the loop's root below.
+                        parent.push(0);
+                    }
                     pos[k] = q;
                     fresh |= 1 << k;
                     if let Some(src) = sources.as_deref_mut() {
@@ -680,7 +693,6 @@ fn contour_impl<const VA: bool>(
             if VA {
                 // The loop's old vertices' sets are joined (under the smallest root), and its
                 // new vertices hung under that root; a loop of new vertices only starts a set.
-                parent.resize(mesh.vertices.len(), 0);
                 let old = !fresh & ((1u32 << len) - 1);
                 root = if old == 0 {
                     ids[0]
