@@ -42,22 +42,78 @@ impl<'a> TetRef<'a> {
     }
 }
 
+/// Four values, one per vertex (or face) of a tetrahedron: loops over the four lanes vectorise
+/// (two SSE2 or one AVX2 operation).
+type L4 = [f64; 4];
+
+/// Four points (or vectors) by coordinate.
+#[derive(Clone, Copy)]
+struct Soa {
+    x: L4,
+    y: L4,
+    z: L4,
+}
+
+impl Soa {
+    #[inline(always)]
+    fn of(p: &[Vector3<f64>; 4]) -> Soa {
+        let mut s = Soa { x: [0.0; 4], y: [0.0; 4], z: [0.0; 4] };
+        for (l, q) in p.iter().enumerate() {
+            (s.x[l], s.y[l], s.z[l]) = (q.x, q.y, q.z);
+        }
+        s
+    }
+
+    #[inline(always)]
+    fn of_points(p: &[Point3<f64>; 4]) -> Soa {
+        let mut s = Soa { x: [0.0; 4], y: [0.0; 4], z: [0.0; 4] };
+        for (l, q) in p.iter().enumerate() {
+            (s.x[l], s.y[l], s.z[l]) = (q.x, q.y, q.z);
+        }
+        s
+    }
+
+    /// `c·p_l` for the four lanes, as nalgebra's `dot` computes it ((x·x′ + y·y′) + z·z′), so
+    /// every value has the bits of the scalar dot product.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // one lane index into three arrays
+    fn dots(&self, c: &Vector3<f64>) -> L4 {
+        let mut p = [0.0; 4];
+        for l in 0..4 {
+            p[l] = self.x[l] * c.x + self.y[l] * c.y + self.z[l] * c.z;
+        }
+        p
+    }
+}
+
+/// (min, max) of four lanes: [`super::project`]'s values (min and max are exact, so their
+/// order does not matter).
+#[inline(always)]
+fn min_max(p: &L4) -> (f64, f64) {
+    (p[0].min(p[1]).min(p[2].min(p[3])), p[0].max(p[1]).max(p[2].max(p[3])))
+}
+
 /// A pair of tetrahedra with their vertex–plane distance tables.
 pub(super) struct TetPair<'a> {
     a: TetRef<'a>,
     b: TetRef<'a>,
-    /// `ab[i][k]` = n_k·v_i − d_k: vertex i of A against face plane k of B (> 0 = outside).
-    ab: [[f64; 4]; 4],
-    /// `ba[j][k]`: vertex j of B against face plane k of A.
-    ba: [[f64; 4]; 4],
+    /// The vertices of A and of B by coordinate.
+    sa: Soa,
+    sb: Soa,
+    /// `ab[k][i]` = n_k·v_i − d_k: vertex i of A against face plane k of B (> 0 = outside).
+    ab: [L4; 4],
+    /// `ba[k][j]`: vertex j of B against face plane k of A.
+    ba: [L4; 4],
 }
 
+/// The distances of the four points `x` to the four planes of `y`, one plane per row.
 #[inline(always)]
-fn table(x: &TetRef, y: &TetRef) -> [[f64; 4]; 4] {
+fn table(x: &Soa, y: &TetRef) -> [L4; 4] {
     let mut t = [[0.0; 4]; 4];
-    for (row, v) in t.iter_mut().zip(x.v) {
-        for ((w, n), d) in row.iter_mut().zip(y.n).zip(y.d) {
-            *w = n.dot(&v.coords) - d;
+    for (row, (n, d)) in t.iter_mut().zip(y.n.iter().zip(y.d)) {
+        let p = x.dots(n);
+        for l in 0..4 {
+            row[l] = p[l] - d;
         }
     }
     t
@@ -68,7 +124,8 @@ impl<'a> TetPair<'a> {
     #[inline(always)]
     pub(super) fn new(a: &Posed<'a>, b: &Posed<'a>) -> Option<TetPair<'a>> {
         let (a, b) = (TetRef::of(a)?, TetRef::of(b)?);
-        Some(TetPair { a, b, ab: table(&a, &b), ba: table(&b, &a) })
+        let (sa, sb) = (Soa::of_points(a.v), Soa::of_points(b.v));
+        Some(TetPair { a, b, sa, sb, ab: table(&sa, &b), ba: table(&sb, &a) })
     }
 }
 
@@ -108,7 +165,7 @@ pub(super) fn sat(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration
     let mut best_k = 0u32;
     // faces of A: push B along +n by d − min_B(n)
     for k in 0..4 {
-        let m = p.ba[0][k].min(p.ba[1][k]).min(p.ba[2][k]).min(p.ba[3][k]);
+        let m = min_max(&p.ba[k]).0;
         let pos = -m;
         if pos <= eps_m {
             *hint = k as u32;
@@ -121,7 +178,7 @@ pub(super) fn sat(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration
     }
     // faces of B: push B along −n by d − min_A(n)
     for k in 0..4 {
-        let m = p.ab[0][k].min(p.ab[1][k]).min(p.ab[2][k]).min(p.ab[3][k]);
+        let m = min_max(&p.ab[k]).0;
         let neg = -m;
         if neg <= eps_m {
             *hint = (4 + k) as u32;
@@ -144,14 +201,13 @@ pub(super) fn sat(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration
         arc_a[j] = arc(a, j);
         arc_b[j] = arc(b, j);
     }
-    // nb_arc_a[g][ia] = n_B,g · arc_A,ia ; na_arc_b[f][ib] = n_A,f · arc_B,ib
-    let mut nb_arc_a = [[0.0f64; 6]; 4];
-    let mut na_arc_b = [[0.0f64; 6]; 4];
-    for g in 0..4 {
-        for j in 0..6 {
-            nb_arc_a[g][j] = b.n[g].dot(&arc_a[j]);
-            na_arc_b[g][j] = a.n[g].dot(&arc_b[j]);
-        }
+    // nb_arc_a[ia][g] = n_B,g · arc_A,ia ; na_arc_b[ib][f] = n_A,f · arc_B,ib
+    let (sna, snb) = (Soa::of(a.n), Soa::of(b.n));
+    let mut nb_arc_a = [[0.0; 4]; 6];
+    let mut na_arc_b = [[0.0; 4]; 6];
+    for j in 0..6 {
+        nb_arc_a[j] = snb.dots(&arc_a[j]);
+        na_arc_b[j] = sna.dots(&arc_b[j]);
     }
     for ia in 0..6 {
         let (f1, f2) = a.ef[ia];
@@ -162,10 +218,10 @@ pub(super) fn sat(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration
             let (g1, g2) = b.ef[ib];
             let (g1, g2) = (g1 as usize & 3, g2 as usize & 3);
             // is_minkowski_face with c = n_B,g1, d = n_B,g2, a = n_A,f1, b = n_A,f2
-            let cba = -nb_arc_a[g1][ia];
-            let dba = -nb_arc_a[g2][ia];
-            let adc = na_arc_b[f1][ib];
-            let bdc = na_arc_b[f2][ib];
+            let cba = -nb_arc_a[ia][g1];
+            let dba = -nb_arc_a[ia][g2];
+            let adc = na_arc_b[ib][f1];
+            let bdc = na_arc_b[ib][f2];
             if !(cba * dba <= 0.0 && adc * bdc <= 0.0 && cba * bdc >= 0.0) {
                 continue;
             }
@@ -176,8 +232,8 @@ pub(super) fn sat(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration
                 continue;
             }
             let k = (8 + ia * 6 + ib) as u32;
-            let (amin, amax) = project(a.v, &c);
-            let (bmin, bmax) = project(b.v, &c);
+            let (amin, amax) = min_max(&p.sa.dots(&c));
+            let (bmin, bmax) = min_max(&p.sb.dots(&c));
             let (pos, neg) = (amax - bmin, bmax - amin);
             if !edge_axis(&c, n2, pos, neg, eps_m, k, &mut best, &mut best_k, hint) {
                 return None;
@@ -225,7 +281,7 @@ fn clip8(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Poi
 fn clip_faces(
     x: &TetRef,
     y: &TetRef,
-    t: &[[f64; 4]; 4],
+    t: &[L4; 4],
     ignore: &[u32; 4],
     skip_faces: u32,
     r: &Point3<f64>,
@@ -236,8 +292,8 @@ fn clip_faces(
 ) {
     // planes each vertex lies outside of
     let mut out = [0u32; 4];
-    for (o, row) in out.iter_mut().zip(t) {
-        for (k, &dk) in row.iter().enumerate() {
+    for (k, col) in t.iter().enumerate() {
+        for (o, &dk) in out.iter_mut().zip(col) {
             *o |= ((dk > 0.0) as u32) << k;
         }
     }
@@ -261,9 +317,9 @@ fn clip_faces(
             let k = cut.trailing_zeros() as usize & 3;
             cut &= cut - 1;
             if first {
-                dist[0] = t[i0][k];
-                dist[1] = t[i1][k];
-                dist[2] = t[i2][k];
+                dist[0] = t[k][i0];
+                dist[1] = t[k][i1];
+                dist[2] = t[k][i2];
                 first = false;
             } else {
                 let (n, d) = (y.n[k], y.d[k]);
@@ -295,16 +351,22 @@ fn clip_faces(
 /// Agrees with the general path to rounding (test `tet_path_matches_general`).
 #[inline(always)]
 pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
-    let outside = |row: &[f64; 4]| row[0].max(row[1]).max(row[2]).max(row[3]);
+    // each vertex's largest distance to a plane of the other block (four lanes at a time)
+    let outside = |t: &[L4; 4]| {
+        let mut o = [0.0; 4];
+        for l in 0..4 {
+            o[l] = t[0][l].max(t[1][l]).max(t[2][l]).max(t[3][l]);
+        }
+        o
+    };
+    let (out_a, out_b) = (outside(&p.ab), outside(&p.ba));
     let (mut w, mut apex, mut of_b) = (f64::INFINITY, 0usize, false);
-    for (i, row) in p.ab.iter().enumerate() {
-        let o = outside(row);
+    for (i, &o) in out_a.iter().enumerate() {
         if o < w {
             (w, apex, of_b) = (o, i, false);
         }
     }
-    for (j, row) in p.ba.iter().enumerate() {
-        let o = outside(row);
+    for (j, &o) in out_b.iter().enumerate() {
         if o < w {
             (w, apex, of_b) = (o, j, true);
         }
