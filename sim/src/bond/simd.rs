@@ -184,7 +184,6 @@ const _: () = assert!(
         && offset_of!(BondOut, residual_first) == 224
 );
 
-
 type D = __m256d;
 
 /// Three lanes-vectors: x, y, z of four bonds.
@@ -438,7 +437,13 @@ unsafe fn store4(dst: [*mut u8; 4], valid: usize, off: usize, r: [D; 4]) {
 /// The CPU must have AVX2 ([`available`]); every `sel` entry must index an intact bonded
 /// contact of `cs`, and `keys` must hold each contact's pair, valid body indices of `p`.
 #[target_feature(enable = "avx2")]
-pub(crate) unsafe fn step_bonds(cs: &mut [Contact], keys: &[(u32, u32)], sel: &[u32], p: &Pass, out: &mut Vec<BondOut>) {
+pub(crate) unsafe fn step_bonds(
+    cs: &mut [Contact],
+    keys: &[(u32, u32)],
+    sel: &[u32],
+    p: &Pass,
+    out: &mut Vec<BondOut>,
+) {
     let Some(&first) = sel.first() else { return };
     if out.len() < sel.len() {
         out.resize(sel.len(), BondOut::default());
@@ -610,12 +615,12 @@ unsafe fn group4(
         was = flags.map(|f| f.0);
         let m64 = |b: bool| if b { -1i64 } else { 0 };
         let active = _mm256_castsi256_pd(_mm256_set_epi64x(m64(was[3]), m64(was[2]), m64(was[1]), m64(was[0])));
-        let old_slipping =
-            _mm256_set_epi64x(m64(flags[3].1), m64(flags[2].1), m64(flags[1].1), m64(flags[0].1));
+        let old_slipping = _mm256_set_epi64x(m64(flags[3].1), m64(flags[2].1), m64(flags[1].1), m64(flags[0].1));
         let depth = sub(gather(cbase, L_OVERLAP, ic), du_n);
         let pos = gt(depth, zero);
         let face = gather(bbase, B_FACE, ic);
-        let kl = div(mul(face, splat(lp.modulus_pa)), add(gather(sbase, SHAPE_ENC, sa_i), gather(sbase, SHAPE_ENC, sb_i)));
+        let kl =
+            div(mul(face, splat(lp.modulus_pa)), add(gather(sbase, SHAPE_ENC, sa_i), gather(sbase, SHAPE_ENC, sb_i)));
         let ksl = div(kl, splat(lp.stiffness_ratio));
         // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
         let l_s = gather3(cbase, L_SHEAR, ic);
@@ -663,7 +668,11 @@ unsafe fn group4(
         let lkn = sel(pos, kl, kept(gather(cbase, L_KN, ic)));
         let lks = sel(pos, ksl, kept(gather(cbase, L_KS, ic)));
         let lfn = sel(pos, n_force, kept(l_fnorm));
-        let lsf = V3 { x: sel(pos, s_new.x, kept(l_s.x)), y: sel(pos, s_new.y, kept(l_s.y)), z: sel(pos, s_new.z, kept(l_s.z)) };
+        let lsf = V3 {
+            x: sel(pos, s_new.x, kept(l_s.x)),
+            y: sel(pos, s_new.y, kept(l_s.y)),
+            z: sel(pos, s_new.z, kept(l_s.z)),
+        };
         let len = sel(pos, energy, kept(l_energy));
         // flags word: active (byte 0) = compressed, slipping (byte 1)
         let posi = _mm256_castpd_si256(pos);
