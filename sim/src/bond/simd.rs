@@ -304,6 +304,16 @@ unsafe fn lanes(a: D) -> [f64; 4] {
     _mm256_storeu_pd(out.as_mut_ptr(), a);
     out
 }
+/// The bool at byte offset `off` of a record.
+#[inline(always)]
+unsafe fn flag(rec: *const u8, off: usize) -> bool {
+    *(rec.add(off) as *const bool)
+}
+/// All ones for true, as a lane mask.
+#[inline(always)]
+fn m64(b: bool) -> i64 {
+    -(b as i64)
+}
 /// One f64 field at byte offset `off` from `base` plus each lane's byte index.
 #[inline]
 #[target_feature(enable = "avx2")]
@@ -453,7 +463,8 @@ pub(crate) unsafe fn step_bonds(
     let bond_off = c0.bond.as_ref().expect("an intact bond") as *const Bond as usize - c0 as *const Contact as usize;
     for (g, group) in sel.chunks(4).enumerate() {
         let valid = group.len();
-        let js = [0, 1, 2, 3].map(|l| group[l.min(valid - 1)]);
+        let last = valid - 1;
+        let js = [group[0], group[1.min(last)], group[2.min(last)], group[3.min(last)]];
         group4(cs.as_mut_ptr(), bond_off, keys, js, valid, p, out.as_mut_ptr().add(4 * g));
     }
 }
@@ -475,10 +486,11 @@ unsafe fn group4(
     p: &Pass,
     out: *mut BondOut,
 ) {
-    let ju = js.map(|j| j as usize);
-    let ab = ju.map(|j| keys[j]);
-    let ia = ab.map(|(a, _)| a as usize);
-    let ib = ab.map(|(_, b)| b as usize);
+    // (plain array literals: `array::map` with closures is not inlined into the AVX2 code)
+    let ju = [js[0] as usize, js[1] as usize, js[2] as usize, js[3] as usize];
+    let ab = [keys[ju[0]], keys[ju[1]], keys[ju[2]], keys[ju[3]]];
+    let ia = [ab[0].0 as usize, ab[1].0 as usize, ab[2].0 as usize, ab[3].0 as usize];
+    let ib = [ab[0].1 as usize, ab[1].1 as usize, ab[2].1 as usize, ab[3].1 as usize];
     let cbase = cp as *const u8;
     let bbase = cbase.add(bond_off);
     let ic = idx4(ju, std::mem::size_of::<Contact>());
@@ -489,9 +501,15 @@ unsafe fn group4(
     let sbase = p.shapes.as_ptr() as *const u8;
     let (sa_i, sb_i) = (idx4(ia, std::mem::size_of::<Shape>()), idx4(ib, std::mem::size_of::<Shape>()));
     // destinations, lane by lane
-    let rec = ju.map(|j| cp.add(j) as *mut u8);
-    let brec = rec.map(|r| r.add(bond_off));
-    let orec = [0, 1, 2, 3].map(|l| out.add(l.min(valid - 1)) as *mut u8);
+    let rec = [cp.add(ju[0]) as *mut u8, cp.add(ju[1]) as *mut u8, cp.add(ju[2]) as *mut u8, cp.add(ju[3]) as *mut u8];
+    let brec = [rec[0].add(bond_off), rec[1].add(bond_off), rec[2].add(bond_off), rec[3].add(bond_off)];
+    let last = valid - 1;
+    let orec = [
+        out as *mut u8,
+        out.add(1.min(last)) as *mut u8,
+        out.add(2.min(last)) as *mut u8,
+        out.add(3.min(last)) as *mut u8,
+    ];
     // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes
     let mat = |idx: __m256i| {
         let e = |i: usize, j: usize| gather(rbase, (3 * j + i) * 8, idx);
@@ -575,7 +593,12 @@ unsafe fn group4(
         let tension = gt(sigma, tensile);
         let shear = andnot(tension, gt(tau, gather(bbase, B_SHEAR_STRENGTH, ic)));
         let broke = or(tension, shear);
-        let h = [0, 1, 2, 3].map(|i| gather(bbase, B_HALF_INV_K + 8 * i, ic));
+        let h = [
+            gather(bbase, B_HALF_INV_K, ic),
+            gather(bbase, B_HALF_INV_K + 8, ic),
+            gather(bbase, B_HALF_INV_K + 16, ic),
+            gather(bbase, B_HALF_INV_K + 24, ic),
+        ];
         let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
             add(
                 add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),
@@ -583,11 +606,15 @@ unsafe fn group4(
             )
         };
         let released = strain(fnorm, sf, mt, bm);
-        let fnorm = sel(broke, zero, fnorm);
-        let sf = vsel(broke, vzero(), sf);
-        let mt = sel(broke, zero, mt);
-        let bm = vsel(broke, vzero(), bm);
-        let bond_strain = strain(fnorm, sf, mt, bm);
+        let (fnorm, sf, mt, bm, bond_strain) = if mask_bits(broke) == 0 {
+            (fnorm, sf, mt, bm, released) // no break (the usual case): the selects would keep all
+        } else {
+            let fnorm = sel(broke, zero, fnorm);
+            let sf = vsel(broke, vzero(), sf);
+            let mt = sel(broke, zero, mt);
+            let bm = vsel(broke, vzero(), bm);
+            (fnorm, sf, mt, bm, strain(fnorm, sf, mt, bm))
+        };
         // the bond's state block: normal, normal force, shear force, twist, bending, tensile strength
         store4(brec, valid, B_STATE, [n.x, n.y, n.z, fnorm]);
         store4(brec, valid, B_SHEAR, [sf.x, sf.y, sf.z, mt]);
@@ -608,14 +635,11 @@ unsafe fn group4(
     // ---- the linear part in parallel on the bonded face (contact::linear_update) ----
     let mut was = [false; 4];
     if let Some(lp) = p.lob {
-        let flags = ju.map(|j| {
-            let r = cbase.add(j * std::mem::size_of::<Contact>());
-            (*(r.add(L_ACTIVE) as *const bool), *(r.add(L_SLIPPING) as *const bool))
-        });
-        was = flags.map(|f| f.0);
-        let m64 = |b: bool| if b { -1i64 } else { 0 };
+        was = [flag(rec[0], L_ACTIVE), flag(rec[1], L_ACTIVE), flag(rec[2], L_ACTIVE), flag(rec[3], L_ACTIVE)];
+        let slip0 =
+            [flag(rec[0], L_SLIPPING), flag(rec[1], L_SLIPPING), flag(rec[2], L_SLIPPING), flag(rec[3], L_SLIPPING)];
         let active = _mm256_castsi256_pd(_mm256_set_epi64x(m64(was[3]), m64(was[2]), m64(was[1]), m64(was[0])));
-        let old_slipping = _mm256_set_epi64x(m64(flags[3].1), m64(flags[2].1), m64(flags[1].1), m64(flags[0].1));
+        let old_slipping = _mm256_set_epi64x(m64(slip0[3]), m64(slip0[2]), m64(slip0[1]), m64(slip0[0]));
         let depth = sub(gather(cbase, L_OVERLAP, ic), du_n);
         let pos = gt(depth, zero);
         let face = gather(bbase, B_FACE, ic);
@@ -641,8 +665,13 @@ unsafe fn group4(
         let slipping = gt(tn, limit);
         let s_new = vsel(slipping, vsel(gt(tn, zero), vscale(trial, div(limit, tn)), trial), trial);
         let slips = and(slipping, gt(ksl, zero));
-        let du_slip = vsel(slips, vadd(du_s, vdiv(vsub(s_new, s_rot), ksl)), vzero());
-        let slip_j = sel(slips, max0(mul(splat(-0.5), dot(vadd(s_rot, s_new), du_slip))), zero);
+        // (no lane slipping, the usual case: both are zero, as the selects would give)
+        let (du_slip, slip_j) = if mask_bits(slips) == 0 {
+            (vzero(), zero)
+        } else {
+            let du_slip = vsel(slips, vadd(du_s, vdiv(vsub(s_new, s_rot), ksl)), vzero());
+            (du_slip, sel(slips, max0(mul(splat(-0.5), dot(vadd(s_rot, s_new), du_slip))), zero))
+        };
         let elastic = vsub(du_s, du_slip);
         let l_fnorm = gather(cbase, L_FNORM, ic);
         let l_energy = gather(cbase, L_ENERGY, ic);
