@@ -584,6 +584,12 @@ fn contour_impl<const VA: bool>(
     });
     let edge_dz: [usize; 12] = std::array::from_fn(|e| corner_offset(EDGES[e].0)[2]);
     let axis_of = |e: usize| e / 4;
+    // Per edge: its corners' offsets from corner 0, its lower end's grid offset from the
+    // cube's, and 1.0 along its axis (0.0 along the others).
+    let eca: [usize; 12] = std::array::from_fn(|e| coff[EDGES[e].0]);
+    let ecb: [usize; 12] = std::array::from_fn(|e| coff[EDGES[e].1]);
+    let egrid: [[u32; 3]; 12] = std::array::from_fn(|e| corner_offset(EDGES[e].0).map(|o| o as u32));
+    let eaxis: [[f64; 3]; 12] = std::array::from_fn(|e| std::array::from_fn(|k| f64::from(u8::from(k == axis_of(e)))));
     let mut eoff = [0usize; 12];
     // Per edge: a cache slot holds a vertex of this slab's walk iff its value exceeds this.
     let mut ethr = [0u32; 12];
@@ -623,6 +629,8 @@ fn contour_impl<const VA: bool>(
         }
         let (z, y) = (cur_z, cur_y);
         let x = lin - row0;
+        // Grid indices fit in u32 (the cubes' linear indices do).
+        let xyz = [x as u32, y as u32, z as u32];
         let rxy = lin - z * plane;
         let c = &val[lin..lin + coff[7] + 1];
         let case = case as usize;
@@ -653,14 +661,15 @@ fn contour_impl<const VA: bool>(
                 let si = eoff[e] + rxy;
                 let s = cache[si];
                 if s <= ethr[e] {
-                    let (ca, cb) = EDGES[e];
-                    let (va, vb) = (c[coff[ca]], c[coff[cb]]);
+                    let (oa, ob) = (eca[e], ecb[e]);
+                    let (va, vb) = (c[oa], c[ob]);
                     let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
-                    let oa = corner_offset(ca);
-                    let axis = axis_of(e);
-                    let g = [x + oa[0], y + oa[1], z + oa[2]];
-                    let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
-                    p[axis] += t as f64;
+                    let (go, m) = (egrid[e], eaxis[e]);
+                    let g = [xyz[0] + go[0], xyz[1] + go[1], xyz[2] + go[2]];
+                    // The grid point plus t along the edge's axis (plus exactly 0.0 along the
+                    // others: the same bits as adding t to that coordinate alone).
+                    let tf = t as f64;
+                    let p = [g[0] as f64 + tf * m[0], g[1] as f64 + tf * m[1], g[2] as f64 + tf * m[2]];
                     let id = mesh.vertices.len() as u32;
                     cache[si] = base + id + 1;
                     let q = [
@@ -676,8 +685,8 @@ fn contour_impl<const VA: bool>(
                     pos[k] = q;
                     fresh |= 1 << k;
                     if let Some(src) = sources.as_deref_mut() {
-                        src.edge.push(((lin + coff[ca]) as u32, (lin + coff[cb]) as u32));
-                        src.grid.push((g.map(|q| q as u32), axis as u8));
+                        src.edge.push(((lin + oa) as u32, (lin + ob) as u32));
+                        src.grid.push((g, axis_of(e) as u8));
                     }
                     ids_buf[k] = id;
                 } else {
