@@ -86,11 +86,33 @@ impl Soa {
     }
 }
 
+/// The smaller of two numbers by one comparison (`f64::min` also handles NaN, at three
+/// instructions instead of one: blend, compare unordered, min). The same value for any two
+/// non-NaN numbers (for +0 and −0 either zero, which every use compares alike).
+#[inline(always)]
+fn lo(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The larger of two numbers by one comparison (see [`lo`]).
+#[inline(always)]
+fn hi(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
 /// (min, max) of four lanes: [`super::project`]'s values (min and max are exact, so their
 /// order does not matter).
 #[inline(always)]
 fn min_max(p: &L4) -> (f64, f64) {
-    (p[0].min(p[1]).min(p[2].min(p[3])), p[0].max(p[1]).max(p[2].max(p[3])))
+    (lo(lo(p[0], p[1]), lo(p[2], p[3])), hi(hi(p[0], p[1]), hi(p[2], p[3])))
 }
 
 /// A pair of tetrahedra with their vertex–plane distance tables.
@@ -355,7 +377,7 @@ pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
     let outside = |t: &[L4; 4]| {
         let mut o = [0.0; 4];
         for l in 0..4 {
-            o[l] = t[0][l].max(t[1][l]).max(t[2][l]).max(t[3][l]);
+            o[l] = hi(hi(t[0][l], t[1][l]), hi(t[2][l], t[3][l]));
         }
         o
     };
