@@ -225,6 +225,9 @@ pub(crate) fn table() -> &'static Table {
     })
 }
 
+/// "No root yet" in the cube walk's union–find (never a vertex id: ids stay below 16 per cube).
+const NO_ROOT: u32 = u32::MAX;
+
 /// Lowest allowed interpolation parameter along an edge: keeps a vertex off the grid point,
 /// so that a field value exactly at the iso-value cannot weld two vertices into one point.
 const T_EPS: f32 = 1e-3;
@@ -654,8 +657,10 @@ fn contour_impl<const VA: bool>(
             start += len;
             // Each crossed edge of the cube lies on exactly one of its loops (checked by the
             // table test), so no per-cube lookup is needed: only the per-slab cache.
-            // Bit k: vertex k of the loop is new.
-            let mut fresh = 0u32;
+            // The loop's new vertices are made consecutively from `nv0`; `r` is the root
+            // of the loop's old vertices' joined sets (none yet: NO_ROOT).
+            let nv0 = mesh.vertices.len();
+            let mut r = NO_ROOT;
             for (k, &e) in edges.iter().enumerate() {
                 let e = e as usize;
                 let si = eoff[e] + rxy;
@@ -683,7 +688,6 @@ fn contour_impl<const VA: bool>(
                         parent.push(0);
                     }
                     pos[k] = q;
-                    fresh |= 1 << k;
                     if let Some(src) = sources.as_deref_mut() {
                         src.edge.push(((lin + oa) as u32, (lin + ob) as u32));
                         src.grid.push((g, axis_of(e) as u8));
@@ -694,38 +698,29 @@ fn contour_impl<const VA: bool>(
                     ids_buf[k] = id;
                     if VA {
                         pos[k] = mesh.vertices[id as usize];
+                        // A vertex hung straight under `r` (a root) is in its set already.
+                        if parent[id as usize] != r {
+                            let ri = find(&mut parent, id);
+                            if r == NO_ROOT {
+                                r = ri;
+                            } else if ri != r {
+                                let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
+                                parent[hi as usize] = lo;
+                                r = lo;
+                            }
+                        }
                     }
                 }
             }
             let ids = &ids_buf[..len];
             let mut root = 0u32;
             if VA {
-                // The loop's old vertices' sets are joined (under the smallest root), and its
-                // new vertices hung under that root; a loop of new vertices only starts a set.
-                let old = !fresh & ((1u32 << len) - 1);
-                root = if old == 0 {
-                    ids[0]
-                } else {
-                    let k0 = old.trailing_zeros() as usize;
-                    let mut r = find(&mut parent, ids[k0]);
-                    let mut rest = old & (old - 1);
-                    while rest != 0 {
-                        let k = rest.trailing_zeros() as usize;
-                        rest &= rest - 1;
-                        let ri = find(&mut parent, ids[k]);
-                        if ri != r {
-                            let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
-                            parent[hi as usize] = lo;
-                            r = lo;
-                        }
-                    }
-                    r
-                };
-                let mut f = fresh;
-                while f != 0 {
-                    let k = f.trailing_zeros() as usize;
-                    f &= f - 1;
-                    parent[ids[k] as usize] = root;
+                // The old vertices' sets were joined (under the smallest root) as they were
+                // met; the new vertices hang under that root, or, in a loop of new vertices
+                // only, under its first one (a new set).
+                root = if r == NO_ROOT { nv0 as u32 } else { r };
+                for p in &mut parent[nv0..] {
+                    *p = root;
                 }
             }
             if fc.centre >> li & 1 == 1 {
