@@ -198,12 +198,23 @@ thread_local! {
         const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
 
+/// The scatter record as 18 consecutive f64 in declaration order: the batched bonded step then
+/// writes it directly ([`crate::bond::simd::step_bonds`]), else the contact loop copies it.
+#[cfg(target_arch = "x86_64")]
+const SCATTER_PACKED: bool = std::mem::offset_of!(Scatter, force_on_b) == 0
+    && std::mem::offset_of!(Scatter, torque_on_a) == 24
+    && std::mem::offset_of!(Scatter, torque_on_b) == 48
+    && std::mem::offset_of!(Scatter, k_tr) == 72
+    && std::mem::offset_of!(Scatter, k_rot_a) == 96
+    && std::mem::offset_of!(Scatter, k_rot_b) == 120
+    && std::mem::size_of::<Scatter>() == crate::bond::simd::SCATTER_BYTES;
+
 /// The contact-order part of the batched bonded step ([`crate::bond::simd`]): the energy terms
 /// added to `sums` in the order of [`bond_step`] / [`bond_step_linear`], the break recorded, and
-/// the scatter record.
+/// the scatter record (none where the kernel wrote it, [`SCATTER_PACKED`]).
 #[cfg(target_arch = "x86_64")]
 #[inline]
-fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut ChunkSums, index: usize) -> Scatter {
+fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut ChunkSums, index: usize) -> Option<Scatter> {
     if lob {
         if let Some(ev) = r.broke() {
             sums.broke.push((index as u32, ev));
@@ -218,18 +229,21 @@ fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut Chunk
         }
         if let Some(ev) = r.broke() {
             sums.broke.push((index as u32, ev));
-            return Scatter::default();
+            return Some(Scatter::default());
         }
         sums.bond_strain += r.bond_strain_j;
     }
-    Scatter {
+    if SCATTER_PACKED {
+        return None;
+    }
+    Some(Scatter {
         force_on_b: r.force_on_b,
         torque_on_a: r.torque_on_a,
         torque_on_b: r.torque_on_b,
         k_tr: r.k_tr,
         k_rot_a: r.k_rot_a,
         k_rot_b: r.k_rot_b,
-    }
+    })
 }
 
 /// Kick, damp and drift one body (see [`Model::integrate`]); `e` receives its energy terms
@@ -1144,7 +1158,8 @@ impl Model {
                         let pass = crate::bond::simd::Pass { bodies, rotm, shapes, dt_s: dt, lob: lin };
                         // SAFETY: AVX2 is available (`batch`); `sel` lists intact bonded contacts of
                         // `cs`, and `kys` holds their pairs (valid body indices).
-                        unsafe { crate::bond::simd::step_bonds(cs, kys, sel, &pass, out) };
+                        let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
+                        unsafe { crate::bond::simd::step_bonds(cs, kys, sel, &pass, out, direct) };
                     }
                     #[cfg(target_arch = "x86_64")]
                     let mut next_batched = 0;
@@ -1168,7 +1183,9 @@ impl Model {
                         if batch && batched.0.get(next_batched) == Some(&(j as u32)) {
                             let r = &batched.1[next_batched];
                             next_batched += 1;
-                            *sc = batched_bond_sums(r, lob, &mut sums, k * CHUNK + j);
+                            if let Some(x) = batched_bond_sums(r, lob, &mut sums, k * CHUNK + j) {
+                                *sc = x;
+                            }
                             *st = 3;
                             sums.hits.push((k * CHUNK + j) as u32);
                             *live = true;

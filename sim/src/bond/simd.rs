@@ -177,6 +177,9 @@ const BODY_V: usize = offset_of!(Body, velocity);
 const BODY_W: usize = offset_of!(Body, omega);
 const SHAPE_ENC: usize = offset_of!(Shape, enclosing_radius_m);
 const SHAPE_BOUND: usize = offset_of!(Shape, bounding_radius_m);
+/// Size of the model's scatter record when [`step_bonds`] writes it directly: force on B,
+/// torques on A and B, translational and rotational stiffnesses, 18 consecutive f64.
+pub(crate) const SCATTER_BYTES: usize = 144;
 const _: () = assert!(
     std::mem::size_of::<BondOut>() == 256
         && offset_of!(BondOut, slip_j) == 144
@@ -443,9 +446,13 @@ unsafe fn store4(dst: [*mut u8; 4], valid: usize, off: usize, r: [D; 4]) {
 /// are not stored twice); `out[i]` receives bond `sel[i]`'s scatter values and energy terms.
 /// Contact records are updated as the scalar path updates them.
 ///
+/// `scatter`: the model's scatter records of the chunk (`SCATTER_BYTES` each, the 18 f64 of
+/// [`BondOut`]'s first six fields in that order), written directly instead of `out`'s.
+///
 /// # Safety
 /// The CPU must have AVX2 ([`available`]); every `sel` entry must index an intact bonded
-/// contact of `cs`, and `keys` must hold each contact's pair, valid body indices of `p`.
+/// contact of `cs`, and `keys` must hold each contact's pair, valid body indices of `p`;
+/// `scatter`, if given, must point to one such record per contact of `cs`.
 #[target_feature(enable = "avx2")]
 pub(crate) unsafe fn step_bonds(
     cs: &mut [Contact],
@@ -453,6 +460,7 @@ pub(crate) unsafe fn step_bonds(
     sel: &[u32],
     p: &Pass,
     out: &mut Vec<BondOut>,
+    scatter: Option<*mut u8>,
 ) {
     let Some(&first) = sel.first() else { return };
     if out.len() < sel.len() {
@@ -465,7 +473,7 @@ pub(crate) unsafe fn step_bonds(
         let valid = group.len();
         let last = valid - 1;
         let js = [group[0], group[1.min(last)], group[2.min(last)], group[3.min(last)]];
-        group4(cs.as_mut_ptr(), bond_off, keys, js, valid, p, out.as_mut_ptr().add(4 * g));
+        group4(cs.as_mut_ptr(), bond_off, keys, js, valid, p, out.as_mut_ptr().add(4 * g), scatter);
     }
 }
 
@@ -477,6 +485,7 @@ unsafe fn idx4(v: [usize; 4], stride: usize) -> __m256i {
 
 #[inline]
 #[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
 unsafe fn group4(
     cp: *mut Contact,
     bond_off: usize,
@@ -485,6 +494,7 @@ unsafe fn group4(
     valid: usize,
     p: &Pass,
     out: *mut BondOut,
+    scatter: Option<*mut u8>,
 ) {
     // (plain array literals: `array::map` with closures is not inlined into the AVX2 code)
     let ju = [js[0] as usize, js[1] as usize, js[2] as usize, js[3] as usize];
@@ -725,11 +735,29 @@ unsafe fn group4(
 
     // ---- the scatter values and energy terms ----
     let mode = sel(tension, one, sel(broke, splat(2.0), zero));
-    store4(orec, valid, 0, [f.x, f.y, f.z, torque_a.x]);
-    store4(orec, valid, 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
-    store4(orec, valid, 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
-    store4(orec, valid, 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
-    store4(orec, valid, 128, [k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
+    // the scatter values straight into the model's scatter records where their layout allows
+    // (18 consecutive f64, `SCATTER_BYTES` each), else into `out`
+    let (srec, soff) = match scatter {
+        Some(b) => (
+            [
+                b.add(ju[0] * SCATTER_BYTES),
+                b.add(ju[1] * SCATTER_BYTES),
+                b.add(ju[2] * SCATTER_BYTES),
+                b.add(ju[3] * SCATTER_BYTES),
+            ],
+            0,
+        ),
+        None => (orec, 0),
+    };
+    store4(srec, valid, soff, [f.x, f.y, f.z, torque_a.x]);
+    store4(srec, valid, soff + 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
+    store4(srec, valid, soff + 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
+    store4(srec, valid, soff + 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
+    let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
+    for l in 0..valid {
+        _mm_storeu_pd(srec[l].add(soff + 128) as *mut f64, _mm256_castpd256_pd128(t[l]));
+        _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
+    }
     store4(orec, valid, 160, [strain_out, bond_strain, released, point.x]);
     store4(orec, valid, 192, [point.y, point.z, mode, zero]);
     // the contact record's force on B (3 words), lane by lane
