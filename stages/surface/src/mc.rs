@@ -84,15 +84,20 @@ pub(crate) struct Table {
     pub ambiguous: Vec<Vec<AmbiguousFace>>,
     /// `loops` in fixed-size records, as the contour loop reads them.
     flat: Vec<FlatCase>,
+    /// `flat[case * 64]` (no face joined) of each case with `na` set: the record of most
+    /// cubes, in a table small enough to stay cached.
+    flat0: Vec<FlatCase>,
     /// `ambiguous` in fixed-size records.
     flat_ambiguous: Vec<([AmbiguousFace; 6], u8)>,
 }
 
 /// One entry of [`Table::loops`] without pointers: `n` loops, loop `i` has `lens[i]` edges
-/// (consecutive in `edges`) and is capped around a centroid iff bit `i` of `centre` is set.
+/// (consecutive in `edges`) and is capped around a centroid iff bit `i` of `centre` is set;
+/// `na` is the case's number of ambiguous faces (set in [`Table::flat0`] only).
 #[derive(Debug, Clone, Copy, Default)]
 struct FlatCase {
     n: u8,
+    na: u8,
     lens: [u8; 4],
     centre: u8,
     edges: [u8; 12],
@@ -206,7 +211,8 @@ pub(crate) fn table() -> &'static Table {
             }
             ambiguous.push(amb);
         }
-        let flat = loops.iter().map(|l| flatten(l)).collect();
+        let flat: Vec<FlatCase> = loops.iter().map(|l| flatten(l)).collect();
+        let flat0 = (0..256).map(|case| FlatCase { na: ambiguous[case].len() as u8, ..flat[case * 64] }).collect();
         let flat_ambiguous = ambiguous
             .iter()
             .map(|a: &Vec<AmbiguousFace>| {
@@ -215,9 +221,12 @@ pub(crate) fn table() -> &'static Table {
                 (f, a.len() as u8)
             })
             .collect();
-        Table { loops, ambiguous, flat, flat_ambiguous }
+        Table { loops, ambiguous, flat, flat0, flat_ambiguous }
     })
 }
+
+/// "No root yet" in the cube walk's union–find (never a vertex id: ids stay below 16 per cube).
+const NO_ROOT: u32 = u32::MAX;
 
 /// Lowest allowed interpolation parameter along an edge: keeps a vertex off the grid point,
 /// so that a field value exactly at the iso-value cannot weld two vertices into one point.
@@ -578,6 +587,12 @@ fn contour_impl<const VA: bool>(
     });
     let edge_dz: [usize; 12] = std::array::from_fn(|e| corner_offset(EDGES[e].0)[2]);
     let axis_of = |e: usize| e / 4;
+    // Per edge: its corners' offsets from corner 0, its lower end's grid offset from the
+    // cube's, and 1.0 along its axis (0.0 along the others).
+    let eca: [usize; 12] = std::array::from_fn(|e| coff[EDGES[e].0]);
+    let ecb: [usize; 12] = std::array::from_fn(|e| coff[EDGES[e].1]);
+    let egrid: [[u32; 3]; 12] = std::array::from_fn(|e| corner_offset(EDGES[e].0).map(|o| o as u32));
+    let eaxis: [[f64; 3]; 12] = std::array::from_fn(|e| std::array::from_fn(|k| f64::from(u8::from(k == axis_of(e)))));
     let mut eoff = [0usize; 12];
     // Per edge: a cache slot holds a vertex of this slab's walk iff its value exceeds this.
     let mut ethr = [0u32; 12];
@@ -617,19 +632,24 @@ fn contour_impl<const VA: bool>(
         }
         let (z, y) = (cur_z, cur_y);
         let x = lin - row0;
+        // Grid indices fit in u32 (the cubes' linear indices do).
+        let xyz = [x as u32, y as u32, z as u32];
         let rxy = lin - z * plane;
         let c = &val[lin..lin + coff[7] + 1];
         let case = case as usize;
-        let mut join = 0usize;
-        let (amb, na) = &tab.flat_ambiguous[case];
-        for &(fi, ins, outs) in &amb[..*na as usize] {
-            let a = (c[coff[ins[0] as usize]] - iso) * (c[coff[ins[1] as usize]] - iso);
-            let b = (c[coff[outs[0] as usize]] - iso) * (c[coff[outs[1] as usize]] - iso);
-            if a > b {
-                join |= 1 << fi;
+        let mut fc = &tab.flat0[case];
+        if fc.na > 0 {
+            let mut join = 0usize;
+            let (amb, na) = &tab.flat_ambiguous[case];
+            for &(fi, ins, outs) in &amb[..*na as usize] {
+                let a = (c[coff[ins[0] as usize]] - iso) * (c[coff[ins[1] as usize]] - iso);
+                let b = (c[coff[outs[0] as usize]] - iso) * (c[coff[outs[1] as usize]] - iso);
+                if a > b {
+                    join |= 1 << fi;
+                }
             }
+            fc = &tab.flat[case * 64 + join];
         }
-        let fc = &tab.flat[case * 64 + join];
         let mut start = 0usize;
         for li in 0..fc.n as usize {
             let len = fc.lens[li] as usize;
@@ -637,21 +657,24 @@ fn contour_impl<const VA: bool>(
             start += len;
             // Each crossed edge of the cube lies on exactly one of its loops (checked by the
             // table test), so no per-cube lookup is needed: only the per-slab cache.
-            // Bit k: vertex k of the loop is new.
-            let mut fresh = 0u32;
+            // The loop's new vertices are made consecutively from `nv0`; `r` is the root
+            // of the loop's old vertices' joined sets (none yet: NO_ROOT).
+            let nv0 = mesh.vertices.len();
+            let mut r = NO_ROOT;
             for (k, &e) in edges.iter().enumerate() {
                 let e = e as usize;
                 let si = eoff[e] + rxy;
                 let s = cache[si];
                 if s <= ethr[e] {
-                    let (ca, cb) = EDGES[e];
-                    let (va, vb) = (c[coff[ca]], c[coff[cb]]);
+                    let (oa, ob) = (eca[e], ecb[e]);
+                    let (va, vb) = (c[oa], c[ob]);
                     let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
-                    let oa = corner_offset(ca);
-                    let axis = axis_of(e);
-                    let g = [x + oa[0], y + oa[1], z + oa[2]];
-                    let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
-                    p[axis] += t as f64;
+                    let (go, m) = (egrid[e], eaxis[e]);
+                    let g = [xyz[0] + go[0], xyz[1] + go[1], xyz[2] + go[2]];
+                    // The grid point plus t along the edge's axis (plus exactly 0.0 along the
+                    // others: the same bits as adding t to that coordinate alone).
+                    let tf = t as f64;
+                    let p = [g[0] as f64 + tf * m[0], g[1] as f64 + tf * m[1], g[2] as f64 + tf * m[2]];
                     let id = mesh.vertices.len() as u32;
                     cache[si] = base + id + 1;
                     let q = [
@@ -660,11 +683,14 @@ fn contour_impl<const VA: bool>(
                         origin_xyz[2] + p[2] * spacing_xyz[2],
                     ];
                     mesh.vertices.push(q);
+                    if VA {
+                        // Set to the loop's root below.
+                        parent.push(0);
+                    }
                     pos[k] = q;
-                    fresh |= 1 << k;
                     if let Some(src) = sources.as_deref_mut() {
-                        src.edge.push(((lin + coff[ca]) as u32, (lin + coff[cb]) as u32));
-                        src.grid.push((g.map(|q| q as u32), axis as u8));
+                        src.edge.push(((lin + oa) as u32, (lin + ob) as u32));
+                        src.grid.push((g, axis_of(e) as u8));
                     }
                     ids_buf[k] = id;
                 } else {
@@ -672,39 +698,29 @@ fn contour_impl<const VA: bool>(
                     ids_buf[k] = id;
                     if VA {
                         pos[k] = mesh.vertices[id as usize];
+                        // A vertex hung straight under `r` (a root) is in its set already.
+                        if parent[id as usize] != r {
+                            let ri = find(&mut parent, id);
+                            if r == NO_ROOT {
+                                r = ri;
+                            } else if ri != r {
+                                let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
+                                parent[hi as usize] = lo;
+                                r = lo;
+                            }
+                        }
                     }
                 }
             }
             let ids = &ids_buf[..len];
             let mut root = 0u32;
             if VA {
-                // The loop's old vertices' sets are joined (under the smallest root), and its
-                // new vertices hung under that root; a loop of new vertices only starts a set.
-                parent.resize(mesh.vertices.len(), 0);
-                let old = !fresh & ((1u32 << len) - 1);
-                root = if old == 0 {
-                    ids[0]
-                } else {
-                    let k0 = old.trailing_zeros() as usize;
-                    let mut r = find(&mut parent, ids[k0]);
-                    let mut rest = old & (old - 1);
-                    while rest != 0 {
-                        let k = rest.trailing_zeros() as usize;
-                        rest &= rest - 1;
-                        let ri = find(&mut parent, ids[k]);
-                        if ri != r {
-                            let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
-                            parent[hi as usize] = lo;
-                            r = lo;
-                        }
-                    }
-                    r
-                };
-                let mut f = fresh;
-                while f != 0 {
-                    let k = f.trailing_zeros() as usize;
-                    f &= f - 1;
-                    parent[ids[k] as usize] = root;
+                // The old vertices' sets were joined (under the smallest root) as they were
+                // met; the new vertices hang under that root, or, in a loop of new vertices
+                // only, under its first one (a new set).
+                root = if r == NO_ROOT { nv0 as u32 } else { r };
+                for p in &mut parent[nv0..] {
+                    *p = root;
                 }
             }
             if fc.centre >> li & 1 == 1 {
