@@ -418,73 +418,139 @@ fn posed_box(s: &Shape, r: &Matrix3<f64>, t: &Vector3<f64>) -> Aabb {
     Aabb { min, max }
 }
 
-/// The contact part of a body's gather: its scatter records (`entries`: `contact << 1 | side`,
-/// in contact order; a contact with status 0 skipped unless `compact`) summed into force,
-/// torque and the two stiffness sums, in order.
-#[inline]
-fn gather_contacts(entries: &[u32], status: &[u8], scatter: &[Scatter], compact: bool) -> [Vector3<f64>; 4] {
-    let mut f = Vector3::zeros();
-    let mut t = Vector3::zeros();
-    let mut ktr = Vector3::zeros();
-    let mut krot = Vector3::zeros();
-    for &e in entries {
-        let ci = (e >> 1) as usize;
-        if !compact && status[ci] == 0 {
-            continue;
-        }
-        let sc = &scatter[ci];
-        if e & 1 == 0 {
-            f -= sc.force_on_b;
-            t += sc.torque_on_a;
-            krot += sc.k_rot_a;
-        } else {
-            f += sc.force_on_b;
-            t += sc.torque_on_b;
-            krot += sc.k_rot_b;
-        }
-        ktr += sc.k_tr;
-    }
-    [f, t, ktr, krot]
+/// What the per-body gather of [`Model::compute_forces`] reads.
+struct GatherCtx<'a> {
+    /// Body → contact entries `contact << 1 | side` (CSR), in contact order.
+    adj: &'a [u32],
+    adj_start: &'a [u32],
+    status: &'a [u8],
+    scatter: &'a [Scatter],
+    /// The CSR lists only contacts with a nonzero status.
+    compact: bool,
+    wall_states: &'a [LinearState],
+    wall_out: &'a [WallOut],
+    wall_live: &'a [bool],
+    k_floor: &'a [(f64, f64)],
+    shapes: &'a [Shape],
+    nw: usize,
 }
 
-/// [`gather_contacts`] with each 3-vector in an AVX register (lanes x, y, z, 0; masked loads of
-/// the record's fields): the same additions per component in the same order, the same bits.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-unsafe fn gather_contacts_avx(entries: &[u32], status: &[u8], scatter: &[Scatter], compact: bool) -> [Vector3<f64>; 4] {
-    use std::arch::x86_64::*;
-    use std::mem::{offset_of, size_of};
-    let mask = _mm256_set_epi64x(0, -1, -1, -1);
-    let base = scatter.as_ptr() as *const u8;
-    let n = scatter.len();
-    // a masked load reads only the field's three f64 (x, y, z contiguous in a Vector3)
-    let ld = |ci: usize, off: usize| _mm256_maskload_pd(base.add(ci * size_of::<Scatter>() + off) as *const f64, mask);
-    let (mut f, mut t, mut ktr, mut krot) =
-        (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
-    for &e in entries {
-        let ci = (e >> 1) as usize;
-        assert!(ci < n, "gather entry out of range");
-        if !compact && status[ci] == 0 {
-            continue;
+impl GatherCtx<'_> {
+    /// Body `i`'s contacts: its scatter records (a contact with status 0 skipped unless
+    /// `compact`) summed into force, torque and the two stiffness sums, in contact order.
+    #[inline]
+    fn contacts(&self, i: usize) -> [Vector3<f64>; 4] {
+        let mut f = Vector3::zeros();
+        let mut t = Vector3::zeros();
+        let mut ktr = Vector3::zeros();
+        let mut krot = Vector3::zeros();
+        for &e in &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize] {
+            let ci = (e >> 1) as usize;
+            if !self.compact && self.status[ci] == 0 {
+                continue;
+            }
+            let sc = &self.scatter[ci];
+            if e & 1 == 0 {
+                f -= sc.force_on_b;
+                t += sc.torque_on_a;
+                krot += sc.k_rot_a;
+            } else {
+                f += sc.force_on_b;
+                t += sc.torque_on_b;
+                krot += sc.k_rot_b;
+            }
+            ktr += sc.k_tr;
         }
-        let fv = ld(ci, offset_of!(Scatter, force_on_b));
-        if e & 1 == 0 {
-            f = _mm256_sub_pd(f, fv);
-            t = _mm256_add_pd(t, ld(ci, offset_of!(Scatter, torque_on_a)));
-            krot = _mm256_add_pd(krot, ld(ci, offset_of!(Scatter, k_rot_a)));
-        } else {
-            f = _mm256_add_pd(f, fv);
-            t = _mm256_add_pd(t, ld(ci, offset_of!(Scatter, torque_on_b)));
-            krot = _mm256_add_pd(krot, ld(ci, offset_of!(Scatter, k_rot_b)));
-        }
-        ktr = _mm256_add_pd(ktr, ld(ci, offset_of!(Scatter, k_tr)));
+        [f, t, ktr, krot]
     }
-    let out = |v: __m256d| {
-        let mut a = [0.0; 4];
-        _mm256_storeu_pd(a.as_mut_ptr(), v);
-        Vector3::new(a[0], a[1], a[2])
-    };
-    [out(f), out(t), out(ktr), out(krot)]
+
+    /// [`GatherCtx::contacts`] with each 3-vector in an AVX register (lanes x, y, z, 0; masked
+    /// loads of the record's fields): the same additions per component in the same order.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline]
+    unsafe fn contacts_avx(&self, i: usize) -> [Vector3<f64>; 4] {
+        use std::arch::x86_64::*;
+        use std::mem::{offset_of, size_of};
+        let mask = _mm256_set_epi64x(0, -1, -1, -1);
+        let base = self.scatter.as_ptr() as *const u8;
+        let n = self.scatter.len();
+        // a masked load reads only the field's three f64 (x, y, z contiguous in a Vector3)
+        let ld =
+            |ci: usize, off: usize| _mm256_maskload_pd(base.add(ci * size_of::<Scatter>() + off) as *const f64, mask);
+        let (mut f, mut t) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        let (mut ktr, mut krot) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        for &e in &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize] {
+            let ci = (e >> 1) as usize;
+            assert!(ci < n, "gather entry out of range");
+            if !self.compact && self.status[ci] == 0 {
+                continue;
+            }
+            let fv = ld(ci, offset_of!(Scatter, force_on_b));
+            if e & 1 == 0 {
+                f = _mm256_sub_pd(f, fv);
+                t = _mm256_add_pd(t, ld(ci, offset_of!(Scatter, torque_on_a)));
+                krot = _mm256_add_pd(krot, ld(ci, offset_of!(Scatter, k_rot_a)));
+            } else {
+                f = _mm256_add_pd(f, fv);
+                t = _mm256_add_pd(t, ld(ci, offset_of!(Scatter, torque_on_b)));
+                krot = _mm256_add_pd(krot, ld(ci, offset_of!(Scatter, k_rot_b)));
+            }
+            ktr = _mm256_add_pd(ktr, ld(ci, offset_of!(Scatter, k_tr)));
+        }
+        let out = |v: __m256d| {
+            let mut a = [0.0; 4];
+            _mm256_storeu_pd(a.as_mut_ptr(), v);
+            Vector3::new(a[0], a[1], a[2])
+        };
+        [out(f), out(t), out(ktr), out(krot)]
+    }
+
+    /// The rest of body `i`'s gather after its contacts: its walls, the sums into the body, and
+    /// its time-step candidate (Δt², 0 = translation / 1 = rotation, free) for `choose_dt`.
+    #[inline(always)]
+    fn finish(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool), sums: [Vector3<f64>; 4]) {
+        let [mut f, mut t, mut ktr, mut krot] = sums;
+        let nw = self.nw;
+        for k in 0..nw {
+            if !self.wall_live[i * nw + k] {
+                continue;
+            }
+            let o = &self.wall_out[i * nw + k];
+            if o.k_normal == 0.0 {
+                continue;
+            }
+            let st = &self.wall_states[i * nw + k];
+            f += o.force_on_block;
+            t += o.torque_on_block;
+            ktr += gersh(&st.normal, o.k_normal, o.k_shear);
+            let r = st.point - b.pose.translation.vector;
+            krot += rot_k(&r.coords, o.k_normal.max(o.k_shear), self.shapes[i].bounding_radius_m);
+        }
+        b.force = f;
+        b.torque = t;
+        b.k_tr = ktr;
+        b.k_rot = krot;
+        let (kf, kfr) = self.k_floor[i];
+        let dtt2 = b.inertial_mass_kg / b.k_tr.max().max(kf);
+        let dtr2 = b.inertia.min() / b.k_rot.max().max(kfr);
+        *dc = if dtr2 < dtt2 { (dtr2, 1, b.is_free()) } else { (dtt2, 0, b.is_free()) };
+    }
+
+    /// Body `i`'s whole gather.
+    #[inline]
+    fn body(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool)) {
+        let sums = self.contacts(i);
+        self.finish(i, b, dc, sums);
+    }
+
+    /// [`GatherCtx::body`] compiled for AVX, its contact sums in vector registers (same bits).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn body_avx(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool)) {
+        let sums = self.contacts_avx(i);
+        self.finish(i, b, dc, sums);
+    }
 }
 
 /// Gershgorin translational stiffness per world axis of a contact with normal `n`.
@@ -689,6 +755,10 @@ pub struct Model {
     /// are still at `wall_near_shapes`): the wall pass then visits only these blocks and those
     /// with a live pair.
     wall_near: Vec<u8>,
+    /// Per body: any of its block–wall pairs is live (`wall_live`), kept by the wall pass.
+    wall_any: Vec<bool>,
+    /// Blocks the last wall pass visited (the next one's list capacity).
+    wall_todo_len: usize,
     wall_near_valid: bool,
     wall_near_shapes: Vec<crate::wall::WallShape>,
     /// The half-step contact work added to `energy.strain_j` by the last integration, J.
@@ -864,6 +934,8 @@ impl Model {
             wall_out: vec![WallOut::default(); n * nw],
             wall_live: vec![false; n * nw],
             wall_near: vec![0; n],
+            wall_any: vec![false; n],
+            wall_todo_len: 0,
             wall_near_valid: false,
             wall_near_shapes: Vec::new(),
             params,
@@ -1381,16 +1453,30 @@ impl Model {
                 && near.len() == bodies.len()
                 && self.wall_near_shapes.len() == nw
                 && walls.iter().zip(&self.wall_near_shapes).all(|(w, s)| w.shape == *s);
-            let mut todo: Vec<_> = self
-                .wall_states
-                .chunks_mut(nw)
-                .zip(self.wall_out.chunks_mut(nw))
-                .zip(self.wall_live.chunks_mut(nw))
-                .enumerate()
-                .filter(|(i, (_, live))| !use_near || near[*i] != 0 || live.iter().any(|&l| l))
-                .collect();
+            // each visited block's pair slices carved off in body order (disjoint borrows)
+            let mut todo = Vec::with_capacity(self.wall_todo_len);
+            let (mut sts, mut outs) = (&mut self.wall_states[..], &mut self.wall_out[..]);
+            let (mut lives, mut anys) = (&mut self.wall_live[..], &mut self.wall_any[..]);
+            let mut pos = 0;
+            for i in 0..bodies.len() {
+                if use_near && near[i] == 0 && !anys[i - pos] {
+                    continue;
+                }
+                let skip = i - pos;
+                let (st, r) = std::mem::take(&mut sts)[skip * nw..].split_at_mut(nw);
+                sts = r;
+                let (out, r) = std::mem::take(&mut outs)[skip * nw..].split_at_mut(nw);
+                outs = r;
+                let (live, r) = std::mem::take(&mut lives)[skip * nw..].split_at_mut(nw);
+                lives = r;
+                let (any, r) = std::mem::take(&mut anys)[skip..].split_first_mut().expect("one flag per body");
+                anys = r;
+                todo.push((i, st, out, live, any));
+                pos = i + 1;
+            }
+            self.wall_todo_len = todo.len();
             self.pool.install(|| {
-                todo.par_iter_mut().with_min_len(16).for_each(|(i, ((st, out), live))| {
+                todo.par_iter_mut().with_min_len(16).for_each(|(i, st, out, live, any)| {
                     let i = *i;
                     // the block view only for a wall in reach (most blocks have none)
                     let wb = || WallBody {
@@ -1427,6 +1513,7 @@ impl Model {
                         };
                         live[k] = st[k].active || out[k] != WallOut::default();
                     }
+                    **any = live.iter().any(|&l| l);
                 });
             });
         }
@@ -1471,13 +1558,20 @@ impl Model {
             }
             hs[0] = 0;
         }
-        let status = &self.status;
-        let scatter = &self.scatter;
         let (adj, adj_start) = if compact { (&self.hit_adj, &self.hit_start) } else { (&self.adj, &self.adj_start) };
-        let wall_states = &self.wall_states;
-        let wall_out = &self.wall_out;
-        let wall_live = &self.wall_live;
-        let k_floor = &self.k_floor;
+        let ctx = GatherCtx {
+            adj,
+            adj_start,
+            status: &self.status,
+            scatter: &self.scatter,
+            compact,
+            wall_states: &self.wall_states,
+            wall_out: &self.wall_out,
+            wall_live: &self.wall_live,
+            k_floor: &self.k_floor,
+            shapes,
+            nw,
+        };
         let mut dt_cand = std::mem::take(&mut self.dt_cand);
         dt_cand.resize(self.bodies.len(), (0.0, 0, false));
         #[cfg(target_arch = "x86_64")]
@@ -1485,40 +1579,13 @@ impl Model {
         self.pool.install(|| {
             self.bodies.par_iter_mut().zip(dt_cand.par_iter_mut()).enumerate().with_min_len(256).for_each(
                 |(i, (b, dc))| {
-                    let entries = &adj[adj_start[i] as usize..adj_start[i + 1] as usize];
                     #[cfg(target_arch = "x86_64")]
-                    let [mut f, mut t, mut ktr, mut krot] = if avx {
+                    if avx {
                         // SAFETY: AVX is present (`avx`)
-                        unsafe { gather_contacts_avx(entries, status, scatter, compact) }
-                    } else {
-                        gather_contacts(entries, status, scatter, compact)
-                    };
-                    #[cfg(not(target_arch = "x86_64"))]
-                    let [mut f, mut t, mut ktr, mut krot] = gather_contacts(entries, status, scatter, compact);
-                    for k in 0..nw {
-                        if !wall_live[i * nw + k] {
-                            continue;
-                        }
-                        let o = &wall_out[i * nw + k];
-                        if o.k_normal == 0.0 {
-                            continue;
-                        }
-                        let st = &wall_states[i * nw + k];
-                        f += o.force_on_block;
-                        t += o.torque_on_block;
-                        ktr += gersh(&st.normal, o.k_normal, o.k_shear);
-                        let r = st.point - b.pose.translation.vector;
-                        krot += rot_k(&r.coords, o.k_normal.max(o.k_shear), shapes[i].bounding_radius_m);
+                        unsafe { ctx.body_avx(i, b, dc) };
+                        return;
                     }
-                    b.force = f;
-                    b.torque = t;
-                    b.k_tr = ktr;
-                    b.k_rot = krot;
-                    // this body's time-step candidate (Δt², 0 = translation / 1 = rotation), for choose_dt
-                    let (kf, kfr) = k_floor[i];
-                    let dtt2 = b.inertial_mass_kg / b.k_tr.max().max(kf);
-                    let dtr2 = b.inertia.min() / b.k_rot.max().max(kfr);
-                    *dc = if dtr2 < dtt2 { (dtr2, 1, b.is_free()) } else { (dtt2, 0, b.is_free()) };
+                    ctx.body(i, b, dc);
                 },
             );
         });
