@@ -142,7 +142,7 @@ pub fn penetration_cached(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> O
         return None;
     }
     if let Some(p) = tet::TetPair::new(a, b) {
-        return tet::sat(&p, eps_m, hint);
+        return tet::sat::<false>(&p, eps_m, hint);
     }
     penetration_general(a, b, eps_m, hint)
 }
@@ -1012,6 +1012,67 @@ mod tests {
         assert!((exact - sampled).abs() < 0.05 * sampled, "clipped {exact:e} sampled {sampled:e} ({hits} hits)");
     }
 
+    /// The AVX2 tetrahedron contact against the portable one on every pair of an inflated Kuhn
+    /// cell, plain and turned: axis-aligned faces give Gauss-map products that are exactly zero,
+    /// the borderline case of the lane comparisons.
+    #[test]
+    fn tet_contact_avx2_matches_portable_on_kuhn_cells() {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let turn = Isometry3::from_parts(
+                Translation3::new(1e-6, -2e-6, 0.5e-6),
+                UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.2, 0.9) * 0.02),
+            );
+            for inflate in [0.0, 0.01, 0.05] {
+                let cell = kuhn_cell(inflate);
+                let turned: Vec<PosedBuf> = cell
+                    .iter()
+                    .map(|p| {
+                        let mut q = p.clone();
+                        for v in &mut q.verts {
+                            *v = turn * *v;
+                        }
+                        for (n, d) in q.normals.iter_mut().zip(&mut q.offsets) {
+                            *n = turn.rotation * *n;
+                            *d += n.dot(&turn.translation.vector);
+                        }
+                        for e in &mut q.edge_dirs {
+                            *e = turn.rotation * *e;
+                        }
+                        q
+                    })
+                    .collect();
+                let mut overlapping = 0;
+                for x in cell.iter().chain(&turned) {
+                    for y in cell.iter().chain(&turned) {
+                        let (mut h1, mut h2) = (u32::MAX, u32::MAX);
+                        let portable =
+                            tet::contact_impl::<false>(&x.posed(), &y.posed(), 1e-12 * 5e-5, &mut h1, 1e-9 * 5e-5);
+                        // SAFETY: the CPU has AVX2 (checked above).
+                        let wide =
+                            unsafe { tet::contact_avx2(&x.posed(), &y.posed(), 1e-12 * 5e-5, &mut h2, 1e-9 * 5e-5) };
+                        let bits = |r: Option<Option<(Penetration, OverlapVolume)>>| {
+                            r.map(|o| {
+                                o.map(|(p, v)| {
+                                    (
+                                        p.depth.to_bits(),
+                                        p.normal.map(f64::to_bits),
+                                        v.volume.to_bits(),
+                                        v.centroid.map(f64::to_bits),
+                                    )
+                                })
+                            })
+                        };
+                        overlapping += portable.flatten().is_some() as usize;
+                        assert_eq!(bits(wide), bits(portable), "inflate {inflate}");
+                        assert_eq!(h1, h2);
+                    }
+                }
+                assert!(overlapping > 0, "inflate {inflate}: no overlapping pair tested");
+            }
+        }
+    }
+
     fn to_parry(p: &PosedBuf) -> parry3d_f64::shape::ConvexPolyhedron {
         parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&p.verts).unwrap()
     }
@@ -1143,7 +1204,7 @@ mod tests {
                 for (x, y) in [(&a, &b), (&b, &a)] {
                     for eps in [0.0, 1e-12] {
                         let (mut h1, mut h2) = (u32::MAX, u32::MAX);
-                        let portable = tet::contact_impl(&x.posed(), &y.posed(), eps, &mut h1, 1e-9);
+                        let portable = tet::contact_impl::<false>(&x.posed(), &y.posed(), eps, &mut h1, 1e-9);
                         // SAFETY: the CPU has AVX2 (checked above).
                         let wide = unsafe { tet::contact_avx2(&x.posed(), &y.posed(), eps, &mut h2, 1e-9) };
                         prop_assert!(portable.is_some());

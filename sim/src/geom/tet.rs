@@ -177,11 +177,108 @@ pub(super) fn hint_separates(a: &Posed, b: &Posed, eps_m: f64, hint: u32) -> Opt
     })
 }
 
+/// `SPREAD6[m]`: bit `i` of the six-bit mask `m` moved to bit 6·i (edge ia of A → pair 6·ia).
+const SPREAD6: [u64; 64] = {
+    let mut t = [0u64; 64];
+    let mut m = 0;
+    while m < 64 {
+        let mut i = 0;
+        while i < 6 {
+            t[m] |= ((m as u64 >> i) & 1) << (6 * i);
+            i += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+/// The Gauss-map test of all 36 edge pairs ([`super::is_minkowski_face`] with a = n_A,f1,
+/// b = n_A,f2 of A's edge ia and c = n_B,g1, d = n_B,g2 of B's edge ib): bit 6·ia + ib set
+/// where the arcs cross. With cba = −n_B,g1·arc_A,ia, dba = −n_B,g2·arc_A,ia, adc =
+/// n_A,f1·arc_B,ib and bdc = n_A,f2·arc_B,ib the test is cba·dba ≤ 0, adc·bdc ≤ 0 and
+/// cba·bdc ≥ 0; negation commutes with rounding, so these are the products of the unnegated
+/// values compared with ≤ 0 (what [`gauss_pass_avx2`] computes four lanes at a time).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // one index into several tables
+fn gauss_pass(a: &TetRef, b: &TetRef, arc_a: &[Vector3<f64>; 6], arc_b: &[Vector3<f64>; 6]) -> u64 {
+    // nb_arc_a[ia][g] = n_B,g · arc_A,ia ; na_arc_b[ib][f] = n_A,f · arc_B,ib
+    let (sna, snb) = (Soa::of(a.n), Soa::of(b.n));
+    let mut nb_arc_a = [[0.0; 4]; 6];
+    let mut na_arc_b = [[0.0; 4]; 6];
+    for j in 0..6 {
+        nb_arc_a[j] = snb.dots(&arc_a[j]);
+        na_arc_b[j] = sna.dots(&arc_b[j]);
+    }
+    let mut pass = 0u64;
+    for ia in 0..6 {
+        let (f1, f2) = a.ef[ia];
+        let (f1, f2) = (f1 as usize & 3, f2 as usize & 3);
+        for ib in 0..6 {
+            let (g1, g2) = b.ef[ib];
+            let (g1, g2) = (g1 as usize & 3, g2 as usize & 3);
+            let (c, d) = (nb_arc_a[ia][g1], nb_arc_a[ia][g2]);
+            let (adc, bdc) = (na_arc_b[ib][f1], na_arc_b[ib][f2]);
+            if c * d <= 0.0 && adc * bdc <= 0.0 && c * bdc <= 0.0 {
+                pass |= 1 << (6 * ia + ib);
+            }
+        }
+    }
+    pass
+}
+
+/// [`gauss_pass`] with AVX2 intrinsics: the six edges of A in lanes (two registers of four, the
+/// last two lanes zero and masked off), the same products (each dot product as nalgebra's,
+/// (x·x′ + y·y′) + z·z′) and the same ordered comparisons, hence the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn gauss_pass_avx2(a: &TetRef, b: &TetRef, arc_a: &[Vector3<f64>; 6], arc_b: &[Vector3<f64>; 6]) -> u64 {
+    use std::arch::x86_64::*;
+    // x, y and z of six vectors as two registers each
+    type Lanes = [[__m256d; 2]; 3];
+    #[inline(always)]
+    unsafe fn lanes(v: [&Vector3<f64>; 6]) -> Lanes {
+        let half =
+            |c: usize| [_mm256_set_pd(v[3][c], v[2][c], v[1][c], v[0][c]), _mm256_set_pd(0.0, 0.0, v[5][c], v[4][c])];
+        [half(0), half(1), half(2)]
+    }
+    #[inline(always)]
+    unsafe fn dots(s: &Lanes, c: &Vector3<f64>) -> [__m256d; 2] {
+        let (x, y, z) = (_mm256_set1_pd(c.x), _mm256_set1_pd(c.y), _mm256_set1_pd(c.z));
+        let one = |h: usize| {
+            _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(s[0][h], x), _mm256_mul_pd(s[1][h], y)),
+                _mm256_mul_pd(s[2][h], z),
+            )
+        };
+        [one(0), one(1)]
+    }
+    let arcs = lanes(std::array::from_fn(|ia| &arc_a[ia]));
+    let f1s = lanes(std::array::from_fn(|ia| &a.n[a.ef[ia].0 as usize & 3]));
+    let f2s = lanes(std::array::from_fn(|ia| &a.n[a.ef[ia].1 as usize & 3]));
+    // nb_arc_a[g] = n_B,g · arc_A,ia over ia
+    let nb_arc_a = [dots(&arcs, &b.n[0]), dots(&arcs, &b.n[1]), dots(&arcs, &b.n[2]), dots(&arcs, &b.n[3])];
+    let zero = _mm256_setzero_pd();
+    let mut pass = 0u64;
+    for (ib, (&(g1, g2), arc)) in b.ef.iter().zip(arc_b).enumerate() {
+        let (c, d) = (&nb_arc_a[g1 as usize & 3], &nb_arc_a[g2 as usize & 3]);
+        let adc = dots(&f1s, arc);
+        let bdc = dots(&f2s, arc);
+        let mut m = 0usize;
+        for h in 0..2 {
+            let le = |x: __m256d, y: __m256d| _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_mul_pd(x, y), zero);
+            let ok = _mm256_and_pd(_mm256_and_pd(le(c[h], d[h]), le(adc[h], bdc[h])), le(c[h], bdc[h]));
+            m |= (_mm256_movemask_pd(ok) as usize) << (4 * h);
+        }
+        pass |= SPREAD6[m & 63] << ib;
+    }
+    pass
+}
+
 /// The separating-axis test of [`super::penetration_cached`] after its hint test, for two
 /// tetrahedra (same axes in the same order, same early exits and hint updates).
 #[allow(clippy::needless_range_loop)] // one index into several tables
 #[inline(always)]
-pub(super) fn sat(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration> {
+pub(super) fn sat<const WIDE: bool>(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration> {
     let (a, b) = (&p.a, &p.b);
     let mut best = Penetration { depth: f64::INFINITY, normal: Vector3::zeros() };
     let mut best_k = 0u32;
@@ -223,43 +320,29 @@ pub(super) fn sat(p: &TetPair, eps_m: f64, hint: &mut u32) -> Option<Penetration
         arc_a[j] = arc(a, j);
         arc_b[j] = arc(b, j);
     }
-    // nb_arc_a[ia][g] = n_B,g · arc_A,ia ; na_arc_b[ib][f] = n_A,f · arc_B,ib
-    let (sna, snb) = (Soa::of(a.n), Soa::of(b.n));
-    let mut nb_arc_a = [[0.0; 4]; 6];
-    let mut na_arc_b = [[0.0; 4]; 6];
-    for j in 0..6 {
-        nb_arc_a[j] = snb.dots(&arc_a[j]);
-        na_arc_b[j] = sna.dots(&arc_b[j]);
-    }
-    for ia in 0..6 {
-        let (f1, f2) = a.ef[ia];
-        let (f1, f2) = (f1 as usize & 3, f2 as usize & 3);
-        let ea = &a.e[ia];
-        let la = ea.norm_squared();
-        for ib in 0..6 {
-            let (g1, g2) = b.ef[ib];
-            let (g1, g2) = (g1 as usize & 3, g2 as usize & 3);
-            // is_minkowski_face with c = n_B,g1, d = n_B,g2, a = n_A,f1, b = n_A,f2
-            let cba = -nb_arc_a[ia][g1];
-            let dba = -nb_arc_a[ia][g2];
-            let adc = na_arc_b[ib][f1];
-            let bdc = na_arc_b[ib][f2];
-            if !(cba * dba <= 0.0 && adc * bdc <= 0.0 && cba * bdc >= 0.0) {
-                continue;
-            }
-            let eb = &b.e[ib];
-            let c = ea.cross(eb);
-            let n2 = c.norm_squared();
-            if n2 <= 1e-12 * la * eb.norm_squared() {
-                continue;
-            }
-            let k = (8 + ia * 6 + ib) as u32;
-            let (amin, amax) = min_max(&p.sa.dots(&c));
-            let (bmin, bmax) = min_max(&p.sb.dots(&c));
-            let (pos, neg) = (amax - bmin, bmax - amin);
-            if !edge_axis(&c, n2, pos, neg, eps_m, k, &mut best, &mut best_k, hint) {
-                return None;
-            }
+    // bit 6·ia + ib: edge ia of A and edge ib of B span a face of the Minkowski difference
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `WIDE` is set only by `contact_avx2`, which runs where the CPU has AVX2.
+    let mut pass =
+        if WIDE { unsafe { gauss_pass_avx2(a, b, &arc_a, &arc_b) } } else { gauss_pass(a, b, &arc_a, &arc_b) };
+    #[cfg(not(target_arch = "x86_64"))]
+    let mut pass = gauss_pass(a, b, &arc_a, &arc_b);
+    while pass != 0 {
+        let e = pass.trailing_zeros() as usize;
+        pass &= pass - 1;
+        let (ia, ib) = (e / 6 % 6, e % 6);
+        let (ea, eb) = (&a.e[ia], &b.e[ib]);
+        let c = ea.cross(eb);
+        let n2 = c.norm_squared();
+        if n2 <= 1e-12 * ea.norm_squared() * eb.norm_squared() {
+            continue;
+        }
+        let k = (8 + e) as u32;
+        let (amin, amax) = min_max(&p.sa.dots(&c));
+        let (bmin, bmax) = min_max(&p.sb.dots(&c));
+        let (pos, neg) = (amax - bmin, bmax - amin);
+        if !edge_axis(&c, n2, pos, neg, eps_m, k, &mut best, &mut best_k, hint) {
+            return None;
         }
     }
     sat_result(best, best_k, eps_m, hint)
@@ -440,7 +523,7 @@ pub(super) fn contact(
         // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
         return unsafe { contact_avx2(a, b, eps_m, hint, tol_m) };
     }
-    contact_impl(a, b, eps_m, hint, tol_m)
+    contact_impl::<false>(a, b, eps_m, hint, tol_m)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -452,11 +535,11 @@ pub(super) unsafe fn contact_avx2(
     hint: &mut u32,
     tol_m: f64,
 ) -> Option<Option<(Penetration, OverlapVolume)>> {
-    contact_impl(a, b, eps_m, hint, tol_m)
+    contact_impl::<true>(a, b, eps_m, hint, tol_m)
 }
 
 #[inline(always)]
-pub(super) fn contact_impl(
+pub(super) fn contact_impl<const WIDE: bool>(
     a: &Posed,
     b: &Posed,
     eps_m: f64,
@@ -464,5 +547,5 @@ pub(super) fn contact_impl(
     tol_m: f64,
 ) -> Option<Option<(Penetration, OverlapVolume)>> {
     let p = TetPair::new(a, b)?;
-    Some(sat(&p, eps_m, hint).map(|pen| (pen, overlap(&p, tol_m))))
+    Some(sat::<WIDE>(&p, eps_m, hint).map(|pen| (pen, overlap(&p, tol_m))))
 }
