@@ -16,6 +16,70 @@ pub fn gaussian_kernel(sigma_vox: f64) -> Vec<f32> {
     w.iter().map(|v| (v / s) as f32).collect()
 }
 
+/// `d[x] += k[j] s[x + j - r]` for the source span [lo, hi) of one row, one tap at a time
+/// (each tap's loop vectorises).
+#[inline(always)]
+fn x_taps(d: &mut [f32], s: &[f32], k: &[f32], lo: usize, hi: usize) {
+    let (r, nx) = (k.len() / 2, d.len());
+    for (j, &w) in k.iter().enumerate() {
+        // Source x in [lo, hi) lands on x + r - j, kept inside the row.
+        let (a, b) = ((lo + r).saturating_sub(j), (hi + r).saturating_sub(j).min(nx));
+        if a >= b {
+            continue;
+        }
+        let sa = a + j - r;
+        for (dv, &sv) in d[a..b].iter_mut().zip(&s[sa..sa + (b - a)]) {
+            *dv += w * sv;
+        }
+    }
+}
+
+/// `out[m] = k0 b[m] + k1 b[m + 1] + ... + k4 b[m + 4]`, summed in that order: the five-tap
+/// x pass of one row with all taps in registers (one store per point instead of one per tap).
+#[inline(always)]
+fn x_taps5(out: &mut [f32], b: &[f32], k: &[f32; 5]) {
+    let n = out.len();
+    let (b0, b1, b2, b3, b4) = (&b[..n], &b[1..n + 1], &b[2..n + 2], &b[3..n + 3], &b[4..n + 4]);
+    for m in 0..n {
+        out[m] = k[0] * b0[m] + k[1] * b1[m] + k[2] * b2[m] + k[3] * b3[m] + k[4] * b4[m];
+    }
+}
+
+/// The x pass of [`smooth_impl`]: `dst` gets, within each row's range `ext_x[row]` (the
+/// source range `ext[row]` widened by the kernel radius), the convolution of the source row
+/// over `ext[row]` (zero outside it); the rest of `dst` is left as it was.
+///
+/// With the default five taps and no clipping at the row's ends (the padded box's usual
+/// case), the source span is copied between zeros and all taps are summed in registers:
+/// the same terms in the same order as the tap-at-a-time loop, whose skipped terms (sources
+/// outside the span) are the `k * 0.0 = +0.0` added here, so the same bits.
+#[inline(always)]
+fn x_pass(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], ext: &[(usize, usize)], ext_x: &[(usize, usize)]) {
+    let [nz, ny, nx] = dims;
+    let r = k.len() / 2;
+    let k5: Option<&[f32; 5]> = k.try_into().ok();
+    let mut buf: Vec<f32> = Vec::new();
+    for i in 0..nz * ny {
+        let (lo, hi) = ext[i];
+        if lo == hi {
+            continue;
+        }
+        let s = &src[i * nx..(i + 1) * nx];
+        let d = &mut dst[i * nx..(i + 1) * nx];
+        if let Some(k5) = k5.filter(|_| lo >= r && hi + r <= nx) {
+            buf.clear();
+            buf.resize(2 * r, 0.0);
+            buf.extend_from_slice(&s[lo..hi]);
+            buf.resize(hi - lo + 4 * r, 0.0);
+            x_taps5(&mut d[lo - r..hi + r], &buf, k5);
+            continue;
+        }
+        let (dlo, dhi) = ext_x[i];
+        d[dlo..dhi].iter_mut().for_each(|v| *v = 0.0);
+        x_taps(d, s, k, lo, hi);
+    }
+}
+
 /// Convolve `a` along `axis` with the odd-length kernel `k`, zero outside the array.
 /// Along z and y whole x-rows are combined (contiguous, vectorisable); along x each row is
 /// convolved directly. Only the non-zero span of each source row is used.
@@ -54,18 +118,7 @@ fn convolve_axis(
                 }
                 let s = &src[i * nx..(i + 1) * nx];
                 let d = &mut dst[i * nx..(i + 1) * nx];
-                // d[x] += k[j] s[x + j - r] for the source span, one tap at a time (vectorises).
-                for (j, &w) in k.iter().enumerate() {
-                    // Source x in [lo, hi) lands on x + r - j, kept inside the row.
-                    let (a, b) = ((lo + r).saturating_sub(j), (hi + r).saturating_sub(j).min(nx));
-                    if a >= b {
-                        continue;
-                    }
-                    let sa = a + j - r;
-                    for (dv, &sv) in d[a..b].iter_mut().zip(&s[sa..sa + (b - a)]) {
-                        *dv += w * sv;
-                    }
-                }
+                x_taps(d, s, k, lo, hi);
             }
         }
         _ => {
@@ -176,7 +229,7 @@ pub fn smooth_in_place_with_extents(
     }
     // The x and y passes write and the next pass reads only inside the rows' ranges, so
     // only those are zeroed; the last pass's result is read anywhere, so it is zeroed whole.
-    convolve_axis(a, tmp, dims, k, 2, ext, Some(&ext_x));
+    x_pass(a, tmp, dims, k, ext, &ext_x);
     convolve_axis(tmp, a, dims, k, 1, &ext_x, Some(&ext_xy));
     convolve_axis(a, tmp, dims, k, 0, &ext_xy, None);
     std::mem::swap(a, tmp);
@@ -197,6 +250,48 @@ pub fn sign_preserving(smooth: &Array3<f32>, inside: &[bool], iso: f32, margin: 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn five_tap_x_pass_in_registers_gives_the_tap_at_a_time_bits() {
+        // Rows of a padded box: binary spans away from the ends (the register path), spans
+        // touching the ends (the clipped tap-at-a-time path) and empty rows; stale values
+        // outside each span and in `dst` must not leak in.
+        let k = gaussian_kernel(0.7);
+        assert_eq!(k.len(), 5);
+        let dims = [3, 4, 23];
+        let nx = dims[2];
+        let mut state = 99u64;
+        let mut rnd = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        let spans =
+            [(2, 21), (5, 9), (0, 7), (18, 23), (3, 4), (0, 0), (7, 20), (2, 3), (10, 21), (0, 23), (4, 15), (6, 6)];
+        let mut src = vec![7.5f32; 12 * nx];
+        let mut want = vec![0.0f32; 12 * nx];
+        for (i, &(lo, hi)) in spans.iter().enumerate() {
+            for x in lo..hi {
+                src[i * nx + x] = f32::from(u8::from(rnd() % 3 != 0));
+            }
+            if lo < hi {
+                let (s, d) = (&src[i * nx..(i + 1) * nx], &mut want[i * nx..(i + 1) * nx]);
+                x_taps(d, s, &k, lo, hi);
+            }
+        }
+        let ext_x: Vec<(usize, usize)> = spans
+            .iter()
+            .map(|&(lo, hi)| if lo == hi { (0, 0) } else { (lo.saturating_sub(2), (hi + 2).min(nx)) })
+            .collect();
+        let mut got = vec![-3.0f32; 12 * nx];
+        x_pass(&src, &mut got, dims, &k, &spans, &ext_x);
+        for (i, &(lo, hi)) in ext_x.iter().enumerate() {
+            for x in lo..hi {
+                let j = i * nx + x;
+                assert_eq!(got[j].to_bits(), want[j].to_bits(), "row {i} x {x}");
+            }
+            assert!(lo == hi || want[i * nx + lo..i * nx + hi].iter().any(|&v| v > 0.0));
+        }
+    }
 
     #[test]
     fn smoothing_matches_a_direct_3d_convolution_and_keeps_mass() {
