@@ -141,8 +141,8 @@ pub fn penetration_cached(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> O
     if hint_separates(a, b, eps_m, *hint) {
         return None;
     }
-    if let Some(p) = tet::TetPair::new(a, b) {
-        return tet::sat::<false>(&p, eps_m, hint);
+    if let Some(r) = tet::penetration(a, b, eps_m, hint) {
+        return r;
     }
     penetration_general(a, b, eps_m, hint)
 }
@@ -1210,6 +1210,15 @@ mod tests {
                         prop_assert!(portable.is_some());
                         prop_assert_eq!(bits(wide), bits(portable));
                         prop_assert_eq!(h1, h2);
+                        // the SAT alone (dead pairs' test)
+                        let (mut h3, mut h4) = (u32::MAX, u32::MAX);
+                        let sat_bits = |r: Option<Option<Penetration>>| r.map(|o| o.map(|p| (p.depth.to_bits(), p.normal.map(f64::to_bits))));
+                        let portable = tet::penetration_impl::<false>(&x.posed(), &y.posed(), eps, &mut h3);
+                        // SAFETY: the CPU has AVX2 (checked above).
+                        let wide = unsafe { tet::penetration_avx2(&x.posed(), &y.posed(), eps, &mut h4) };
+                        prop_assert_eq!(sat_bits(wide), sat_bits(portable));
+                        prop_assert_eq!(h3, h4);
+                        prop_assert_eq!(h3, h1);
                     }
                 }
             }

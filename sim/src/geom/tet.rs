@@ -549,3 +549,32 @@ pub(super) fn contact_impl<const WIDE: bool>(
     let p = TetPair::new(a, b)?;
     Some(sat::<WIDE>(&p, eps_m, hint).map(|pen| (pen, overlap(&p, tol_m))))
 }
+
+/// The SAT of [`super::penetration_cached`] after its hint test, for two tetrahedra (`None` for
+/// other shapes), built for AVX2 where the CPU has it as [`contact`] is (the same bits).
+#[inline]
+pub(super) fn penetration(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> Option<Option<Penetration>> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
+        return unsafe { penetration_avx2(a, b, eps_m, hint) };
+    }
+    penetration_impl::<false>(a, b, eps_m, hint)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn penetration_avx2(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> Option<Option<Penetration>> {
+    penetration_impl::<true>(a, b, eps_m, hint)
+}
+
+#[inline(always)]
+pub(super) fn penetration_impl<const WIDE: bool>(
+    a: &Posed,
+    b: &Posed,
+    eps_m: f64,
+    hint: &mut u32,
+) -> Option<Option<Penetration>> {
+    let p = TetPair::new(a, b)?;
+    Some(sat::<WIDE>(&p, eps_m, hint))
+}
