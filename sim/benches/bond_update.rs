@@ -2,7 +2,9 @@
 //! force/moment read-back the contact loop does), on a cube-sized set of 46k bonds (the
 //! paper's 6,600-block cube has about that many bonded faces), 1 and 2 threads.
 //!
-//! Second group: whole `Model::step` calls on a bonded 10³ cube (bond-steps/s through the engine).
+//! Second group: whole `Model::step` calls on a bonded 10³ cube (bond-steps/s through the engine),
+//! with the intact bonds stepped four at a time (`batched`, AVX2 where the CPU has it) and one at
+//! a time (`scalar`, `Model::batch_bonds = false`).
 //!
 //! Run: `cargo bench -p bbm-sim --bench bond_update`. Throughput is reported in bond-steps/s.
 
@@ -168,8 +170,11 @@ fn bench_engine(c: &mut Criterion) {
     let mut group = c.benchmark_group("engine_bonded_cube_10");
     group.sample_size(10);
     for (name, gap) in [("touching", 0.0), ("gapped", 0.05)] {
-        for threads in [1usize, 2] {
+        for (threads, batch) in [(1usize, true), (1, false), (2, true), (2, false)] {
             let mut m = bonded_cube_model(10, threads, gap);
+            // the intact bonds four at a time (AVX2) or one at a time (the scalar path): same bits
+            m.batch_bonds = batch;
+            let name = if batch { format!("{name}/batched") } else { format!("{name}/scalar") };
             let bonds = m.counts().intact_bonds as u64;
             let before = m.contact_steps;
             m.step().expect("stable");
