@@ -661,7 +661,8 @@ fn contour_impl<const VA: bool>(
             // of the loop's old vertices' joined sets (none yet: NO_ROOT).
             let nv0 = mesh.vertices.len();
             let mut r = NO_ROOT;
-            for (k, &e) in edges.iter().enumerate() {
+            // Zipped (not indexed by k) so the loop's slots need no bounds checks.
+            for ((&e, slot), pk) in edges.iter().zip(ids_buf.iter_mut()).zip(pos.iter_mut()) {
                 let e = e as usize;
                 let si = eoff[e] + rxy;
                 let s = cache[si];
@@ -687,17 +688,17 @@ fn contour_impl<const VA: bool>(
                         // Set to the loop's root below.
                         parent.push(0);
                     }
-                    pos[k] = q;
+                    *pk = q;
                     if let Some(src) = sources.as_deref_mut() {
                         src.edge.push(((lin + oa) as u32, (lin + ob) as u32));
                         src.grid.push((g, axis_of(e) as u8));
                     }
-                    ids_buf[k] = id;
+                    *slot = id;
                 } else {
                     let id = s - base - 1;
-                    ids_buf[k] = id;
+                    *slot = id;
                     if VA {
-                        pos[k] = mesh.vertices[id as usize];
+                        *pk = mesh.vertices[id as usize];
                         // A vertex hung straight under `r` (a root) is in its set already.
                         if parent[id as usize] != r {
                             let ri = find(&mut parent, id);
