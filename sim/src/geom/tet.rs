@@ -14,7 +14,7 @@
 //! d − min_j(n·v_j); rounding is monotone, so min_j fl(n·v_j − d) = fl(min_j(n·v_j) − d), and
 //! fl(d − x) = −fl(x − d) exactly, hence the depth is −min_j of the table column.
 
-use super::{edge_axis, fan, project, sat_result, BoxAcc, OverlapVolume, Penetration, Posed};
+use super::{edge_axis, project, sat_result, BoxAcc, OverlapVolume, Penetration, Posed};
 use nalgebra::{Point3, Vector3};
 
 /// A posed tetrahedron as fixed-size views of a [`Posed`].
@@ -330,7 +330,8 @@ pub(super) fn sat<const WIDE: bool>(p: &TetPair, eps_m: f64, hint: &mut u32) -> 
     while pass != 0 {
         let e = pass.trailing_zeros() as usize;
         pass &= pass - 1;
-        let (ia, ib) = (e / 6 % 6, e % 6);
+        let ia = ((e as u32 * 43) >> 8) as usize % 6; // e / 6 for e < 36
+        let ib = e - 6 * ia;
         let (ea, eb) = (&a.e[ia], &b.e[ib]);
         let c = ea.cross(eb);
         let n2 = c.norm_squared();
@@ -375,6 +376,24 @@ fn clip8(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Poi
         pd = d;
     }
     m.min(CAP)
+}
+
+/// [`super::fan`] with each point's offset from `r` computed once (it is the `c` of one
+/// triangle and the `b` of the next): the same values, so the same bits.
+#[inline(always)]
+fn fan_tet(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
+    if p.len() < 3 {
+        return;
+    }
+    let a = p[0] - r;
+    let mut b = p[1] - r;
+    for q in &p[2..] {
+        let c = q - r;
+        let v = a.dot(&b.cross(&c)) / 6.0;
+        *vol += v;
+        *mom += (a + b + c) * (v / 4.0);
+        b = c;
+    }
 }
 
 /// Clip every face of `x` by the planes of `y` (`t` = x's vertices against y's planes) and add
@@ -440,7 +459,7 @@ fn clip_faces(
         }
         let pts = &src[..len];
         bb.add(pts);
-        fan(pts, r, vol, mom);
+        fan_tet(pts, r, vol, mom);
     }
 }
 
