@@ -56,7 +56,8 @@ fn main() {
             f.write_all(&l.to_le_bytes()).unwrap();
         }
     }
-    // BBM_SIGMA / BBM_NO_MATCH: see what smoothing and volume matching cost.
+    // BBM_SIGMA / BBM_NO_MATCH: see what smoothing and volume matching cost; BBM_BALANCE:
+    // how evenly the grains split over the threads.
     let mut opts = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
     if let Some(s) = std::env::var("BBM_SIGMA").ok().and_then(|s| s.parse().ok()) {
         opts.sigma_vox = s;
@@ -95,6 +96,24 @@ fn main() {
             (g.euler_characteristic, g.components, g.watertight, g.manifold).hash(&mut h);
         }
         eprintln!("digest: {:016x}", h.finish());
+    }
+    if std::env::var("BBM_BALANCE").is_ok() {
+        // How evenly the grains split over the threads (triangles as the proxy for work):
+        // the largest grain's share, and the longest thread of the largest-first greedy
+        // schedule against a perfect split.
+        let threads = rayon::current_num_threads().max(1);
+        let mut t: Vec<usize> = ok.iter().map(|g| g.triangles).collect();
+        t.sort_unstable_by(|a, b| b.cmp(a));
+        let mut load = vec![0usize; threads];
+        for &w in &t {
+            *load.iter_mut().min().expect("a thread") += w;
+        }
+        let longest = *load.iter().max().unwrap_or(&0);
+        eprintln!(
+            "balance: largest grain {:.1}% of the triangles; greedy {threads}-thread schedule {:.3}x a perfect split",
+            100.0 * t.first().copied().unwrap_or(0) as f64 / tris.max(1) as f64,
+            longest as f64 * threads as f64 / tris.max(1) as f64
+        );
     }
     if let Some(p) = args.get(3) {
         // The largest interior grain, for the trimesh check.

@@ -129,6 +129,11 @@ fn convolve_axis(
             for o in 0..outer {
                 for q in 0..inner {
                     let (z, y) = if axis == 0 { (q, o) } else { (o, q) };
+                    // An output row whose written range is empty gets no tap (all its
+                    // source rows are empty).
+                    if dst_extent.is_some_and(|e| e[z * ny + y].0 >= e[z * ny + y].1) {
+                        continue;
+                    }
                     let i = if axis == 0 { z } else { y };
                     // Output row (z, y) gathers source rows at offset j - r along `axis`.
                     let d0 = row(z, y);

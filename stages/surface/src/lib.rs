@@ -366,10 +366,10 @@ fn surface_in_box_impl(
                 for y in b.lo[1]..=b.hi[1] {
                     let s0 = (z * sny + y) * snx;
                     let src = &flat[s0 + b.lo[2]..=s0 + b.hi[2]];
-                    let Some(first) = src.iter().position(|&l| l == label) else {
+                    let Some(first) = first_of(src, label) else {
                         continue;
                     };
-                    let end = src.len() - src.iter().rev().position(|&l| l == label).unwrap_or(0);
+                    let end = last_of(src, label).map_or(first + 1, |l| l + 1);
                     let row = (z - b.lo[0] + pad) * dims[1] + (y - b.lo[1] + pad);
                     let d0 = row * dims[2] + pad;
                     let run = &src[first..end];
@@ -542,6 +542,35 @@ fn surface_in_box_impl(
     })
 }
 
+/// Index of the first `label` in `row`: eight labels compared at a time (the comparisons
+/// vectorise), then the one found located in its block.
+#[inline(always)]
+fn first_of(row: &[u32], label: u32) -> Option<usize> {
+    let mut blocks = row.chunks_exact(8);
+    let mut base = 0;
+    for c in blocks.by_ref() {
+        if c.iter().fold(false, |a, &l| a | (l == label)) {
+            return c.iter().position(|&l| l == label).map(|i| base + i);
+        }
+        base += 8;
+    }
+    blocks.remainder().iter().position(|&l| l == label).map(|i| base + i)
+}
+
+/// Index of the last `label` in `row`, as [`first_of`] from the end.
+#[inline(always)]
+fn last_of(row: &[u32], label: u32) -> Option<usize> {
+    let mut blocks = row.rchunks_exact(8);
+    let mut end = row.len();
+    for c in blocks.by_ref() {
+        if c.iter().fold(false, |a, &l| a | (l == label)) {
+            return c.iter().rposition(|&l| l == label).map(|i| end - 8 + i);
+        }
+        end -= 8;
+    }
+    blocks.remainder().iter().rposition(|&l| l == label)
+}
+
 /// Copy the indicator on the volume's border planes outwards through the padding.
 fn replicate_border(ind: &mut ndarray::ArrayViewMut3<f32>, b: &LabelBox, shape: [usize; 3], pad: usize) {
     let dims = ind.dim();
@@ -687,6 +716,21 @@ mod tests {
         assert!(err <= 1e-7, "volume error {err:e} after {} passes", tight.contour_passes);
         assert!(tight.watertight && tight.manifold && tight.components == 1);
         assert_eq!(tight.mesh.triangles, loose.mesh.triangles, "moving vertices keeps the connectivity");
+    }
+
+    #[test]
+    fn first_and_last_label_of_a_row_by_blocks_match_a_plain_scan() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for len in 0..40 {
+            for _ in 0..30 {
+                let row: Vec<u32> =
+                    (0..len).map(|_| if rng.gen_bool(0.06) { 5 } else { rng.gen_range(0..3) }).collect();
+                for l in [5, 0, 2, 9] {
+                    assert_eq!(first_of(&row, l), row.iter().position(|&v| v == l), "{row:?} {l}");
+                    assert_eq!(last_of(&row, l), row.iter().rposition(|&v| v == l), "{row:?} {l}");
+                }
+            }
+        }
     }
 
     #[test]
