@@ -1500,7 +1500,13 @@ impl Model {
                             let (rm, t) = (&rotm[i], &x.coords);
                             let v = &shapes[i].verts;
                             let tb = crate::plate::TetBody {
-                                verts: [0, 1, 2, 3].map(|k| Point3::from(rm * v[k].coords + t)),
+                                // written out (`array::map` stays a call here)
+                                verts: [
+                                    Point3::from(rm * v[0].coords + t),
+                                    Point3::from(rm * v[1].coords + t),
+                                    Point3::from(rm * v[2].coords + t),
+                                    Point3::from(rm * v[3].coords + t),
+                                ],
                                 centroid: x,
                                 velocity: bodies[i].velocity,
                                 omega: bodies[i].omega,
@@ -1601,17 +1607,18 @@ impl Model {
         let any_free = cand.iter().any(|c| c.2);
         // (Δt², body, kind): the lexicographic minimum is the first smallest in body order,
         // whatever the parallel split (no square root per body)
-        let best = self.pool.install(|| {
-            cand.par_iter()
-                .enumerate()
-                .with_min_len(512)
-                .filter(|(_, c)| !any_free || c.2)
-                .map(|(i, c)| (c.0, i, c.1))
-                .reduce(
-                    || (f64::INFINITY, usize::MAX, 0u8),
-                    |x, y| if (y.0, y.1, y.2) < (x.0, x.1, x.2) || x.0.is_nan() { y } else { x },
-                )
-        });
+        // (one plain pass: ~10 instructions per body, where the parallel filter–map–reduce took
+        // ~60; the same minimum, which is order-free)
+        let mut best = (f64::INFINITY, usize::MAX, 0u8);
+        for (i, c) in cand.iter().enumerate() {
+            if any_free && !c.2 {
+                continue;
+            }
+            let y = (c.0, i, c.1);
+            if (y.0, y.1, y.2) < (best.0, best.1, best.2) || best.0.is_nan() {
+                best = y;
+            }
+        }
         // the description only when the limiting block or kind changed (no string per step)
         if (best.1, best.2) != self.dt_limit_key || self.dt_limit.is_empty() {
             self.dt_limit = if best.1 == usize::MAX {
