@@ -512,7 +512,7 @@ pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
     let mut b_covered = 0u32;
     for (c, (nf, df)) in coplanar.iter_mut().zip(p.a.n.iter().zip(p.a.d)) {
         for (k, (n, d)) in p.b.n.iter().zip(p.b.d).enumerate() {
-            if nf.dot(n) > 1.0 - 1e-9 && (df - d).abs() <= tol_m {
+            if (df - d).abs() <= tol_m && nf.dot(n) > 1.0 - 1e-9 {
                 *c |= 1 << k;
             }
         }
