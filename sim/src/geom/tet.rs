@@ -356,6 +356,17 @@ const CAP: usize = 8;
 /// dist ≤ 0 into `dst`; returns the new length (the same cyclic polygon, point for point).
 #[inline(always)]
 fn clip8(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
+    // the common lengths unrolled (the same loop with a constant bound)
+    match len {
+        3 => clip_len(src, dist, 3, dst),
+        4 => clip_len(src, dist, 4, dst),
+        5 => clip_len(src, dist, 5, dst),
+        _ => clip_len(src, dist, len, dst),
+    }
+}
+
+#[inline(always)]
+fn clip_len(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
     let len = len.min(CAP);
     if len == 0 {
         return 0;
