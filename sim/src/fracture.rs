@@ -338,6 +338,25 @@ pub fn least_squares_line(xs: &[f64], ys: &[f64]) -> Option<LineFit> {
     Some(LineFit { slope, intercept: my - slope * mx, r_squared, samples: n })
 }
 
+/// Below this R² the least-squares line of net work against new surface explains too little of
+/// the samples to stand for a breakage energy, and the summary says so (`breakage_energy_warning`).
+/// Measured: 0.95–0.999 on the cube and the demo column while bonds keep breaking to the end;
+/// 0.0009 on the quasi-static cube (density scaling 1e2), which splits in two at the peak and then
+/// mostly slides, so net work stops following new area.
+pub const MIN_BREAKAGE_FIT_R_SQUARED: f64 = 0.5;
+
+/// Why a breakage-energy fit does not stand for a breakage energy, if it does not.
+pub fn breakage_fit_warning(fit: &LineFit) -> Option<String> {
+    (fit.r_squared < MIN_BREAKAGE_FIT_R_SQUARED).then(|| {
+        format!(
+            "breakage energy {:.4} N/m is not meaningful: net work follows new surface with R² = {:.4} (< {}) over {} samples; \
+             after fracture starts this run's work goes mostly elsewhere (e.g. fragments sliding: see slip_fraction), \
+             so read the net work against new area in history.csv, or load on until more bonds break",
+            fit.slope, fit.r_squared, MIN_BREAKAGE_FIT_R_SQUARED, fit.samples
+        )
+    })
+}
+
 /// Breakage energy as in the reference paper ("Breakage Energy", Fig. 8): the least-squares
 /// slope of net work (boundary work − slip) against cumulative new surface area, over the
 /// samples at or after `fracture_start_s` that have some new area, N/m (J/m²). None when
@@ -529,6 +548,7 @@ impl FractureLog {
             breakage_energy_n_per_m: fit.map(|f| f.slope),
             breakage_energy_fit_r_squared: fit.map(|f| f.r_squared),
             breakage_energy_fit_samples: fit.map_or(0, |f| f.samples),
+            breakage_energy_warning: fit.as_ref().and_then(breakage_fit_warning),
             slip_fraction: last.and_then(|s| slip_fraction(s.slip_j, s.boundary_work_j)),
             grains,
         }
@@ -592,6 +612,9 @@ pub struct FractureSummary {
     pub breakage_energy_n_per_m: Option<f64>,
     pub breakage_energy_fit_r_squared: Option<f64>,
     pub breakage_energy_fit_samples: usize,
+    /// Set when the fit's R² is below [`MIN_BREAKAGE_FIT_R_SQUARED`]: the slope is then no breakage
+    /// energy (the message says why and what to do); also printed by bbm-simulate.
+    pub breakage_energy_warning: Option<String>,
     /// Slip dissipation / boundary work at the end of the run.
     pub slip_fraction: Option<f64>,
     pub grains: Vec<GrainFractureSummary>,
@@ -907,7 +930,21 @@ mod tests {
         let be = s2.breakage_energy_n_per_m.unwrap();
         assert!((be - 300.0).abs() / 300.0 < 1e-9, "{be}");
         assert!((s2.breakage_energy_fit_r_squared.unwrap() - 1.0).abs() < 1e-9);
+        assert_eq!(s2.breakage_energy_warning, None, "a clean line is a breakage energy");
         let json = serde_json::to_string(&s2).unwrap();
         assert!(json.contains("\"breakage_energy_n_per_m\""));
+    }
+
+    #[test]
+    fn breakage_energy_fit_that_explains_nothing_is_flagged() {
+        // net work flat and noisy while new area grows (fragments sliding after a split)
+        let xs: Vec<f64> = (1..=20).map(|i| i as f64 * 1e-7).collect();
+        let ys: Vec<f64> = (1..=20).map(|i| 1e-3 + if i % 2 == 0 { 1e-5 } else { -1e-5 }).collect();
+        let fit = least_squares_line(&xs, &ys).unwrap();
+        assert!(fit.r_squared < MIN_BREAKAGE_FIT_R_SQUARED, "{fit:?}");
+        let w = breakage_fit_warning(&fit).expect("flagged");
+        assert!(w.contains("not meaningful") && w.contains("R²"), "{w}");
+        let line: Vec<f64> = xs.iter().map(|x| 300.0 * x + 1e-3).collect();
+        assert_eq!(breakage_fit_warning(&least_squares_line(&xs, &line).unwrap()), None);
     }
 }

@@ -127,6 +127,18 @@ fn num(v: &Option<Value>, keys: &[&str]) -> Option<f64> {
     keys.iter().find_map(|k| find_key(v, k).and_then(Value::as_f64))
 }
 
+/// The breakage energy, marked when bbm-simulate flagged its fit (`breakage_energy_warning`:
+/// R² too low for the slope to mean a breakage energy).
+fn breakage_energy(summary: &Option<Value>) -> Option<String> {
+    let be = fmt(num(summary, &["breakage_energy_n_per_m"]), 2)?;
+    let flagged = summary.as_ref().and_then(|v| find_key(v, "breakage_energy_warning")).is_some_and(Value::is_string);
+    Some(match (flagged, num(summary, &["breakage_energy_fit_r_squared"])) {
+        (true, Some(r2)) => format!("{be} (NOT MEANINGFUL: fit R² {r2:.4})"),
+        (true, None) => format!("{be} (NOT MEANINGFUL)"),
+        _ => be,
+    })
+}
+
 /// The first grain to split into two large fragments; "none" when the run reported that no grain did.
 fn first_fracture(summary: &Option<Value>) -> Option<String> {
     let v = find_key(summary.as_ref()?, "first_fractured_grain")?;
@@ -186,11 +198,7 @@ pub fn headlines(run: &Run) -> Vec<Headline> {
             unit: "mm",
         },
         Headline { what: "first grain to fracture", value: first_fracture(&run.summary), unit: "" },
-        Headline {
-            what: "breakage energy",
-            value: fmt(num(&run.summary, &["breakage_energy_n_per_m"]), 2),
-            unit: "N/m",
-        },
+        Headline { what: "breakage energy", value: breakage_energy(&run.summary), unit: "N/m" },
         Headline {
             what: "slip fraction of boundary work",
             value: fmt(num(&run.summary, &["slip_fraction"]), 3),
@@ -290,6 +298,16 @@ mod tests {
         assert!(text.contains("grains found by bbm-segment") && text.contains("(not reported)"));
         let page = html(&run).unwrap();
         assert!(page.contains("<svg></svg>") && page.contains("1,640.3"));
+    }
+
+    #[test]
+    fn flagged_breakage_energy_is_marked_not_meaningful() {
+        let ok = Some(serde_json::json!({"fracture": {"breakage_energy_n_per_m": 915.0,
+            "breakage_energy_fit_r_squared": 0.99, "breakage_energy_warning": null}}));
+        assert_eq!(breakage_energy(&ok).as_deref(), Some("915.00"));
+        let bad = Some(serde_json::json!({"fracture": {"breakage_energy_n_per_m": 24.69,
+            "breakage_energy_fit_r_squared": 0.00086, "breakage_energy_warning": "not meaningful"}}));
+        assert_eq!(breakage_energy(&bad).as_deref(), Some("24.69 (NOT MEANINGFUL: fit R² 0.0009)"));
     }
 
     #[test]

@@ -74,6 +74,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let res = bbm_sim::run::run_file(&args.scene, &args.out, &opts, &mut cb)
         .with_context(|| format!("running scene {}", args.scene.display()))?;
     bar.finish_and_clear();
+    // a result that is not what its name says is reported even with --quiet
+    if let Some(w) = res.summary.fracture.as_ref().and_then(|f| f["breakage_energy_warning"].as_str()) {
+        eprintln!("bbm-simulate: warning: {w}");
+    }
     if !args.quiet {
         let s = &res.summary;
         println!(
