@@ -36,9 +36,16 @@ const fn corner_offset(i: usize) -> [usize; 3] {
 pub(crate) const EDGES: [(usize, usize); 12] =
     [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)];
 
+/// Index in [`EDGES`] of the edge joining corners `a` and `b` (which differ in one bit):
+/// four edges per axis, numbered by the lower corner's two other bits, lowest first.
 fn edge_of(a: usize, b: usize) -> usize {
-    let (a, b) = if a < b { (a, b) } else { (b, a) };
-    EDGES.iter().position(|&e| e == (a, b)).expect("cube edge")
+    let (a, d) = (a.min(b), a ^ b);
+    debug_assert!(d.is_power_of_two() && d < 8, "corners {a}, {b} share no edge");
+    let axis = d.trailing_zeros() as usize;
+    let (o0, o1) = [(1, 2), (0, 2), (0, 1)][axis];
+    let e = 4 * axis + (a >> o0 & 1) + 2 * (a >> o1 & 1);
+    debug_assert_eq!(EDGES[e], (a, a | d));
+    e
 }
 
 /// The six faces, each as its four corners counter-clockwise seen from outside the cube.
@@ -116,22 +123,36 @@ fn flatten(loops: &[Loop]) -> FlatCase {
     f
 }
 
-fn build_case(case: usize, join: u8) -> Vec<Loop> {
-    let fs = faces();
+/// The two faces each cube edge lies on.
+fn edge_faces(fs: &[[usize; 4]; 6]) -> [[usize; 2]; 12] {
+    let mut edge_faces = [[0usize; 2]; 12];
+    let mut cnt = [0usize; 12];
+    for (fi, f) in fs.iter().enumerate() {
+        for j in 0..4 {
+            let e = edge_of(f[j], f[(j + 1) % 4]);
+            edge_faces[e][cnt[e]] = fi;
+            cnt[e] += 1;
+        }
+    }
+    edge_faces
+}
+
+fn build_case(case: usize, join: u8, fs: &[[usize; 4]; 6], edge_faces: &[[usize; 2]; 12]) -> Vec<Loop> {
     let inside = |c: usize| case >> c & 1 == 1;
     // next[edge] = the edge the directed contour goes to next (segments run exit -> entry,
     // reversed at the end so that triangles face outward).
     let mut next = [usize::MAX; 12];
     for (fi, f) in fs.iter().enumerate() {
         // Crossings in CCW order: (edge, is_exit) where exit = inside -> outside along CCW.
-        let mut cr: Vec<(usize, bool)> = Vec::new();
+        let mut cr = [(0usize, false); 4];
+        let mut n = 0;
         for j in 0..4 {
             let (a, b) = (f[j], f[(j + 1) % 4]);
             if inside(a) != inside(b) {
-                cr.push((edge_of(a, b), inside(a)));
+                cr[n] = (edge_of(a, b), inside(a));
+                n += 1;
             }
         }
-        let n = cr.len();
         let joined = n == 4 && join >> fi & 1 == 1;
         for i in 0..n {
             if cr[i].1 {
@@ -142,16 +163,7 @@ fn build_case(case: usize, join: u8) -> Vec<Loop> {
             }
         }
     }
-    // Face memberships of each edge, to decide fan versus centroid.
-    let mut edge_faces = [[0usize; 2]; 12];
-    let mut cnt = [0usize; 12];
-    for (fi, f) in fs.iter().enumerate() {
-        for j in 0..4 {
-            let e = edge_of(f[j], f[(j + 1) % 4]);
-            edge_faces[e][cnt[e]] = fi;
-            cnt[e] += 1;
-        }
-    }
+    // Face memberships of each edge (`edge_faces`) decide fan versus centroid.
     let mut seen = [false; 12];
     let mut loops = Vec::new();
     for start in 0..12 {
@@ -189,6 +201,7 @@ pub(crate) fn table() -> &'static Table {
     static T: OnceLock<Table> = OnceLock::new();
     T.get_or_init(|| {
         let fs = faces();
+        let ef = edge_faces(&fs);
         let mut loops = Vec::with_capacity(256 * 64);
         let mut ambiguous = Vec::with_capacity(256);
         for case in 0..256usize {
@@ -206,7 +219,7 @@ pub(crate) fn table() -> &'static Table {
                 if join & !amb_mask != 0 {
                     loops.push(Vec::new());
                 } else {
-                    loops.push(build_case(case, join));
+                    loops.push(build_case(case, join, &fs, &ef));
                 }
             }
             ambiguous.push(amb);
