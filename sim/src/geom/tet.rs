@@ -447,20 +447,25 @@ fn clip_faces(
         src[1] = x.v[i1];
         src[2] = x.v[i2];
         let mut len = 3usize;
-        let mut first = true;
+        if cut != 0 {
+            // the first cut: a triangle, with its distances from the table
+            let k = cut.trailing_zeros() as usize & 3;
+            cut &= cut - 1;
+            dist[0] = t[k][i0];
+            dist[1] = t[k][i1];
+            dist[2] = t[k][i2];
+            len = clip_len(src, &dist, 3, dst);
+            std::mem::swap(&mut src, &mut dst);
+            if len < 3 {
+                continue 'faces;
+            }
+        }
         while cut != 0 {
             let k = cut.trailing_zeros() as usize & 3;
             cut &= cut - 1;
-            if first {
-                dist[0] = t[k][i0];
-                dist[1] = t[k][i1];
-                dist[2] = t[k][i2];
-                first = false;
-            } else {
-                let (n, d) = (y.n[k], y.d[k]);
-                for (w, q) in dist.iter_mut().zip(src.iter()).take(len) {
-                    *w = n.dot(&q.coords) - d;
-                }
+            let (n, d) = (y.n[k], y.d[k]);
+            for (w, q) in dist.iter_mut().zip(src.iter()).take(len) {
+                *w = n.dot(&q.coords) - d;
             }
             len = clip8(src, &dist, len, dst);
             std::mem::swap(&mut src, &mut dst);
