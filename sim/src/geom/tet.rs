@@ -356,6 +356,17 @@ const CAP: usize = 8;
 /// dist ≤ 0 into `dst`; returns the new length (the same cyclic polygon, point for point).
 #[inline(always)]
 fn clip8(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
+    // the common lengths unrolled (the same loop with a constant bound)
+    match len {
+        3 => clip_len(src, dist, 3, dst),
+        4 => clip_len(src, dist, 4, dst),
+        5 => clip_len(src, dist, 5, dst),
+        _ => clip_len(src, dist, len, dst),
+    }
+}
+
+#[inline(always)]
+fn clip_len(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
     let len = len.min(CAP);
     if len == 0 {
         return 0;
@@ -436,20 +447,25 @@ fn clip_faces(
         src[1] = x.v[i1];
         src[2] = x.v[i2];
         let mut len = 3usize;
-        let mut first = true;
+        if cut != 0 {
+            // the first cut: a triangle, with its distances from the table
+            let k = cut.trailing_zeros() as usize & 3;
+            cut &= cut - 1;
+            dist[0] = t[k][i0];
+            dist[1] = t[k][i1];
+            dist[2] = t[k][i2];
+            len = clip_len(src, &dist, 3, dst);
+            std::mem::swap(&mut src, &mut dst);
+            if len < 3 {
+                continue 'faces;
+            }
+        }
         while cut != 0 {
             let k = cut.trailing_zeros() as usize & 3;
             cut &= cut - 1;
-            if first {
-                dist[0] = t[k][i0];
-                dist[1] = t[k][i1];
-                dist[2] = t[k][i2];
-                first = false;
-            } else {
-                let (n, d) = (y.n[k], y.d[k]);
-                for (w, q) in dist.iter_mut().zip(src.iter()).take(len) {
-                    *w = n.dot(&q.coords) - d;
-                }
+            let (n, d) = (y.n[k], y.d[k]);
+            for (w, q) in dist.iter_mut().zip(src.iter()).take(len) {
+                *w = n.dot(&q.coords) - d;
             }
             len = clip8(src, &dist, len, dst);
             std::mem::swap(&mut src, &mut dst);
@@ -512,7 +528,7 @@ pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
     let mut b_covered = 0u32;
     for (c, (nf, df)) in coplanar.iter_mut().zip(p.a.n.iter().zip(p.a.d)) {
         for (k, (n, d)) in p.b.n.iter().zip(p.b.d).enumerate() {
-            if nf.dot(n) > 1.0 - 1e-9 && (df - d).abs() <= tol_m {
+            if (df - d).abs() <= tol_m && nf.dot(n) > 1.0 - 1e-9 {
                 *c |= 1 << k;
             }
         }
