@@ -365,7 +365,7 @@ impl CacheCtx<'_> {
     /// cache (only where needed) or tight box (only where it may have left the inflated box,
     /// [`BoxRef`]) of body `i` at its current pose; true when the tight box left the inflated box.
     #[allow(clippy::too_many_arguments)]
-    #[inline]
+    #[inline(always)]
     fn body(
         &self,
         i: usize,
@@ -1665,6 +1665,16 @@ impl Model {
             tet: &self.tet,
         };
         let simd = crate::integrate::free4_available();
+        // the plates' planes for the reach masks (at most 8 walls are masked)
+        let planes: Vec<Option<(Point3<f64>, Vector3<f64>)>> = self
+            .walls
+            .iter()
+            .take(8)
+            .map(|w| match w.shape {
+                crate::wall::WallShape::Plane { point, normal } => Some((point, normal)),
+                crate::wall::WallShape::Cylinder { .. } => None,
+            })
+            .collect();
         // groups of four bodies: four free ones go through the lane kernel (the same bits as
         // `integrate_body`), any other group body by body
         let any_out = self.pool.install(|| {
@@ -1703,13 +1713,18 @@ impl Model {
                         let i = 4 * gi + l;
                         // the walls this block's sphere reaches (for the next wall pass)
                         let (x, r) = (b.position(), ctx.shapes[i].bounding_radius_m);
-                        *near = ctx.walls.iter().enumerate().fold(0u8, |m, (k, w)| {
-                            if k < 8 && !w.is_far(&x, r) {
-                                m | (1 << k)
-                            } else {
-                                m
+                        let mut m = 0u8;
+                        for (k, (w, pl)) in ctx.walls.iter().zip(&planes).enumerate() {
+                            // a plate's `is_far` with its plane at hand (the same arithmetic)
+                            let far = match pl {
+                                Some((p, n)) => n.dot(&(x - p)) > r,
+                                None => w.is_far(&x, r),
+                            };
+                            if !far {
+                                m |= 1 << k;
                             }
-                        });
+                        }
+                        *near = m;
                         // the watchdog's velocity test, here where the new velocity is at hand
                         let lim = 0.2 * ctx.shapes[i].bounding_radius_m;
                         let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
