@@ -464,8 +464,17 @@ fn clip_faces(
             let k = cut.trailing_zeros() as usize & 3;
             cut &= cut - 1;
             let (n, d) = (y.n[k], y.d[k]);
-            for (w, q) in dist.iter_mut().zip(src.iter()).take(len) {
-                *w = n.dot(&q.coords) - d;
+            let mut dists = |len: usize| {
+                for (w, q) in dist.iter_mut().zip(src.iter()).take(len) {
+                    *w = n.dot(&q.coords) - d;
+                }
+            };
+            // the common lengths unrolled (the same loop with a constant bound)
+            match len {
+                3 => dists(3),
+                4 => dists(4),
+                5 => dists(5),
+                _ => dists(len),
             }
             len = clip8(src, &dist, len, dst);
             std::mem::swap(&mut src, &mut dst);
