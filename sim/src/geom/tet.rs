@@ -231,7 +231,7 @@ fn gauss_pass(a: &TetRef, b: &TetRef, arc_a: &[Vector3<f64>; 6], arc_b: &[Vector
 /// (x·x′ + y·y′) + z·z′) and the same ordered comparisons, hence the same bits.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn gauss_pass_avx2(a: &TetRef, b: &TetRef, arc_a: &[Vector3<f64>; 6], arc_b: &[Vector3<f64>; 6]) -> u64 {
+unsafe fn gauss_pass_avx2(a: &TetRef, b: &TetRef, arc_b: &[Vector3<f64>; 6]) -> u64 {
     use std::arch::x86_64::*;
     // x, y and z of six vectors as two registers each
     type Lanes = [[__m256d; 2]; 3];
@@ -252,9 +252,14 @@ unsafe fn gauss_pass_avx2(a: &TetRef, b: &TetRef, arc_a: &[Vector3<f64>; 6], arc
         };
         [one(0), one(1)]
     }
-    let arcs = lanes(std::array::from_fn(|ia| &arc_a[ia]));
     let f1s = lanes(std::array::from_fn(|ia| &a.n[a.ef[ia].0 as usize & 3]));
     let f2s = lanes(std::array::from_fn(|ia| &a.n[a.ef[ia].1 as usize & 3]));
+    // arc_A,ia = n_f2 × n_f1 in lanes, nalgebra's cross product term for term
+    let cross = |u: usize, v: usize, h: usize| {
+        _mm256_sub_pd(_mm256_mul_pd(f2s[u][h], f1s[v][h]), _mm256_mul_pd(f2s[v][h], f1s[u][h]))
+    };
+    let arcs: Lanes =
+        [[cross(1, 2, 0), cross(1, 2, 1)], [cross(2, 0, 0), cross(2, 0, 1)], [cross(0, 1, 0), cross(0, 1, 1)]];
     // nb_arc_a[g] = n_B,g · arc_A,ia over ia
     let nb_arc_a = [dots(&arcs, &b.n[0]), dots(&arcs, &b.n[1]), dots(&arcs, &b.n[2]), dots(&arcs, &b.n[3])];
     let zero = _mm256_setzero_pd();
@@ -323,8 +328,7 @@ pub(super) fn sat<const WIDE: bool>(p: &TetPair, eps_m: f64, hint: &mut u32) -> 
     // bit 6·ia + ib: edge ia of A and edge ib of B span a face of the Minkowski difference
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `WIDE` is set only by `contact_avx2`, which runs where the CPU has AVX2.
-    let mut pass =
-        if WIDE { unsafe { gauss_pass_avx2(a, b, &arc_a, &arc_b) } } else { gauss_pass(a, b, &arc_a, &arc_b) };
+    let mut pass = if WIDE { unsafe { gauss_pass_avx2(a, b, &arc_b) } } else { gauss_pass(a, b, &arc_a, &arc_b) };
     #[cfg(not(target_arch = "x86_64"))]
     let mut pass = gauss_pass(a, b, &arc_a, &arc_b);
     while pass != 0 {
