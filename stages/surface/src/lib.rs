@@ -645,6 +645,67 @@ mod tests {
         }
     }
 
+    /// examples/pack.rs's generator, small: rough ellipsoidal grains in contact, some cut
+    /// by the volume border.
+    fn small_pack(n: usize, grains: usize, seed: u64) -> Volume<u32> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut labels = ndarray::Array3::<u32>::zeros((n, n, n));
+        let mut best = ndarray::Array3::<f32>::from_elem((n, n, n), 1.0);
+        let r_mean = (0.5 * (n * n * n) as f64 / grains as f64 * 3.0 / (4.0 * std::f64::consts::PI)).cbrt();
+        for g in 0..grains {
+            let r = r_mean * rng.gen_range(0.7..1.3);
+            let c: [f64; 3] = std::array::from_fn(|_| rng.gen_range(0.0..n as f64));
+            let ax: [f64; 3] = [1.0, rng.gen_range(0.7..1.0), rng.gen_range(0.55..0.9)];
+            let ph: [f64; 3] = std::array::from_fn(|_| rng.gen_range(0.0..6.3));
+            for ((z, y, x), l) in labels.indexed_iter_mut() {
+                let d = [x as f64 - c[0], y as f64 - c[1], z as f64 - c[2]];
+                let q = ((d[0] / ax[0]).powi(2) + (d[1] / ax[1]).powi(2) + (d[2] / ax[2]).powi(2)).sqrt();
+                let dir = |k: usize| d[k] / q.max(1e-9);
+                let rough = 1.0
+                    + 0.08 * ((3.0 * dir(0) / r + ph[0]).sin() * (2.0 * dir(1) / r + ph[1]).cos())
+                    + 0.05 * (4.0 * dir(2) / r + ph[2]).sin();
+                let s = (q / (r * rough)) as f32;
+                if s < 1.0 && s < best[[z, y, x]] {
+                    best[[z, y, x]] = s;
+                    *l = g as u32 + 1;
+                }
+            }
+        }
+        Volume::new(labels, bbm_volume::Spacing { x_um: 5.0, y_um: 4.0, z_um: 6.0 })
+    }
+
+    #[test]
+    fn row_walk_gives_the_edge_cache_walks_grain_surfaces_on_a_pack() {
+        // Every grain of a small pack (with and without volume matching, closed against the
+        // border or cut there, and one more smoothing): the same oriented triangles at the
+        // same positions, and the same figures (volume, area, iso-value, Euler
+        // characteristic, components, ...), whichever walk contours it.
+        let v = small_pack(34, 7, 11);
+        let base = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+        let variants = [
+            base,
+            SurfaceOptions { match_voxel_volume: false, ..base },
+            SurfaceOptions { close_border: false, ..base },
+            SurfaceOptions { sigma_vox: 1.2, ..base },
+        ];
+        let boxes = label_boxes(&v);
+        assert!(boxes.len() >= 5 && boxes.values().any(|b| b.lo.contains(&0)));
+        for opts in &variants {
+            for &l in boxes.keys() {
+                let rows = grain_surface(&v, l, opts).unwrap();
+                mc::FORCE_CACHED.with(|f| f.set(true));
+                let cached = grain_surface(&v, l, opts);
+                mc::FORCE_CACHED.with(|f| f.set(false));
+                let cached = cached.unwrap();
+                let what = format!("label {l}, {opts:?}");
+                mc::assert_same_surface(&rows.mesh, &cached.mesh, &what);
+                let figures = |g: &GrainSurface| GrainSurface { mesh: TriMesh::default(), ..g.clone() };
+                assert_eq!(figures(&rows), figures(&cached), "{what}");
+                assert!(rows.triangles > 100, "{what}");
+            }
+        }
+    }
+
     #[test]
     fn a_grain_surface_does_not_depend_on_the_grains_made_before_it_on_the_thread() {
         // The per-thread buffers keep the last grain's values outside the ranges a grain

@@ -96,11 +96,29 @@ pub(crate) struct Table {
     flat0: Vec<FlatCase>,
     /// `ambiguous` in fixed-size records.
     flat_ambiguous: Vec<([AmbiguousFace; 6], u8)>,
+    /// Per case: how far each of the row walk's eight edge counters moves past the cube
+    /// (1 where the counter's edge, [`COUNTER_EDGE`], is crossed).
+    advance: Vec<[u32; 8]>,
+}
+
+/// The row walk's edge counters (see [`contour_rows`]): cube edge `e` has its vertex id at
+/// counter `EDGE_COUNTER[e]`, plus one for the upper edge of a pair (5, 7, 9, 11) where the
+/// pair's lower edge (4, 6, 8, 10) is crossed too.
+const EDGE_COUNTER: [u8; 12] = [0, 1, 2, 3, 4, 4, 5, 5, 6, 6, 7, 7];
+/// The edge each counter moves past: x-edges 0-3 of the four corner rows, and the lower
+/// (x) edge of each y- and z-edge pair.
+const COUNTER_EDGE: [usize; 8] = [0, 1, 2, 3, 4, 6, 8, 10];
+
+/// Whether cube edge `e` is crossed in `case`.
+fn crossed(case: usize, e: usize) -> bool {
+    (case >> EDGES[e].0 & 1) != (case >> EDGES[e].1 & 1)
 }
 
 /// One entry of [`Table::loops`] without pointers: `n` loops, loop `i` has `lens[i]` edges
 /// (consecutive in `edges`) and is capped around a centroid iff bit `i` of `centre` is set;
-/// `na` is the case's number of ambiguous faces (set in [`Table::flat0`] only).
+/// `na` is the case's number of ambiguous faces (set in [`Table::flat0`] only). `codes[k]`
+/// locates the vertex of `edges[k]` in the row walk: counter `codes[k] & 7`, plus
+/// `codes[k] >> 3`.
 #[derive(Debug, Clone, Copy, Default)]
 struct FlatCase {
     n: u8,
@@ -108,9 +126,10 @@ struct FlatCase {
     lens: [u8; 4],
     centre: u8,
     edges: [u8; 12],
+    codes: [u8; 12],
 }
 
-fn flatten(loops: &[Loop]) -> FlatCase {
+fn flatten(loops: &[Loop], case: usize) -> FlatCase {
     let mut f = FlatCase { n: loops.len() as u8, ..FlatCase::default() };
     assert!(loops.len() <= 4, "a cube has at most four contour loops");
     let mut k = 0;
@@ -118,6 +137,11 @@ fn flatten(loops: &[Loop]) -> FlatCase {
         f.lens[i] = l.edges.len() as u8;
         f.centre |= u8::from(l.centre) << i;
         f.edges[k..k + l.edges.len()].copy_from_slice(&l.edges);
+        for (c, &e) in f.codes[k..k + l.edges.len()].iter_mut().zip(&l.edges) {
+            let e = e as usize;
+            let above = e >= 4 && e % 2 == 1 && crossed(case, e - 1);
+            *c = EDGE_COUNTER[e] | u8::from(above) << 3;
+        }
         k += l.edges.len();
     }
     f
@@ -224,7 +248,7 @@ pub(crate) fn table() -> &'static Table {
             }
             ambiguous.push(amb);
         }
-        let flat: Vec<FlatCase> = loops.iter().map(|l| flatten(l)).collect();
+        let flat: Vec<FlatCase> = loops.iter().enumerate().map(|(i, l)| flatten(l, i / 64)).collect();
         let flat0 = (0..256).map(|case| FlatCase { na: ambiguous[case].len() as u8, ..flat[case * 64] }).collect();
         let flat_ambiguous = ambiguous
             .iter()
@@ -234,7 +258,8 @@ pub(crate) fn table() -> &'static Table {
                 (f, a.len() as u8)
             })
             .collect();
-        Table { loops, ambiguous, flat, flat0, flat_ambiguous }
+        let advance = (0..256).map(|case| COUNTER_EDGE.map(|e| u32::from(crossed(case, e)))).collect();
+        Table { loops, ambiguous, flat, flat0, flat_ambiguous, advance }
     })
 }
 
@@ -519,12 +544,401 @@ struct WalkBuffers {
     base: u32,
     /// Union–find parents per vertex.
     parent: Vec<u32>,
+    /// The row walk's first vertex id of each (grid row, axis); never cleared (a stale
+    /// entry belongs to a row with no crossed edge of that axis and is never used for one).
+    rows: Vec<u32>,
 }
 
 thread_local! {
     static WALK: std::cell::Cell<WalkBuffers> = std::cell::Cell::new(WalkBuffers::default());
 }
 
+#[cfg(test)]
+thread_local! {
+    /// Tests: contour by the edge-cache walk on every grid (the reference for the row walk).
+    pub(crate) static FORCE_CACHED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+#[cfg(not(test))]
+struct NeverForced;
+#[cfg(not(test))]
+impl NeverForced {
+    #[inline(always)]
+    fn with(&self, f: impl FnOnce(&std::cell::Cell<bool>) -> bool) -> bool {
+        let _ = f;
+        false
+    }
+}
+#[cfg(not(test))]
+const FORCE_CACHED: NeverForced = NeverForced;
+
+/// Tests: the triangles of `mesh` as sets of vertex positions (bits), each rotated (keeping
+/// its orientation) to start at its smallest vertex, sorted: equal for two meshes iff they
+/// have the same oriented triangles, whatever their vertex numbering.
+#[cfg(test)]
+pub(crate) fn canonical_triangles(mesh: &TriMesh) -> Vec<[[u64; 3]; 3]> {
+    let mut out: Vec<[[u64; 3]; 3]> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let p = t.map(|v| mesh.vertices[v as usize].map(f64::to_bits));
+            let k = (0..3).min_by_key(|&k| p[k]).unwrap();
+            [p[k], p[(k + 1) % 3], p[(k + 2) % 3]]
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+/// Tests: `a` and `b` are the same surface up to vertex numbering: the same oriented
+/// triangles (as sets, and also one by one in order, at bit-identical positions) and the
+/// same number of vertices, none unused.
+#[cfg(test)]
+pub(crate) fn assert_same_surface(a: &TriMesh, b: &TriMesh, what: &str) {
+    assert_eq!(a.vertices.len(), b.vertices.len(), "{what}: vertex count");
+    assert_eq!(a.triangles.len(), b.triangles.len(), "{what}: triangle count");
+    for (k, (ta, tb)) in a.triangles.iter().zip(&b.triangles).enumerate() {
+        let pa = ta.map(|v| a.vertices[v as usize].map(f64::to_bits));
+        let pb = tb.map(|v| b.vertices[v as usize].map(f64::to_bits));
+        assert_eq!(pa, pb, "{what}: triangle {k}");
+    }
+    assert_eq!(canonical_triangles(a), canonical_triangles(b), "{what}: triangle sets");
+    for m in [a, b] {
+        let mut used = vec![false; m.vertices.len()];
+        m.triangles.iter().flatten().for_each(|&v| used[v as usize] = true);
+        assert!(used.iter().all(|&u| u), "{what}: an unused vertex");
+    }
+}
+
+/// The contour of the active cubes: by the row walk ([`contour_rows`]) where the field is
+/// outside on the grid's upper faces (x = nx - 1, y = ny - 1, z = nz - 1: always so for the
+/// padded grain boxes), else by the edge-cache walk ([`contour_cached`]). Both give the same
+/// triangles in the same order, at the same positions (so the same volume, area and
+/// components); only the vertex numbering differs.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn contour_impl<const VA: bool>(
+    field: &[f32],
+    inside: &[bool],
+    dims: [usize; 3],
+    cubes: &[(u32, u8)],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+    sources: Option<&mut VertexSources>,
+) -> (TriMesh, (f64, f64), usize) {
+    if upper_faces_outside(inside, dims) && !FORCE_CACHED.with(|f| f.get()) {
+        contour_rows::<VA>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, sources)
+    } else {
+        contour_cached::<VA>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, sources)
+    }
+}
+
+/// Whether no grid point on the faces x = nx - 1, y = ny - 1 and z = nz - 1 is inside: then
+/// every crossed grid edge is the x-, y- or z-edge at corner 0 (edges 0, 4, 8) of an active
+/// cube, which is what the row walk needs.
+fn upper_faces_outside(inside: &[bool], dims: [usize; 3]) -> bool {
+    let [nz, ny, nx] = dims;
+    if nz < 2 || ny < 2 || nx < 2 {
+        return true;
+    }
+    let plane = nx * ny;
+    let any = |s: &[bool]| s.iter().fold(false, |a, &v| a | v);
+    !(any(&inside[(nz - 1) * plane..nz * plane])
+        || (0..nz).any(|z| any(&inside[z * plane + (ny - 1) * nx..(z + 1) * plane]))
+        || (0..nz * ny).any(|r| inside[r * nx + nx - 1]))
+}
+
+/// The row walk (after Flying Edges: Schroeder, Maynard & Geveci 2015). Pass 1 makes every
+/// vertex once, cube row by cube row: the crossed x-edges of the row's lower grid row, then
+/// its crossed y-edges, then its z-edges, each in x order, so that the vertices of one grid
+/// row and axis have consecutive ids from `rows[3 * row + axis]`. Pass 2 walks the cubes in
+/// the same order as [`contour_cached`], keeping for its cube row eight counters (the next
+/// x-edge id of each of the four corner rows, and the next y- and z-edge id of the two
+/// corner rows that carry them): a cube's edge vertex is a counter, plus one for the upper
+/// edge of a pair whose lower edge is crossed too, and the counters move past the cube's
+/// crossed edges. No per-edge lookups, no cache. Every crossed grid edge is the corner-0
+/// edge of an active cube of its grid row, and every crossed edge of a cube row's corner
+/// rows is an edge of one of the row's active cubes, which is why the counters stay in step
+/// (given [`upper_faces_outside`]).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn contour_rows<const VA: bool>(
+    field: &[f32],
+    inside: &[bool],
+    dims: [usize; 3],
+    cubes: &[(u32, u8)],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+    mut sources: Option<&mut VertexSources>,
+) -> (TriMesh, (f64, f64), usize) {
+    let tab = table();
+    // Path halving.
+    #[inline(always)]
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            let q = p[p[x as usize] as usize];
+            p[x as usize] = q;
+            x = q;
+        }
+        x
+    }
+    let [nz, ny, nx] = dims;
+    let plane = nx * ny;
+    let mut mesh = TriMesh::default();
+    // About 1.4 vertices and 2.1 triangles per active cube on grain surfaces.
+    mesh.vertices.reserve(cubes.len() * 3 / 2 + 8);
+    mesh.triangles.reserve(cubes.len() * 9 / 4 + 8);
+    if let Some(src) = sources.as_deref_mut() {
+        src.edge.reserve(cubes.len() * 3 / 2 + 8);
+        src.grid.reserve(cubes.len() * 3 / 2 + 8);
+    }
+    let (hi, lo) = (iso + margin, iso - margin);
+    let _ = inside;
+    let mut wb = WALK.with(|c| c.take());
+    let mut rows = std::mem::take(&mut wb.rows);
+    if rows.len() < 3 * nz * ny {
+        rows.resize(3 * nz * ny, 0);
+    }
+    let mut parent = std::mem::take(&mut wb.parent);
+    parent.clear();
+    if VA {
+        parent.reserve(cubes.len() * 3 / 2 + 8);
+    }
+    // Pass 1: the vertices.
+    let mut i = 0;
+    while i < cubes.len() {
+        let lin0 = cubes[i].0 as usize;
+        let z = lin0 / plane;
+        let y = (lin0 - z * plane) / nx;
+        let row0 = z * plane + y * nx;
+        let mut j = i + 1;
+        while j < cubes.len() && (cubes[j].0 as usize) < row0 + nx {
+            j += 1;
+        }
+        let seg = &cubes[i..j];
+        i = j;
+        let row = z * ny + y;
+        // The crossed `axis`-edges at corner 0 of the segment's cubes (corner 0 against
+        // corner `bit`, `off` grid points along).
+        #[inline(always)]
+        #[allow(clippy::too_many_arguments)]
+        fn edges_of_axis(
+            seg: &[(u32, u8)],
+            axis: usize,
+            bit: u32,
+            off: usize,
+            field: &[f32],
+            gyz: [usize; 3],
+            [iso, hi, lo]: [f32; 3],
+            spacing_xyz: [f64; 3],
+            origin_xyz: [f64; 3],
+            vertices: &mut Vec<[f64; 3]>,
+            sources: &mut Option<&mut VertexSources>,
+        ) {
+            let [row0, y, z] = gyz;
+            for &(lin, case) in seg {
+                if (case ^ case >> bit) & 1 == 0 {
+                    continue;
+                }
+                let lin = lin as usize;
+                // The sign-clamped values of the edge's ends (one inside, one outside):
+                // clamped here, as only edge ends and ambiguous faces are read.
+                let (fa, fb) = (field[lin], field[lin + off]);
+                let (va, vb) = if case & 1 == 1 { (fa.max(hi), fb.min(lo)) } else { (fa.min(lo), fb.max(hi)) };
+                let t = ((iso - va) / (vb - va)).clamp(T_EPS, 1.0 - T_EPS);
+                // Grid indices fit in u32 (the cubes' linear indices do).
+                let g = [(lin - row0) as u32, y as u32, z as u32];
+                // The grid point plus t along the axis: the bits of the cached walk's
+                // `g + t·m` (m ∈ {0, 1}).
+                let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
+                p[axis] += t as f64;
+                vertices.push([
+                    origin_xyz[0] + p[0] * spacing_xyz[0],
+                    origin_xyz[1] + p[1] * spacing_xyz[1],
+                    origin_xyz[2] + p[2] * spacing_xyz[2],
+                ]);
+                if let Some(src) = sources.as_deref_mut() {
+                    src.edge.push((lin as u32, (lin + off) as u32));
+                    src.grid.push((g, axis as u8));
+                }
+            }
+        }
+        let gyz = [row0, y, z];
+        rows[3 * row] = mesh.vertices.len() as u32;
+        edges_of_axis(
+            seg,
+            0,
+            1,
+            1,
+            field,
+            gyz,
+            [iso, hi, lo],
+            spacing_xyz,
+            origin_xyz,
+            &mut mesh.vertices,
+            &mut sources,
+        );
+        rows[3 * row + 1] = mesh.vertices.len() as u32;
+        edges_of_axis(
+            seg,
+            1,
+            2,
+            nx,
+            field,
+            gyz,
+            [iso, hi, lo],
+            spacing_xyz,
+            origin_xyz,
+            &mut mesh.vertices,
+            &mut sources,
+        );
+        rows[3 * row + 2] = mesh.vertices.len() as u32;
+        edges_of_axis(
+            seg,
+            2,
+            4,
+            plane,
+            field,
+            gyz,
+            [iso, hi, lo],
+            spacing_xyz,
+            origin_xyz,
+            &mut mesh.vertices,
+            &mut sources,
+        );
+    }
+    if VA {
+        parent.extend(0..mesh.vertices.len() as u32);
+    }
+    // Pass 2: the triangles.
+    let coff: [usize; 8] = std::array::from_fn(|c| {
+        let o = corner_offset(c);
+        o[0] + o[1] * nx + o[2] * plane
+    });
+    let (mut v6, mut a2) = (0.0f64, 0.0f64);
+    let mut row0 = usize::MAX;
+    let mut ctr = [0u32; 8];
+    let mut ids_buf = [0u32; 12];
+    let mut pos = [[0.0f64; 3]; 13];
+    for &(lin, case) in cubes {
+        let lin = lin as usize;
+        if row0 == usize::MAX || lin - row0 >= nx {
+            let z = lin / plane;
+            let y = (lin - z * plane) / nx;
+            row0 = z * plane + y * nx;
+            // Rows (y, z), (y + 1, z), (y, z + 1), (y + 1, z + 1); those past the grid's
+            // upper faces are never read for a crossed edge.
+            let r = z * ny + y;
+            let at = |row: usize, axis: usize| rows.get(3 * row + axis).copied().unwrap_or(0);
+            ctr = [
+                at(r, 0),
+                at(r + 1, 0),
+                at(r + ny, 0),
+                at(r + ny + 1, 0),
+                at(r, 1),
+                at(r + ny, 1),
+                at(r, 2),
+                at(r + 1, 2),
+            ];
+        }
+        let case = case as usize;
+        let mut fc = &tab.flat0[case];
+        if fc.na > 0 {
+            let mut join = 0usize;
+            let (amb, na) = &tab.flat_ambiguous[case];
+            // The corners' sign-clamped values.
+            let c = &field[lin..lin + coff[7] + 1];
+            let (ci, co) = (|k: u8| c[coff[k as usize]].max(hi), |k: u8| c[coff[k as usize]].min(lo));
+            for &(fi, ins, outs) in &amb[..*na as usize] {
+                let a = (ci(ins[0]) - iso) * (ci(ins[1]) - iso);
+                let b = (co(outs[0]) - iso) * (co(outs[1]) - iso);
+                if a > b {
+                    join |= 1 << fi;
+                }
+            }
+            fc = &tab.flat[case * 64 + join];
+        }
+        let mut start = 0usize;
+        for li in 0..fc.n as usize {
+            let len = fc.lens[li] as usize;
+            let codes = &fc.codes[start..start + len];
+            start += len;
+            // `r` is the root of the loop's vertices' joined sets (none yet: NO_ROOT).
+            let mut r = NO_ROOT;
+            for ((&code, slot), pk) in codes.iter().zip(ids_buf.iter_mut()).zip(pos.iter_mut()) {
+                let id = ctr[(code & 7) as usize].wrapping_add(u32::from(code >> 3));
+                *slot = id;
+                if VA {
+                    *pk = mesh.vertices[id as usize];
+                    // A vertex hung straight under `r` (a root) is in its set already.
+                    if parent[id as usize] != r {
+                        let ri = find(&mut parent, id);
+                        if r == NO_ROOT {
+                            r = ri;
+                        } else if ri != r {
+                            let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
+                            parent[hi as usize] = lo;
+                            r = lo;
+                        }
+                    }
+                }
+            }
+            let ids = &ids_buf[..len];
+            if fc.centre >> li & 1 == 1 {
+                let mut cpos = [0.0; 3];
+                for &i in ids {
+                    let p = mesh.vertices[i as usize];
+                    for k in 0..3 {
+                        cpos[k] += p[k] / ids.len() as f64;
+                    }
+                }
+                let ci = mesh.vertices.len() as u32;
+                mesh.vertices.push(cpos);
+                if VA {
+                    // The centre joins its loop's component.
+                    parent.push(r);
+                }
+                if let Some(src) = sources.as_deref_mut() {
+                    src.edge.push((u32::MAX, src.loops.len() as u32));
+                    src.grid.push(([0; 3], 0));
+                    src.loops.push((src.ids.len() as u32, ids.len() as u32));
+                    src.ids.extend_from_slice(ids);
+                }
+                for j in 0..len {
+                    mesh.triangles.push([ci, ids[j], ids[(j + 1) % len]]);
+                }
+                if VA {
+                    // The loop closed: (c, p0, p1), ..., (c, p_last, p0).
+                    pos[len] = pos[0];
+                    fan_v6_a2(cpos, &pos[..len + 1], &mut v6, &mut a2);
+                }
+            } else {
+                for j in 1..len - 1 {
+                    mesh.triangles.push([ids[0], ids[j], ids[j + 1]]);
+                }
+                if VA {
+                    fan_v6_a2(pos[0], &pos[1..len], &mut v6, &mut a2);
+                }
+            }
+        }
+        let adv = &tab.advance[case];
+        for k in 0..8 {
+            ctr[k] = ctr[k].wrapping_add(adv[k]);
+        }
+    }
+    let components = if VA { (0..parent.len() as u32).filter(|&v| parent[v as usize] == v).count() } else { 0 };
+    wb.rows = rows;
+    wb.parent = parent;
+    WALK.with(|c| c.set(wb));
+    (mesh, (v6 / 6.0, 0.5 * a2), components)
+}
+
+/// The edge-cache walk: the contour of [`contour_rows`] for any grid (the same triangles,
+/// positions, volume, area and components; other vertex ids).
+///
 /// The cube walk. Per cube: the clamped corner values it needs (from a field clamped once,
 /// in one vectorised pass), the ambiguous-face decisions, then the case's loops from
 /// fixed-size records; each edge vertex is looked up in one flat per-slab cache at a
@@ -536,7 +950,7 @@ thread_local! {
 /// joined into components by a union–find.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn contour_impl<const VA: bool>(
+fn contour_cached<const VA: bool>(
     field: &[f32],
     inside: &[bool],
     dims: [usize; 3],
@@ -913,6 +1327,105 @@ mod tests {
         })
         .join()
         .unwrap();
+    }
+
+    /// Both walks on one grid: the same surface, volume, area and components, and the same
+    /// surface again after moving the vertices to other iso-values by their sources.
+    fn check_row_walk_against_edge_cache_walk(field: &[f32], dims: [usize; 3], iso: f32) {
+        let inside: Vec<bool> = field.iter().map(|&v| v > iso).collect();
+        assert!(upper_faces_outside(&inside, dims));
+        let cubes = active_cubes(&inside, dims);
+        let (sp, o) = ([1.5, 2.0, 2.5], [0.5, -1.0, 3.0]);
+        let mut ra = VertexSources::default();
+        let mut ca = VertexSources::default();
+        let r = contour_rows::<true>(field, &inside, dims, &cubes, iso, 0.02, sp, o, Some(&mut ra));
+        let c = contour_cached::<true>(field, &inside, dims, &cubes, iso, 0.02, sp, o, Some(&mut ca));
+        assert_same_surface(&r.0, &c.0, "contour");
+        assert_eq!((r.1 .0.to_bits(), r.1 .1.to_bits()), (c.1 .0.to_bits(), c.1 .1.to_bits()), "volume, area");
+        assert_eq!(r.2, c.2, "components");
+        assert_eq!(r.1, r.0.volume_area(), "volume and area summed in triangle order");
+        let plain = contour_rows::<false>(field, &inside, dims, &cubes, iso, 0.02, sp, o, None).0;
+        assert_eq!(plain, r.0, "with and without volume, area and components");
+        let (mut mr, mut mc) = (r.0, c.0);
+        for other in [iso - 0.04, iso + 0.03] {
+            reposition(&mut mr, &ra, field, &inside, dims, other, 0.02, sp, o);
+            reposition(&mut mc, &ca, field, &inside, dims, other, 0.02, sp, o);
+            assert_same_surface(&mr, &mc, "moved to another iso-value");
+        }
+    }
+
+    /// A random small label volume's indicator (a random box of random voxels, more likely
+    /// inside near its centre), zero on a one-voxel outer layer, with a random value in
+    /// [0, 1] kept on each side of 0.5: thin features and ambiguous faces everywhere.
+    fn random_grid(dims: [usize; 3], seed: u64) -> Vec<f32> {
+        let [nz, ny, nx] = dims;
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..nz * ny * nx)
+            .map(|i| {
+                let (z, y, x) = (i / (nx * ny), (i / nx) % ny, i % nx);
+                let (u, v) = (next(), next());
+                let edge = z == 0 || y == 0 || x == 0 || z == nz - 1 || y == ny - 1 || x == nx - 1;
+                let d = [(x, nx), (y, ny), (z, nz)]
+                    .iter()
+                    .map(|&(a, n)| (a as f64 / (n - 1) as f64 - 0.5).abs())
+                    .fold(0.0, f64::max);
+                let ins = !edge && u < 0.85 - 1.2 * d;
+                (if ins { 0.5 + 0.5 * v.max(1e-3) } else { 0.5 * v }) as f32
+            })
+            .collect()
+    }
+
+    #[test]
+    fn row_walk_gives_the_edge_cache_walks_triangles_on_random_label_grids() {
+        for seed in 0..12u64 {
+            let dims = [4 + seed as usize % 5, 3 + seed as usize % 4, 5 + (seed as usize * 7) % 6];
+            check_row_walk_against_edge_cache_walk(&random_grid(dims, seed), dims, 0.5);
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+        #[test]
+        fn row_walk_gives_the_edge_cache_walks_triangles_proptest(
+            nz in 3usize..9, ny in 3usize..9, nx in 3usize..11, seed in 0u64..1_000_000,
+        ) {
+            check_row_walk_against_edge_cache_walk(&random_grid([nz, ny, nx], seed), [nz, ny, nx], 0.5);
+        }
+    }
+
+    #[test]
+    fn row_walk_gives_the_edge_cache_walks_triangles_on_a_smooth_ball() {
+        let n = 15;
+        let field: Vec<f32> = (0..n * n * n)
+            .map(|i| {
+                let (z, y, x) = ((i / (n * n)) as f32, ((i / n) % n) as f32, (i % n) as f32);
+                let d = ((x - 7.2).powi(2) + (y - 6.6).powi(2) * 1.3 + (z - 7.0).powi(2)).sqrt();
+                (1.0 - d / 10.0).clamp(0.0, 1.0) + 0.04 * (x * 1.3 + y * 0.7).sin()
+            })
+            .collect();
+        check_row_walk_against_edge_cache_walk(&field, [n, n, n], 0.5);
+    }
+
+    #[test]
+    fn grids_inside_on_an_upper_face_take_the_edge_cache_walk() {
+        // Inside on the x = nx - 1 face: the row walk's edge counters would miss the y- and
+        // z-edges there, so contour_impl must not take it.
+        let dims = [5, 5, 5];
+        let field: Vec<f32> =
+            (0..125).map(|i| if i % 5 >= 2 && (i / 5) % 5 == 2 && i / 25 == 2 { 1.0 } else { 0.0 }).collect();
+        let inside: Vec<bool> = field.iter().map(|&v| v > 0.5).collect();
+        assert!(!upper_faces_outside(&inside, dims));
+        let cubes = active_cubes(&inside, dims);
+        let m = contour_active(&field, &inside, dims, &cubes, 0.5, 0.02, [1.0; 3], [0.0; 3]);
+        let c = contour_cached::<false>(&field, &inside, dims, &cubes, 0.5, 0.02, [1.0; 3], [0.0; 3], None).0;
+        assert_eq!(m, c);
+        assert!(!m.triangles.is_empty());
     }
 
     #[test]
