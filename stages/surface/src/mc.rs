@@ -336,11 +336,14 @@ pub fn active_cubes_in(
         for y in 0..ny - 1 {
             let r0 = z * plane + y * nx;
             let rows = [r0, r0 + nx, r0 + plane, r0 + plane + nx];
+            // The four corner rows' indices in `ext` (row r0 is z * ny + y).
+            let q0 = z * ny + y;
+            let qs = [q0, q0 + 1, q0 + ny, q0 + ny + 1];
             let (mut lo, mut hi) = (nx, 0);
             let (mut max_lo, mut min_hi) = (0, nx);
             let mut runs = 0;
-            for r in rows {
-                let (l, h) = ext[r / nx];
+            for q in qs {
+                let (l, h) = ext[q];
                 if l < h {
                     lo = lo.min(l);
                     hi = hi.max(h);
@@ -352,7 +355,7 @@ pub fn active_cubes_in(
             if lo >= hi {
                 continue;
             }
-            let one_run_each = runs == 4 && single.is_some_and(|s| rows.iter().all(|&r| s[r / nx]));
+            let one_run_each = runs == 4 && single.is_some_and(|s| qs.iter().all(|&q| s[q]));
             if one_run_each && max_lo < min_hi {
                 // Inside count of x: 0 below lo, 4 on [max_lo, min_hi), 0 from hi on, so the
                 // active cubes lie in [lo - 1, max_lo) and [min_hi - 1, hi): corner columns
@@ -821,18 +824,17 @@ fn contour_rows<const VA: bool>(
     let (mut v6, mut a2) = (0.0f64, 0.0f64);
     let mut row0 = usize::MAX;
     let mut ctr = [0u32; 8];
-    let mut ids_buf = [0u32; 12];
-    let mut pos = [[0.0f64; 3]; 13];
+    let mut ids_buf = [0u32; 13];
     for &(lin, case) in cubes {
         let lin = lin as usize;
         if row0 == usize::MAX || lin - row0 >= nx {
             let z = lin / plane;
             let y = (lin - z * plane) / nx;
             row0 = z * plane + y * nx;
-            // Rows (y, z), (y + 1, z), (y, z + 1), (y + 1, z + 1); those past the grid's
-            // upper faces are never read for a crossed edge.
+            // Rows (y, z), (y + 1, z), (y, z + 1), (y + 1, z + 1) (all in the grid, as
+            // y < ny - 1 and z < nz - 1; rows without crossed edges are never read for one).
             let r = z * ny + y;
-            let at = |row: usize, axis: usize| rows.get(3 * row + axis).copied().unwrap_or(0);
+            let at = |row: usize, axis: usize| rows[3 * row + axis];
             ctr = [
                 at(r, 0),
                 at(r + 1, 0),
@@ -868,11 +870,10 @@ fn contour_rows<const VA: bool>(
             start += len;
             // `r` is the root of the loop's vertices' joined sets (none yet: NO_ROOT).
             let mut r = NO_ROOT;
-            for ((&code, slot), pk) in codes.iter().zip(ids_buf.iter_mut()).zip(pos.iter_mut()) {
+            for (&code, slot) in codes.iter().zip(ids_buf.iter_mut()) {
                 let id = ctr[(code & 7) as usize].wrapping_add(u32::from(code >> 3));
                 *slot = id;
                 if VA {
-                    *pk = mesh.vertices[id as usize];
                     // A vertex hung straight under `r` (a root) is in its set already.
                     if parent[id as usize] != r {
                         let ri = find(&mut parent, id);
@@ -912,15 +913,16 @@ fn contour_rows<const VA: bool>(
                 }
                 if VA {
                     // The loop closed: (c, p0, p1), ..., (c, p_last, p0).
-                    pos[len] = pos[0];
-                    fan_v6_a2(cpos, &pos[..len + 1], &mut v6, &mut a2);
+                    ids_buf[len] = ids_buf[0];
+                    fan_v6_a2_ids(cpos, &mesh.vertices, &ids_buf[..len + 1], &mut v6, &mut a2);
                 }
             } else {
                 for j in 1..len - 1 {
                     mesh.triangles.push([ids[0], ids[j], ids[j + 1]]);
                 }
                 if VA {
-                    fan_v6_a2(pos[0], &pos[1..len], &mut v6, &mut a2);
+                    let v = &mesh.vertices;
+                    fan_v6_a2_ids(v[ids_buf[0] as usize], v, &ids_buf[1..len], &mut v6, &mut a2);
                 }
             }
         }
@@ -934,6 +936,21 @@ fn contour_rows<const VA: bool>(
     wb.parent = parent;
     WALK.with(|c| c.set(wb));
     (mesh, (v6 / 6.0, 0.5 * a2), components)
+}
+
+/// [`fan_v6_a2`] with the fan's points given by their ids in `v`: the same operations, so
+/// the same bits.
+#[inline(always)]
+fn fan_v6_a2_ids(a: [f64; 3], v: &[[f64; 3]], ids: &[u32], v6: &mut f64, a2: &mut f64) {
+    let sub = |p: [f64; 3]| [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let mut ub = sub(v[ids[0] as usize]);
+    for &i in &ids[1..] {
+        let uc = sub(v[i as usize]);
+        let n = [ub[1] * uc[2] - ub[2] * uc[1], ub[2] * uc[0] - ub[0] * uc[2], ub[0] * uc[1] - ub[1] * uc[0]];
+        *v6 += a[0] * n[0] + a[1] * n[1] + a[2] * n[2];
+        *a2 += (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        ub = uc;
+    }
 }
 
 /// The edge-cache walk: the contour of [`contour_rows`] for any grid (the same triangles,
