@@ -97,6 +97,22 @@ fn main() {
         }
         eprintln!("digest: {:016x}", h.finish());
     }
+    if std::env::var("BBM_GEOMETRY_DIGEST").is_ok() {
+        // The same without the vertex numbering: each triangle's three vertex positions
+        // (bits, in the triangle's order), in triangle order, and the grain's figures, to
+        // check that a change of the walk keeps the surfaces while renumbering vertices.
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for g in &ok {
+            for t in &g.mesh.triangles {
+                t.map(|v| g.mesh.vertices[v as usize].map(f64::to_bits)).hash(&mut h);
+            }
+            g.mesh.vertices.len().hash(&mut h);
+            [g.area_um2, g.enclosed_volume_um3, g.iso].map(f64::to_bits).hash(&mut h);
+            (g.euler_characteristic, g.components, g.watertight, g.manifold).hash(&mut h);
+        }
+        eprintln!("geometry digest: {:016x}", h.finish());
+    }
     if std::env::var("BBM_BALANCE").is_ok() {
         // How evenly the grains split over the threads (triangles as the proxy for work):
         // the largest grain's share, and the longest thread of the largest-first greedy
