@@ -61,6 +61,14 @@ pub struct GrainMeshReport {
     pub blocks_below_10deg: usize,
     /// Worst 6√2·V/l_max³ (1 = regular tetrahedron).
     pub min_volume_edge_ratio: f64,
+    /// Smallest and mean tetrahedron volume, µm³ (the smallest block sets the DEM time step).
+    #[serde(default)]
+    pub block_volume_min_um3: f64,
+    #[serde(default)]
+    pub block_volume_mean_um3: f64,
+    /// Messages about the blocks (e.g. a block far smaller than the rest, which sets dt).
+    #[serde(default)]
+    pub block_warnings: Vec<String>,
     /// What the mesher did: recovery rounds, Steiner points, perturbed vertices, ...
     pub mesher: serde_json::Value,
     /// Distributions: per-block minimum dihedral angle, volume/edge³, edge length / edge_um.

@@ -85,6 +85,25 @@ struct Grain {
     raw: Option<(TriMesh, f64)>,
 }
 
+/// Below this fraction of the mean block volume a block is flagged: an explicit DEM's time step
+/// scales with the smallest block (√(m/k) ∝ size, and the rotational limit faster still), so one
+/// such block can make the whole simulation several times longer (measured on the demo: a block of
+/// 1% of the mean, edges 20–48 µm at a 150 µm target, cut dt 3.4×; it comes from the remeshed
+/// surface: seeds 1–3 all keep it, `--surface-edge-um 110` instead of the default 127.5 removes it).
+const SMALL_BLOCK_FRACTION: f64 = 0.05;
+
+/// A warning when the grain's smallest block is under [`SMALL_BLOCK_FRACTION`] of the mean.
+fn small_block_warning(min_um3: f64, mean_um3: f64, edge_min_um: f64) -> Option<String> {
+    (mean_um3 > 0.0 && min_um3 < SMALL_BLOCK_FRACTION * mean_um3).then(|| {
+        format!(
+            "smallest block is {:.1}% of the mean block volume (shortest edge {edge_min_um:.1} um): it may set the \
+             simulator's time step for the whole model (bbm-simulate's summary names the block in dt_limit); a \
+             different --surface-edge-um may avoid it",
+            100.0 * min_um3 / mean_um3
+        )
+    })
+}
+
 fn surface_stats(m: &TriMesh, voxel_volume_um3: Option<f64>, warnings: Vec<String>) -> SurfaceStats {
     let topo = m.topology();
     let a = m.area();
@@ -457,6 +476,11 @@ fn run(args: Args) -> Result<()> {
             max_dihedral_deg: q.max_dihedral_deg,
             blocks_below_10deg: q.blocks_below_10deg,
             min_volume_edge_ratio: q.min_volume_edge_ratio,
+            block_volume_min_um3: q.block_volume_min_um3,
+            block_volume_mean_um3: q.block_volume_mean_um3,
+            block_warnings: small_block_warning(q.block_volume_min_um3, q.block_volume_mean_um3, q.edge_min_um)
+                .into_iter()
+                .collect(),
             mesher,
             histograms: serde_json::json!({
                 "min_dihedral_deg": q.min_dihedral_histogram,
@@ -510,6 +534,11 @@ fn run(args: Args) -> Result<()> {
     w("blocks.vtu", vtu.as_bytes())?;
     let mj = serde_json::to_string_pretty(&report)? + "\n";
     w("mesh.json", mj.as_bytes())?;
+    for g in &report.grains {
+        for msg in g.surface.warnings.iter().chain(&g.block_warnings) {
+            eprintln!("bbm-mesh: warning: grain {}: {msg}", g.label);
+        }
+    }
     if !args.quiet {
         eprintln!(
             "bbm-mesh: {} grains, {} blocks, {} bonds, min dihedral {:.1}°, union/surface volume {:.12}, {:.2} s -> {}",
@@ -530,5 +559,19 @@ fn main() {
     if let Err(e) = run(args) {
         eprintln!("bbm-mesh: error: {e:#}");
         std::process::exit(1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_block_of_one_percent_of_the_mean_is_flagged_and_an_even_mesh_is_not() {
+        // the demo's case: 1% of the mean volume, shortest edge 19.8 um
+        let w = small_block_warning(1.6e3, 1.5e5, 19.8).expect("flagged");
+        assert!(w.contains("1.1% of the mean") && w.contains("dt_limit"), "{w}");
+        assert_eq!(small_block_warning(0.2 * 1.5e5, 1.5e5, 60.0), None);
+        assert_eq!(small_block_warning(0.0, 0.0, 0.0), None, "no blocks, no warning");
     }
 }
