@@ -1206,7 +1206,8 @@ impl Model {
     /// whatever the thread count.
     pub fn compute_forces(&mut self) {
         let dt = self.dt_prev_s;
-        if self.keys.len() != self.contacts.len() || self.indexed_len != self.contacts.len() {
+        let nc = self.contacts.len();
+        if self.keys.len() != nc || self.indexed_len != nc || self.intact.len() != nc {
             // the contact list was edited (split pairs appended, or from outside)
             self.index_contacts();
         }
@@ -1238,9 +1239,12 @@ impl Model {
                 .zip(self.live.par_chunks_mut(CHUNK))
                 .zip(self.scatter.par_chunks_mut(CHUNK))
                 .zip(self.keys.par_chunks(CHUNK))
+                .zip(self.intact.par_chunks(CHUNK))
                 .enumerate()
-                .map(|(k, ((((cs, sts), lives), scs), kys))| {
+                .map(|(k, (((((cs, sts), lives), scs), kys), ints))| {
                     let mut sums = ChunkSums::default();
+                    #[cfg(not(target_arch = "x86_64"))]
+                    let _ = ints;
                     // intact bonds (always live): their whole bonded step first, four at a time
                     // (each reads only the poses and its own record, so the order is free); their
                     // energies and scatter records below, in contact order
@@ -1250,8 +1254,16 @@ impl Model {
                     if batch {
                         let (sel, out) = (&mut batched.0, &mut batched.1);
                         sel.clear();
-                        for (j, (c, &live)) in cs.iter().zip(lives.iter()).enumerate() {
-                            if live && c.bond.as_ref().is_some_and(|b| b.is_intact()) {
+                        // from the compact flags (kept in step with breaks and appended pairs), not
+                        // the ~650-byte records: reading one byte of each record was a cache miss
+                        // per contact, ~1/3 of this closure's time after fracture
+                        for (j, (&int, &live)) in ints.iter().zip(lives.iter()).enumerate() {
+                            debug_assert_eq!(
+                                int,
+                                cs[j].bond.as_ref().is_some_and(|b| b.is_intact()),
+                                "intact flags are stale"
+                            );
+                            if live && int {
                                 sel.push(j as u32);
                             }
                         }
