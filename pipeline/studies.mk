@@ -92,8 +92,12 @@ report:
 CURVES ?= $(BIN)/bbm-curves
 $(CURVES): tools ;
 SENS_BLOCKS ?= 600
-SENS_SCENE_ARGS ?= --density-scaling 1e4 --plate-speed-m-per-s 0.5 --settle-steps 100 --max-displacement-um 40 \
-	--history-every 10
+# Quasi-static: the paper's 0.035 m/s with density scaling 1e3 (the cube's peak is within 1.4% of 1e2
+# there, docs/results.md), to 50 µm with no force-drop stop. At the former 0.5 m/s and 1e4 (393 load
+# steps) the peaks were inertial: bond strengths 200 and 400 MPa gave the same 858 N, and the stiff
+# constant-kn plates' impact transient at 1–3 µm was their "peak" (2,183 and 4,653 N).
+SENS_SCENE_ARGS ?= --density-scaling 1e3 --plate-speed-m-per-s 0.035 --settle-steps 100 --max-displacement-um 50 \
+	--stop-fraction 0 --history-every 50
 SENS_PARAMS := bond-strength bond-kappa bond-modulus friction radius plate-kn
 SENS_bond-strength := 200 400
 SENS_bond-strength_FLAG := --bond-strength-mpa
