@@ -664,6 +664,17 @@ fn upper_faces_outside(inside: &[bool], dims: [usize; 3]) -> bool {
 /// edge of an active cube of its grid row, and every crossed edge of a cube row's corner
 /// rows is an edge of one of the row's active cubes, which is why the counters stay in step
 /// (given [`upper_faces_outside`]).
+/// Union–find root of `x` with path halving (both contour walks join vertices into components).
+#[inline(always)]
+fn find(p: &mut [u32], mut x: u32) -> u32 {
+    while p[x as usize] != x {
+        let q = p[p[x as usize] as usize];
+        p[x as usize] = q;
+        x = q;
+    }
+    x
+}
+
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn contour_rows<const VA: bool>(
@@ -678,16 +689,6 @@ fn contour_rows<const VA: bool>(
     mut sources: Option<&mut VertexSources>,
 ) -> (TriMesh, (f64, f64), usize) {
     let tab = table();
-    // Path halving.
-    #[inline(always)]
-    fn find(p: &mut [u32], mut x: u32) -> u32 {
-        while p[x as usize] != x {
-            let q = p[p[x as usize] as usize];
-            p[x as usize] = q;
-            x = q;
-        }
-        x
-    }
     let [nz, ny, nx] = dims;
     let plane = nx * ny;
     let mut mesh = TriMesh::default();
@@ -979,16 +980,6 @@ fn contour_cached<const VA: bool>(
     mut sources: Option<&mut VertexSources>,
 ) -> (TriMesh, (f64, f64), usize) {
     let tab = table();
-    // Path halving.
-    #[inline(always)]
-    fn find(p: &mut [u32], mut x: u32) -> u32 {
-        while p[x as usize] != x {
-            let q = p[p[x as usize] as usize];
-            p[x as usize] = q;
-            x = q;
-        }
-        x
-    }
     let [_, ny, nx] = dims;
     let plane = nx * ny;
     let mut mesh = TriMesh::default();
