@@ -213,7 +213,7 @@ const SCATTER_PACKED: bool = std::mem::offset_of!(Scatter, force_on_b) == 0
 /// added to `sums` in the order of [`bond_step`] / [`bond_step_linear`], the break recorded, and
 /// the scatter record (none where the kernel wrote it, [`SCATTER_PACKED`]).
 #[cfg(target_arch = "x86_64")]
-#[inline]
+#[inline(always)]
 fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut ChunkSums, index: usize) -> Option<Scatter> {
     if lob {
         if let Some(ev) = r.broke() {
@@ -1273,6 +1273,22 @@ impl Model {
                         // `cs`, and `kys` holds their pairs (valid body indices).
                         let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
                         unsafe { crate::bond::simd::step_bonds(cs, kys, sel, &pass, out, direct) };
+                        // a chunk of intact bonds only (an intact fragment: the usual case before
+                        // fracture): every contact is live and batched, so the walk below reduces
+                        // to the energy sums in contact order (the same additions, same order)
+                        if sel.len() == cs.len() {
+                            let base = k * CHUNK;
+                            sums.evaluated += cs.len() as u64;
+                            sums.hits.extend(base as u32..(base + cs.len()) as u32);
+                            sts.fill(3);
+                            for (j, (r, sc)) in out[..cs.len()].iter().zip(scs.iter_mut()).enumerate() {
+                                if let Some(x) = batched_bond_sums(r, lob, &mut sums, base + j) {
+                                    *sc = x;
+                                }
+                            }
+                            BATCH.with_borrow_mut(|b| *b = batched);
+                            return sums;
+                        }
                     }
                     #[cfg(target_arch = "x86_64")]
                     let mut next_batched = 0;

@@ -453,7 +453,6 @@ unsafe fn store4(dst: [*mut u8; 4], valid: usize, off: usize, r: [D; 4]) {
 /// The CPU must have AVX2 ([`available`]); every `sel` entry must index an intact bonded
 /// contact of `cs`, and `keys` must hold each contact's pair, valid body indices of `p`;
 /// `scatter`, if given, must point to one such record per contact of `cs`.
-#[target_feature(enable = "avx2")]
 pub(crate) unsafe fn step_bonds(
     cs: &mut [Contact],
     keys: &[(u32, u32)],
@@ -462,19 +461,21 @@ pub(crate) unsafe fn step_bonds(
     out: &mut Vec<BondOut>,
     scatter: Option<*mut u8>,
 ) {
-    let Some(&first) = sel.first() else { return };
-    if out.len() < sel.len() {
-        out.resize(sel.len(), BondOut::default());
+    if evex() {
+        step_bonds_evex(cs, keys, sel, p, out, scatter)
+    } else {
+        step_bonds_avx2(cs, keys, sel, p, out, scatter)
     }
-    // where the bond sits inside a contact record (the payload of `Some`)
-    let c0 = &cs[first as usize];
-    let bond_off = c0.bond.as_ref().expect("an intact bond") as *const Bond as usize - c0 as *const Contact as usize;
-    for (g, group) in sel.chunks(4).enumerate() {
-        let valid = group.len();
-        let last = valid - 1;
-        let js = [group[0], group[1.min(last)], group[2.min(last)], group[3.min(last)]];
-        group4(cs.as_mut_ptr(), bond_off, keys, js, valid, p, out.as_mut_ptr().add(4 * g), scatter);
-    }
+}
+
+/// Whether the kernel runs its AVX-512VL build (`BBM_NO_EVEX` set: the AVX2 build, for comparisons).
+fn evex() -> bool {
+    static EVEX: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *EVEX.get_or_init(|| {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::env::var_os("BBM_NO_EVEX").is_none()
+    })
 }
 
 #[inline]
@@ -483,308 +484,358 @@ unsafe fn idx4(v: [usize; 4], stride: usize) -> __m256i {
     _mm256_set_epi64x((v[3] * stride) as i64, (v[2] * stride) as i64, (v[1] * stride) as i64, (v[0] * stride) as i64)
 }
 
-#[inline]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn group4(
-    cp: *mut Contact,
-    bond_off: usize,
-    keys: &[(u32, u32)],
-    js: [u32; 4],
-    valid: usize,
-    p: &Pass,
-    out: *mut BondOut,
-    scatter: Option<*mut u8>,
-) {
-    // (plain array literals: `array::map` with closures is not inlined into the AVX2 code)
-    let ju = [js[0] as usize, js[1] as usize, js[2] as usize, js[3] as usize];
-    let ab = [keys[ju[0]], keys[ju[1]], keys[ju[2]], keys[ju[3]]];
-    let ia = [ab[0].0 as usize, ab[1].0 as usize, ab[2].0 as usize, ab[3].0 as usize];
-    let ib = [ab[0].1 as usize, ab[1].1 as usize, ab[2].1 as usize, ab[3].1 as usize];
-    let cbase = cp as *const u8;
-    let bbase = cbase.add(bond_off);
-    let ic = idx4(ju, std::mem::size_of::<Contact>());
-    let body = p.bodies.as_ptr() as *const u8;
-    let (xa_i, xb_i) = (idx4(ia, std::mem::size_of::<Body>()), idx4(ib, std::mem::size_of::<Body>()));
-    let rbase = p.rotm.as_ptr() as *const u8;
-    let (ra_i, rb_i) = (idx4(ia, std::mem::size_of::<Matrix3<f64>>()), idx4(ib, std::mem::size_of::<Matrix3<f64>>()));
-    let sbase = p.shapes.as_ptr() as *const u8;
-    let (sa_i, sb_i) = (idx4(ia, std::mem::size_of::<Shape>()), idx4(ib, std::mem::size_of::<Shape>()));
-    // destinations, lane by lane
-    let rec = [cp.add(ju[0]) as *mut u8, cp.add(ju[1]) as *mut u8, cp.add(ju[2]) as *mut u8, cp.add(ju[3]) as *mut u8];
-    let brec = [rec[0].add(bond_off), rec[1].add(bond_off), rec[2].add(bond_off), rec[3].add(bond_off)];
-    let last = valid - 1;
-    let orec = [
-        out as *mut u8,
-        out.add(1.min(last)) as *mut u8,
-        out.add(2.min(last)) as *mut u8,
-        out.add(3.min(last)) as *mut u8,
-    ];
-    // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes
-    let mat = |idx: __m256i| {
-        let e = |i: usize, j: usize| gather(rbase, (3 * j + i) * 8, idx);
-        [[e(0, 0), e(0, 1), e(0, 2)], [e(1, 0), e(1, 1), e(1, 2)], [e(2, 0), e(2, 1), e(2, 2)]]
-    };
-    let zero = _mm256_setzero_pd();
-    let one = splat(1.0);
-    let half = splat(0.5);
-
-    // ---- geometry (Bond::current_geometry_rm) ----
-    let xa = gather3(body, BODY_X, xa_i);
-    let xb = gather3(body, BODY_X, xb_i);
-    let (n, point) = {
-        let ra = mat(ra_i);
-        let rb = mat(rb_i);
-        let pa = vadd(matvec(&ra, gather3(bbase, B_PIA, ic)), xa);
-        let pb = vadd(matvec(&rb, gather3(bbase, B_PIB, ic)), xb);
-        let s = vadd(matvec(&ra, gather3(bbase, B_NIA, ic)), matvec(&rb, gather3(bbase, B_NIB, ic)));
-        (vdiv(s, sqrt(dot(s, s))), vscale(vadd(pa, pb), half))
-    };
-
-    // ---- kinematics (BondKinematics::from_motion) ----
-    let ra_arm = vsub(point, xa);
-    let rb_arm = vsub(point, xb);
-    let dt = splat(p.dt_s);
-    let (du, dth, phi) = {
-        let va = gather3(body, BODY_V, xa_i);
-        let vb = gather3(body, BODY_V, xb_i);
-        let wa = gather3(body, BODY_W, xa_i);
-        let wb = gather3(body, BODY_W, xb_i);
-        let ua = vadd(va, cross(wa, ra_arm));
-        let ub = vadd(vb, cross(wb, rb_arm));
-        (vscale(vsub(ub, ua), dt), vscale(vsub(wb, wa), dt), mul(mul(half, dot(vadd(wa, wb), n)), dt))
-    };
-    // small_sin_cos: the Taylor branch in lanes, the library call per lane outside its range
-    let (sn, co) = if mask_bits(lt(abs(phi), splat(1e-3))) == 0b1111 {
-        let p2 = mul(phi, phi);
-        let sn = mul(phi, sub(one, mul(mul(p2, splat(1.0 / 6.0)), sub(one, mul(p2, splat(1.0 / 20.0))))));
-        let co = sub(one, mul(mul(half, p2), sub(one, mul(p2, splat(1.0 / 12.0)))));
-        (sn, co)
-    } else {
-        let ph = lanes(phi);
-        let sc = ph.map(small_sin_cos);
-        (_mm256_setr_pd(sc[0].0, sc[1].0, sc[2].0, sc[3].0), _mm256_setr_pd(sc[0].1, sc[1].1, sc[2].1, sc[3].1))
-    };
-    let phi_zero = eq(phi, zero);
-
-    // ---- the bond law (Bond::update, intact) ----
-    let du_n = dot(n, du);
-    let du_s = vsub(du, vscale(n, du_n));
-    let kn = gather(bbase, B_KN, ic);
-    let ks = gather(bbase, B_KS, ic);
-    let kt = gather(bbase, B_KT, ic);
-    let kb = gather(bbase, B_KB, ic);
-    let (fnorm, sf, mt, bm, tension, broke, released, bond_strain) = {
-        let n_old = gather3(bbase, B_STATE, ic);
-        let mut sf = gather3(bbase, B_SHEAR, ic);
-        let mut bm = gather3(bbase, B_BEND, ic);
-        let k = cross(n_old, n);
-        let c = dot(n_old, n);
-        let tilt = and(gt(dot(k, k), zero), gt(c, splat(-0.5)));
-        let inv = div(one, add(one, c));
-        let tilted = |v: V3| vadd(vadd(vscale(v, c), cross(k, v)), vscale(k, mul(dot(k, v), inv)));
-        sf = vsel(tilt, tilted(sf), sf);
-        bm = vsel(tilt, tilted(bm), bm);
-        let twirled = |v: V3| vadd(vscale(v, co), vscale(cross(n, v), sn));
-        sf = vsel(phi_zero, sf, twirled(sf));
-        bm = vsel(phi_zero, bm, twirled(bm));
-        sf = vsub(sf, vscale(n, dot(n, sf)));
-        bm = vsub(bm, vscale(n, dot(n, bm)));
-        let dth_t = dot(n, dth);
-        let dth_b = vsub(dth, vscale(n, dth_t));
-        let fnorm = sub(gather(bbase, B_FNORM, ic), mul(kn, du_n));
-        sf = vsub(sf, vscale(du_s, ks));
-        let mt = sub(gather(bbase, B_TWIST, ic), mul(kt, dth_t));
-        bm = vsub(bm, vscale(dth_b, kb));
-        let inv_area = gather(bbase, B_INV_AREA, ic);
-        let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), gather(bbase, B_R_OVER_I, ic)));
-        let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), gather(bbase, B_R_OVER_J, ic)));
-        let tensile = gather(bbase, B_TENSILE, ic);
-        let tension = gt(sigma, tensile);
-        let shear = andnot(tension, gt(tau, gather(bbase, B_SHEAR_STRENGTH, ic)));
-        let broke = or(tension, shear);
-        let h = [
-            gather(bbase, B_HALF_INV_K, ic),
-            gather(bbase, B_HALF_INV_K + 8, ic),
-            gather(bbase, B_HALF_INV_K + 16, ic),
-            gather(bbase, B_HALF_INV_K + 24, ic),
-        ];
-        let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
-            add(
-                add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),
-                mul(dot(bm, bm), h[3]),
-            )
-        };
-        let released = strain(fnorm, sf, mt, bm);
-        let (fnorm, sf, mt, bm, bond_strain) = if mask_bits(broke) == 0 {
-            (fnorm, sf, mt, bm, released) // no break (the usual case): the selects would keep all
-        } else {
-            let fnorm = sel(broke, zero, fnorm);
-            let sf = vsel(broke, vzero(), sf);
-            let mt = sel(broke, zero, mt);
-            let bm = vsel(broke, vzero(), bm);
-            (fnorm, sf, mt, bm, strain(fnorm, sf, mt, bm))
-        };
-        // the bond's state block: normal, normal force, shear force, twist, bending, tensile strength
-        store4(brec, valid, B_STATE, [n.x, n.y, n.z, fnorm]);
-        store4(brec, valid, B_SHEAR, [sf.x, sf.y, sf.z, mt]);
-        store4(brec, valid, B_BEND, [bm.x, bm.y, bm.z, tensile]);
-        (fnorm, sf, mt, bm, tension, broke, released, bond_strain)
-    };
-    let broke_bits = mask_bits(broke);
-
-    // ---- forces on B, torques (bond_step / bond_step_linear) ----
-    let mut f = vadd(vscale(n, fnorm), sf);
-    let m = vadd(vscale(n, mt), bm);
-    let mut torque_b = vadd(cross(rb_arm, f), m);
-    let mut torque_a = vsub(vneg(cross(ra_arm, f)), m);
-    let k_rot = fmax(kt, kb);
-    let (mut kn_all, mut ks_all) = (kn, ks);
-    let (mut slip_out, mut residual_out, mut strain_out) = (zero, zero, zero);
-
-    // ---- the linear part in parallel on the bonded face (contact::linear_update) ----
-    let mut was = [false; 4];
-    if let Some(lp) = p.lob {
-        was = [flag(rec[0], L_ACTIVE), flag(rec[1], L_ACTIVE), flag(rec[2], L_ACTIVE), flag(rec[3], L_ACTIVE)];
-        let slip0 =
-            [flag(rec[0], L_SLIPPING), flag(rec[1], L_SLIPPING), flag(rec[2], L_SLIPPING), flag(rec[3], L_SLIPPING)];
-        let active = _mm256_castsi256_pd(_mm256_set_epi64x(m64(was[3]), m64(was[2]), m64(was[1]), m64(was[0])));
-        let old_slipping = _mm256_set_epi64x(m64(slip0[3]), m64(slip0[2]), m64(slip0[1]), m64(slip0[0]));
-        let depth = sub(gather(cbase, L_OVERLAP, ic), du_n);
-        let pos = gt(depth, zero);
-        let face = gather(bbase, B_FACE, ic);
-        let kl =
-            div(mul(face, splat(lp.modulus_pa)), add(gather(sbase, SHAPE_ENC, sa_i), gather(sbase, SHAPE_ENC, sb_i)));
-        let ksl = div(kl, splat(lp.stiffness_ratio));
-        // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
-        let l_s = gather3(cbase, L_SHEAR, ic);
-        let s_rot = {
-            let l_n = gather3(cbase, L_NORMAL, ic);
-            let k2 = cross(l_n, n);
-            let c2 = dot(l_n, n);
-            let minimal = vadd(vadd(vscale(l_s, c2), cross(k2, l_s)), vscale(k2, div(dot(k2, l_s), add(one, c2))));
-            let s1 = vsel(le(c2, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
-            let about = vadd(vadd(vscale(s1, co), vscale(cross(n, s1), sn)), vscale(n, mul(dot(n, s1), sub(one, co))));
-            let s2 = vsel(phi_zero, s1, about);
-            vsel(active, vsub(s2, vscale(n, dot(n, s2))), vzero())
-        };
-        let n_force = max0(mul(kl, depth));
-        let trial = vsub(s_rot, vscale(du_s, ksl));
-        let limit = mul(splat(lp.friction), n_force);
-        let tn = sqrt(dot(trial, trial));
-        let slipping = gt(tn, limit);
-        let s_new = vsel(slipping, vsel(gt(tn, zero), vscale(trial, div(limit, tn)), trial), trial);
-        let slips = and(slipping, gt(ksl, zero));
-        // (no lane slipping, the usual case: both are zero, as the selects would give)
-        let (du_slip, slip_j) = if mask_bits(slips) == 0 {
-            (vzero(), zero)
-        } else {
-            let du_slip = vsel(slips, vadd(du_s, vdiv(vsub(s_new, s_rot), ksl)), vzero());
-            (du_slip, sel(slips, max0(mul(splat(-0.5), dot(vadd(s_rot, s_new), du_slip))), zero))
-        };
-        let elastic = vsub(du_s, du_slip);
-        let l_fnorm = gather(cbase, L_FNORM, ic);
-        let l_energy = gather(cbase, L_ENERGY, ic);
-        let e_kept = sub(
-            sub(l_energy, mul(mul(half, add(l_fnorm, n_force)), du_n)),
-            mul(half, dot(vadd(s_rot, s_new), elastic)),
-        );
-        let e_fresh = sub(mul(mul(half, n_force), max0(depth)), mul(half, dot(s_new, elastic)));
-        let energy = sel(active, e_kept, e_fresh);
-        let fl = vadd(vscale(n, n_force), s_new);
-        f = vsel(pos, vadd(f, fl), f);
-        torque_b = vsel(pos, vadd(torque_b, cross(rb_arm, fl)), torque_b);
-        torque_a = vsel(pos, vsub(torque_a, cross(ra_arm, fl)), torque_a);
-        kn_all = sel(pos, add(kn, kl), kn);
-        ks_all = sel(pos, add(ks, ksl), ks);
-        slip_out = sel(pos, slip_j, zero);
-        residual_out = andnot(pos, and(active, l_energy));
-        strain_out = sel(pos, energy, zero);
-        // the new linear state: updated where the face is compressed; else deactivated (an active
-        // one reset to the defaults) with the bond's normal, point and the face's overlap
-        let kept = |v: D| sel(pos, zero, andnot(active, v)); // closed: 0 if it was active, else as it was
-        let area = sel(pos, face, kept(gather(cbase, L_AREA, ic)));
-        let lkn = sel(pos, kl, kept(gather(cbase, L_KN, ic)));
-        let lks = sel(pos, ksl, kept(gather(cbase, L_KS, ic)));
-        let lfn = sel(pos, n_force, kept(l_fnorm));
-        let lsf = V3 {
-            x: sel(pos, s_new.x, kept(l_s.x)),
-            y: sel(pos, s_new.y, kept(l_s.y)),
-            z: sel(pos, s_new.z, kept(l_s.z)),
-        };
-        let len = sel(pos, energy, kept(l_energy));
-        // flags word: active (byte 0) = compressed, slipping (byte 1)
-        let posi = _mm256_castpd_si256(pos);
-        let slip_i = _mm256_or_si256(
-            _mm256_and_si256(posi, _mm256_castpd_si256(slipping)),
-            _mm256_andnot_si256(posi, _mm256_andnot_si256(_mm256_castpd_si256(active), old_slipping)),
-        );
-        let word = _mm256_or_si256(
-            _mm256_and_si256(posi, _mm256_set1_epi64x(1)),
-            _mm256_and_si256(slip_i, _mm256_set1_epi64x(1 << 8)),
-        );
-        store4(rec, valid, L_NORMAL, [n.x, n.y, n.z, point.x]);
-        store4(rec, valid, L_NORMAL + 32, [point.y, point.z, area, depth]);
-        store4(rec, valid, L_NORMAL + 64, [lkn, lks, lfn, lsf.x]);
-        store4(rec, valid, L_NORMAL + 96, [lsf.y, lsf.z, len, _mm256_castsi256_pd(word)]);
-    }
-    let kmax = fmax(kn_all, ks_all);
-    let k_tr = gersh(n, kn_all, ks_all);
-    let k_rot_a = rot_k(ra_arm, kmax, gather(sbase, SHAPE_BOUND, sa_i), k_rot);
-    let k_rot_b = rot_k(rb_arm, kmax, gather(sbase, SHAPE_BOUND, sb_i), k_rot);
-
-    // ---- the scatter values and energy terms ----
-    let mode = sel(tension, one, sel(broke, splat(2.0), zero));
-    // the scatter values straight into the model's scatter records where their layout allows
-    // (18 consecutive f64, `SCATTER_BYTES` each), else into `out`
-    let (srec, soff) = match scatter {
-        Some(b) => (
-            [
-                b.add(ju[0] * SCATTER_BYTES),
-                b.add(ju[1] * SCATTER_BYTES),
-                b.add(ju[2] * SCATTER_BYTES),
-                b.add(ju[3] * SCATTER_BYTES),
-            ],
-            0,
-        ),
-        None => (orec, 0),
-    };
-    store4(srec, valid, soff, [f.x, f.y, f.z, torque_a.x]);
-    store4(srec, valid, soff + 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
-    store4(srec, valid, soff + 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
-    store4(srec, valid, soff + 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
-    let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
-    for l in 0..valid {
-        _mm_storeu_pd(srec[l].add(soff + 128) as *mut f64, _mm256_castpd256_pd128(t[l]));
-        _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
-    }
-    store4(orec, valid, 160, [strain_out, bond_strain, released, point.x]);
-    store4(orec, valid, 192, [point.y, point.z, mode, zero]);
-    // the contact record's force on B (3 words), lane by lane
-    let fl = transpose([f.x, f.y, f.z, zero]);
-    for l in 0..valid {
-        let d = rec[l].add(C_OUT_FORCE) as *mut f64;
-        _mm_storeu_pd(d, _mm256_castpd256_pd128(fl[l]));
-        _mm_store_sd(d.add(2), _mm256_extractf128_pd::<1>(fl[l]));
-    }
-    // rare, per lane: breaks, and without the linear part an active linear state to close
-    for l in 0..valid {
-        let o = &mut *out.add(l);
-        o.residual_first = false;
-        let c = &mut *cp.add(ju[l]);
-        if p.lob.is_none() && c.linear.active {
-            o.residual_first = true;
-            o.residual_first_j = c.linear.deactivate();
-        }
-        if broke_bits & (1 << l) != 0 {
-            let bond = c.bond.as_mut().expect("an intact bond");
-            bond.broken = o.broke().map(|e| e.mode);
-            if p.lob.is_some() {
-                c.fresh_break = !was[l];
-            } else {
-                c.fresh_break = true;
-                c.out = Default::default();
+/// The kernel ([`step_bonds`]) and its group of four, compiled for the target features `$feat`:
+/// the same source (hence the same IEEE operations per lane, the same bits) for plain AVX2 and
+/// for AVX-512VL, where the 256-bit operations may use 32 vector registers (EVEX encoding)
+/// instead of 16 and the straight-line kernel spills far less.
+macro_rules! kernel {
+    ($step:ident, $group:ident, $feat:literal) => {
+        #[target_feature(enable = $feat)]
+        unsafe fn $step(
+            cs: &mut [Contact],
+            keys: &[(u32, u32)],
+            sel: &[u32],
+            p: &Pass,
+            out: &mut Vec<BondOut>,
+            scatter: Option<*mut u8>,
+        ) {
+            let Some(&first) = sel.first() else { return };
+            if out.len() < sel.len() {
+                out.resize(sel.len(), BondOut::default());
+            }
+            // where the bond sits inside a contact record (the payload of `Some`)
+            let c0 = &cs[first as usize];
+            let bond_off =
+                c0.bond.as_ref().expect("an intact bond") as *const Bond as usize - c0 as *const Contact as usize;
+            for (g, group) in sel.chunks(4).enumerate() {
+                let valid = group.len();
+                let last = valid - 1;
+                let js = [group[0], group[1.min(last)], group[2.min(last)], group[3.min(last)]];
+                $group(cs.as_mut_ptr(), bond_off, keys, js, valid, p, out.as_mut_ptr().add(4 * g), scatter);
             }
         }
-    }
+
+        #[inline]
+        #[target_feature(enable = $feat)]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn $group(
+            cp: *mut Contact,
+            bond_off: usize,
+            keys: &[(u32, u32)],
+            js: [u32; 4],
+            valid: usize,
+            p: &Pass,
+            out: *mut BondOut,
+            scatter: Option<*mut u8>,
+        ) {
+            // (plain array literals: `array::map` with closures is not inlined into the AVX2 code)
+            let ju = [js[0] as usize, js[1] as usize, js[2] as usize, js[3] as usize];
+            let ab = [keys[ju[0]], keys[ju[1]], keys[ju[2]], keys[ju[3]]];
+            let ia = [ab[0].0 as usize, ab[1].0 as usize, ab[2].0 as usize, ab[3].0 as usize];
+            let ib = [ab[0].1 as usize, ab[1].1 as usize, ab[2].1 as usize, ab[3].1 as usize];
+            let cbase = cp as *const u8;
+            let bbase = cbase.add(bond_off);
+            let ic = idx4(ju, std::mem::size_of::<Contact>());
+            let body = p.bodies.as_ptr() as *const u8;
+            let (xa_i, xb_i) = (idx4(ia, std::mem::size_of::<Body>()), idx4(ib, std::mem::size_of::<Body>()));
+            let rbase = p.rotm.as_ptr() as *const u8;
+            let (ra_i, rb_i) =
+                (idx4(ia, std::mem::size_of::<Matrix3<f64>>()), idx4(ib, std::mem::size_of::<Matrix3<f64>>()));
+            let sbase = p.shapes.as_ptr() as *const u8;
+            let (sa_i, sb_i) = (idx4(ia, std::mem::size_of::<Shape>()), idx4(ib, std::mem::size_of::<Shape>()));
+            // destinations, lane by lane
+            let rec = [
+                cp.add(ju[0]) as *mut u8,
+                cp.add(ju[1]) as *mut u8,
+                cp.add(ju[2]) as *mut u8,
+                cp.add(ju[3]) as *mut u8,
+            ];
+            let brec = [rec[0].add(bond_off), rec[1].add(bond_off), rec[2].add(bond_off), rec[3].add(bond_off)];
+            let last = valid - 1;
+            let orec = [
+                out as *mut u8,
+                out.add(1.min(last)) as *mut u8,
+                out.add(2.min(last)) as *mut u8,
+                out.add(3.min(last)) as *mut u8,
+            ];
+            // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes
+            let mat = |idx: __m256i| {
+                let e = |i: usize, j: usize| gather(rbase, (3 * j + i) * 8, idx);
+                [[e(0, 0), e(0, 1), e(0, 2)], [e(1, 0), e(1, 1), e(1, 2)], [e(2, 0), e(2, 1), e(2, 2)]]
+            };
+            let zero = _mm256_setzero_pd();
+            let one = splat(1.0);
+            let half = splat(0.5);
+
+            // ---- geometry (Bond::current_geometry_rm) ----
+            let xa = gather3(body, BODY_X, xa_i);
+            let xb = gather3(body, BODY_X, xb_i);
+            let (n, point) = {
+                let ra = mat(ra_i);
+                let rb = mat(rb_i);
+                let pa = vadd(matvec(&ra, gather3(bbase, B_PIA, ic)), xa);
+                let pb = vadd(matvec(&rb, gather3(bbase, B_PIB, ic)), xb);
+                let s = vadd(matvec(&ra, gather3(bbase, B_NIA, ic)), matvec(&rb, gather3(bbase, B_NIB, ic)));
+                (vdiv(s, sqrt(dot(s, s))), vscale(vadd(pa, pb), half))
+            };
+
+            // ---- kinematics (BondKinematics::from_motion) ----
+            let ra_arm = vsub(point, xa);
+            let rb_arm = vsub(point, xb);
+            let dt = splat(p.dt_s);
+            let (du, dth, phi) = {
+                let va = gather3(body, BODY_V, xa_i);
+                let vb = gather3(body, BODY_V, xb_i);
+                let wa = gather3(body, BODY_W, xa_i);
+                let wb = gather3(body, BODY_W, xb_i);
+                let ua = vadd(va, cross(wa, ra_arm));
+                let ub = vadd(vb, cross(wb, rb_arm));
+                (vscale(vsub(ub, ua), dt), vscale(vsub(wb, wa), dt), mul(mul(half, dot(vadd(wa, wb), n)), dt))
+            };
+            // small_sin_cos: the Taylor branch in lanes, the library call per lane outside its range
+            let (sn, co) = if mask_bits(lt(abs(phi), splat(1e-3))) == 0b1111 {
+                let p2 = mul(phi, phi);
+                let sn = mul(phi, sub(one, mul(mul(p2, splat(1.0 / 6.0)), sub(one, mul(p2, splat(1.0 / 20.0))))));
+                let co = sub(one, mul(mul(half, p2), sub(one, mul(p2, splat(1.0 / 12.0)))));
+                (sn, co)
+            } else {
+                let ph = lanes(phi);
+                let sc = ph.map(small_sin_cos);
+                (_mm256_setr_pd(sc[0].0, sc[1].0, sc[2].0, sc[3].0), _mm256_setr_pd(sc[0].1, sc[1].1, sc[2].1, sc[3].1))
+            };
+            let phi_zero = eq(phi, zero);
+
+            // ---- the bond law (Bond::update, intact) ----
+            let du_n = dot(n, du);
+            let du_s = vsub(du, vscale(n, du_n));
+            let kn = gather(bbase, B_KN, ic);
+            let ks = gather(bbase, B_KS, ic);
+            let kt = gather(bbase, B_KT, ic);
+            let kb = gather(bbase, B_KB, ic);
+            let (fnorm, sf, mt, bm, tension, broke, released, bond_strain) = {
+                let n_old = gather3(bbase, B_STATE, ic);
+                let mut sf = gather3(bbase, B_SHEAR, ic);
+                let mut bm = gather3(bbase, B_BEND, ic);
+                let k = cross(n_old, n);
+                let c = dot(n_old, n);
+                let tilt = and(gt(dot(k, k), zero), gt(c, splat(-0.5)));
+                let inv = div(one, add(one, c));
+                let tilted = |v: V3| vadd(vadd(vscale(v, c), cross(k, v)), vscale(k, mul(dot(k, v), inv)));
+                sf = vsel(tilt, tilted(sf), sf);
+                bm = vsel(tilt, tilted(bm), bm);
+                let twirled = |v: V3| vadd(vscale(v, co), vscale(cross(n, v), sn));
+                sf = vsel(phi_zero, sf, twirled(sf));
+                bm = vsel(phi_zero, bm, twirled(bm));
+                sf = vsub(sf, vscale(n, dot(n, sf)));
+                bm = vsub(bm, vscale(n, dot(n, bm)));
+                let dth_t = dot(n, dth);
+                let dth_b = vsub(dth, vscale(n, dth_t));
+                let fnorm = sub(gather(bbase, B_FNORM, ic), mul(kn, du_n));
+                sf = vsub(sf, vscale(du_s, ks));
+                let mt = sub(gather(bbase, B_TWIST, ic), mul(kt, dth_t));
+                bm = vsub(bm, vscale(dth_b, kb));
+                let inv_area = gather(bbase, B_INV_AREA, ic);
+                let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), gather(bbase, B_R_OVER_I, ic)));
+                let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), gather(bbase, B_R_OVER_J, ic)));
+                let tensile = gather(bbase, B_TENSILE, ic);
+                let tension = gt(sigma, tensile);
+                let shear = andnot(tension, gt(tau, gather(bbase, B_SHEAR_STRENGTH, ic)));
+                let broke = or(tension, shear);
+                let h = [
+                    gather(bbase, B_HALF_INV_K, ic),
+                    gather(bbase, B_HALF_INV_K + 8, ic),
+                    gather(bbase, B_HALF_INV_K + 16, ic),
+                    gather(bbase, B_HALF_INV_K + 24, ic),
+                ];
+                let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
+                    add(
+                        add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),
+                        mul(dot(bm, bm), h[3]),
+                    )
+                };
+                let released = strain(fnorm, sf, mt, bm);
+                let (fnorm, sf, mt, bm, bond_strain) = if mask_bits(broke) == 0 {
+                    (fnorm, sf, mt, bm, released) // no break (the usual case): the selects would keep all
+                } else {
+                    let fnorm = sel(broke, zero, fnorm);
+                    let sf = vsel(broke, vzero(), sf);
+                    let mt = sel(broke, zero, mt);
+                    let bm = vsel(broke, vzero(), bm);
+                    (fnorm, sf, mt, bm, strain(fnorm, sf, mt, bm))
+                };
+                // the bond's state block: normal, normal force, shear force, twist, bending, tensile strength
+                store4(brec, valid, B_STATE, [n.x, n.y, n.z, fnorm]);
+                store4(brec, valid, B_SHEAR, [sf.x, sf.y, sf.z, mt]);
+                store4(brec, valid, B_BEND, [bm.x, bm.y, bm.z, tensile]);
+                (fnorm, sf, mt, bm, tension, broke, released, bond_strain)
+            };
+            let broke_bits = mask_bits(broke);
+
+            // ---- forces on B, torques (bond_step / bond_step_linear) ----
+            let mut f = vadd(vscale(n, fnorm), sf);
+            let m = vadd(vscale(n, mt), bm);
+            let mut torque_b = vadd(cross(rb_arm, f), m);
+            let mut torque_a = vsub(vneg(cross(ra_arm, f)), m);
+            let k_rot = fmax(kt, kb);
+            let (mut kn_all, mut ks_all) = (kn, ks);
+            let (mut slip_out, mut residual_out, mut strain_out) = (zero, zero, zero);
+
+            // ---- the linear part in parallel on the bonded face (contact::linear_update) ----
+            let mut was = [false; 4];
+            if let Some(lp) = p.lob {
+                was = [flag(rec[0], L_ACTIVE), flag(rec[1], L_ACTIVE), flag(rec[2], L_ACTIVE), flag(rec[3], L_ACTIVE)];
+                let slip0 = [
+                    flag(rec[0], L_SLIPPING),
+                    flag(rec[1], L_SLIPPING),
+                    flag(rec[2], L_SLIPPING),
+                    flag(rec[3], L_SLIPPING),
+                ];
+                let active = _mm256_castsi256_pd(_mm256_set_epi64x(m64(was[3]), m64(was[2]), m64(was[1]), m64(was[0])));
+                let old_slipping = _mm256_set_epi64x(m64(slip0[3]), m64(slip0[2]), m64(slip0[1]), m64(slip0[0]));
+                let depth = sub(gather(cbase, L_OVERLAP, ic), du_n);
+                let pos = gt(depth, zero);
+                let face = gather(bbase, B_FACE, ic);
+                let kl = div(
+                    mul(face, splat(lp.modulus_pa)),
+                    add(gather(sbase, SHAPE_ENC, sa_i), gather(sbase, SHAPE_ENC, sb_i)),
+                );
+                let ksl = div(kl, splat(lp.stiffness_ratio));
+                // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
+                let l_s = gather3(cbase, L_SHEAR, ic);
+                let s_rot = {
+                    let l_n = gather3(cbase, L_NORMAL, ic);
+                    let k2 = cross(l_n, n);
+                    let c2 = dot(l_n, n);
+                    let minimal =
+                        vadd(vadd(vscale(l_s, c2), cross(k2, l_s)), vscale(k2, div(dot(k2, l_s), add(one, c2))));
+                    let s1 = vsel(le(c2, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
+                    let about =
+                        vadd(vadd(vscale(s1, co), vscale(cross(n, s1), sn)), vscale(n, mul(dot(n, s1), sub(one, co))));
+                    let s2 = vsel(phi_zero, s1, about);
+                    vsel(active, vsub(s2, vscale(n, dot(n, s2))), vzero())
+                };
+                let n_force = max0(mul(kl, depth));
+                let trial = vsub(s_rot, vscale(du_s, ksl));
+                let limit = mul(splat(lp.friction), n_force);
+                let tn = sqrt(dot(trial, trial));
+                let slipping = gt(tn, limit);
+                let s_new = vsel(slipping, vsel(gt(tn, zero), vscale(trial, div(limit, tn)), trial), trial);
+                let slips = and(slipping, gt(ksl, zero));
+                // (no lane slipping, the usual case: both are zero, as the selects would give)
+                let (du_slip, slip_j) = if mask_bits(slips) == 0 {
+                    (vzero(), zero)
+                } else {
+                    let du_slip = vsel(slips, vadd(du_s, vdiv(vsub(s_new, s_rot), ksl)), vzero());
+                    (du_slip, sel(slips, max0(mul(splat(-0.5), dot(vadd(s_rot, s_new), du_slip))), zero))
+                };
+                let elastic = vsub(du_s, du_slip);
+                let l_fnorm = gather(cbase, L_FNORM, ic);
+                let l_energy = gather(cbase, L_ENERGY, ic);
+                let e_kept = sub(
+                    sub(l_energy, mul(mul(half, add(l_fnorm, n_force)), du_n)),
+                    mul(half, dot(vadd(s_rot, s_new), elastic)),
+                );
+                let e_fresh = sub(mul(mul(half, n_force), max0(depth)), mul(half, dot(s_new, elastic)));
+                let energy = sel(active, e_kept, e_fresh);
+                let fl = vadd(vscale(n, n_force), s_new);
+                f = vsel(pos, vadd(f, fl), f);
+                torque_b = vsel(pos, vadd(torque_b, cross(rb_arm, fl)), torque_b);
+                torque_a = vsel(pos, vsub(torque_a, cross(ra_arm, fl)), torque_a);
+                kn_all = sel(pos, add(kn, kl), kn);
+                ks_all = sel(pos, add(ks, ksl), ks);
+                slip_out = sel(pos, slip_j, zero);
+                residual_out = andnot(pos, and(active, l_energy));
+                strain_out = sel(pos, energy, zero);
+                // the new linear state: updated where the face is compressed; else deactivated (an active
+                // one reset to the defaults) with the bond's normal, point and the face's overlap
+                let kept = |v: D| sel(pos, zero, andnot(active, v)); // closed: 0 if it was active, else as it was
+                let area = sel(pos, face, kept(gather(cbase, L_AREA, ic)));
+                let lkn = sel(pos, kl, kept(gather(cbase, L_KN, ic)));
+                let lks = sel(pos, ksl, kept(gather(cbase, L_KS, ic)));
+                let lfn = sel(pos, n_force, kept(l_fnorm));
+                let lsf = V3 {
+                    x: sel(pos, s_new.x, kept(l_s.x)),
+                    y: sel(pos, s_new.y, kept(l_s.y)),
+                    z: sel(pos, s_new.z, kept(l_s.z)),
+                };
+                let len = sel(pos, energy, kept(l_energy));
+                // flags word: active (byte 0) = compressed, slipping (byte 1)
+                let posi = _mm256_castpd_si256(pos);
+                let slip_i = _mm256_or_si256(
+                    _mm256_and_si256(posi, _mm256_castpd_si256(slipping)),
+                    _mm256_andnot_si256(posi, _mm256_andnot_si256(_mm256_castpd_si256(active), old_slipping)),
+                );
+                let word = _mm256_or_si256(
+                    _mm256_and_si256(posi, _mm256_set1_epi64x(1)),
+                    _mm256_and_si256(slip_i, _mm256_set1_epi64x(1 << 8)),
+                );
+                store4(rec, valid, L_NORMAL, [n.x, n.y, n.z, point.x]);
+                store4(rec, valid, L_NORMAL + 32, [point.y, point.z, area, depth]);
+                store4(rec, valid, L_NORMAL + 64, [lkn, lks, lfn, lsf.x]);
+                store4(rec, valid, L_NORMAL + 96, [lsf.y, lsf.z, len, _mm256_castsi256_pd(word)]);
+            }
+            let kmax = fmax(kn_all, ks_all);
+            let k_tr = gersh(n, kn_all, ks_all);
+            let k_rot_a = rot_k(ra_arm, kmax, gather(sbase, SHAPE_BOUND, sa_i), k_rot);
+            let k_rot_b = rot_k(rb_arm, kmax, gather(sbase, SHAPE_BOUND, sb_i), k_rot);
+
+            // ---- the scatter values and energy terms ----
+            let mode = sel(tension, one, sel(broke, splat(2.0), zero));
+            // the scatter values straight into the model's scatter records where their layout allows
+            // (18 consecutive f64, `SCATTER_BYTES` each), else into `out`
+            let (srec, soff) = match scatter {
+                Some(b) => (
+                    [
+                        b.add(ju[0] * SCATTER_BYTES),
+                        b.add(ju[1] * SCATTER_BYTES),
+                        b.add(ju[2] * SCATTER_BYTES),
+                        b.add(ju[3] * SCATTER_BYTES),
+                    ],
+                    0,
+                ),
+                None => (orec, 0),
+            };
+            store4(srec, valid, soff, [f.x, f.y, f.z, torque_a.x]);
+            store4(srec, valid, soff + 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
+            store4(srec, valid, soff + 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
+            store4(srec, valid, soff + 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
+            let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
+            for l in 0..valid {
+                _mm_storeu_pd(srec[l].add(soff + 128) as *mut f64, _mm256_castpd256_pd128(t[l]));
+                _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
+            }
+            store4(orec, valid, 160, [strain_out, bond_strain, released, point.x]);
+            store4(orec, valid, 192, [point.y, point.z, mode, zero]);
+            // the contact record's force on B (3 words), lane by lane
+            let fl = transpose([f.x, f.y, f.z, zero]);
+            for l in 0..valid {
+                let d = rec[l].add(C_OUT_FORCE) as *mut f64;
+                _mm_storeu_pd(d, _mm256_castpd256_pd128(fl[l]));
+                _mm_store_sd(d.add(2), _mm256_extractf128_pd::<1>(fl[l]));
+            }
+            // rare, per lane: breaks, and without the linear part an active linear state to close
+            for l in 0..valid {
+                let o = &mut *out.add(l);
+                o.residual_first = false;
+                let c = &mut *cp.add(ju[l]);
+                if p.lob.is_none() && c.linear.active {
+                    o.residual_first = true;
+                    o.residual_first_j = c.linear.deactivate();
+                }
+                if broke_bits & (1 << l) != 0 {
+                    let bond = c.bond.as_mut().expect("an intact bond");
+                    bond.broken = o.broke().map(|e| e.mode);
+                    if p.lob.is_some() {
+                        c.fresh_break = !was[l];
+                    } else {
+                        c.fresh_break = true;
+                        c.out = Default::default();
+                    }
+                }
+            }
+        }
+    };
 }
+
+kernel!(step_bonds_avx2, group4_avx2, "avx2");
+kernel!(step_bonds_evex, group4_evex, "avx2,avx512f,avx512vl");
