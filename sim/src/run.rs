@@ -106,6 +106,7 @@ pub fn run_scene(
     let staging = Staging::new(out_dir)?;
     let mut model = built.model;
     let faces = built.faces;
+    let body_density_scaling = built.body_scaling;
     let mut history = vec![HistoryRow::of(&model, 0.0)];
     let mut frames: Vec<(f64, String)> = Vec::new();
     let bonded = built.bonds.is_some();
@@ -291,6 +292,7 @@ pub fn run_scene(
         stages,
         bonds,
         fracture,
+        body_density_scaling,
         scene,
     };
     let json = serde_json::to_string_pretty(&summary)

@@ -9,7 +9,7 @@ use crate::model::{Fix, Model, Params};
 use crate::wall::{Wall, WallRole, WallShape, WallStiffness};
 use bbm_contracts::blocks::{length_unit_to_m, BlocksFile};
 use bbm_contracts::scene::{Damping, Region, SceneFile, Stage};
-use bbm_contracts::summary::{BondSummary, NotBonded};
+use bbm_contracts::summary::{BodyDensityScaling, BondSummary, NotBonded};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -105,6 +105,15 @@ pub fn validate_scene(s: &SceneFile) -> Result<(), SimError> {
     }
     if !(s.density_scaling.is_finite() && s.density_scaling >= 1.0) {
         return Err(SimError::param("density_scaling", s.density_scaling, "must be >= 1 (1 = no scaling)"));
+    }
+    if let Some(f) = s.body_dt_floor_fraction {
+        if !(f.is_finite() && f > 0.0 && f <= 1.0) {
+            return Err(SimError::param(
+                "body_dt_floor_fraction",
+                f,
+                "must be in (0, 1]: a fraction of the median block's critical step (leave it out for no per-body scaling)",
+            ));
+        }
     }
     if let Some(t) = s.initial_overlap_tolerance_m {
         if !(t.is_finite() && t >= 0.0) {
@@ -222,6 +231,8 @@ pub struct Built {
     pub bonds: Option<BondSummary>,
     /// Faces of every block (for frames), and the block → row map.
     pub faces: Vec<Vec<Vec<u32>>>,
+    /// What the per-body density scaling did (scene key `body_dt_floor_fraction`), if on.
+    pub body_scaling: Option<BodyDensityScaling>,
 }
 
 fn in_region(r: &Region, p: &Point3<f64>) -> bool {
@@ -424,6 +435,7 @@ pub fn build(scene: &SceneFile, scene_dir: &Path, dt_factor: f64, threads: usize
     let min_r = shapes.iter().map(|s| s.enclosing_radius_m).fold(f64::INFINITY, f64::min);
     let mut model = Model::new(shapes, poses, ids, grains, m.density_kg_per_m3, fixes, walls, bonded, params, threads)?;
     model.linear_on_bonded_faces = m.linear.active_on_bonded_faces;
+    let body_scaling = scene.body_dt_floor_fraction.map(|f| apply_body_dt_floor(&mut model, f));
     let tol = scene.initial_overlap_tolerance_m.unwrap_or(0.01 * min_r);
     if let Some((d, a, b)) = model.deepest_intergrain_overlap() {
         if d > tol {
@@ -448,5 +460,226 @@ pub fn build(scene: &SceneFile, scene_dir: &Path, dt_factor: f64, threads: usize
             });
         }
     }
-    Ok(Built { model, blocks_path, n_grains, bonds: bonds_summary, faces })
+    Ok(Built { model, blocks_path, n_grains, bonds: bonds_summary, faces, body_scaling })
+}
+
+/// Gershgorin translational stiffness per world axis of a contact with normal `n` (as the
+/// model's time-step gather).
+fn gersh(n: &Vector3<f64>, kn: f64, ks: f64) -> Vector3<f64> {
+    n.map(|x| kn * x * x + ks * (1.0 - x * x))
+}
+
+/// k·|r × e_i|² per world axis with the lever arm capped at `rmax` (as the model's gather).
+fn rot_k(r: &Vector3<f64>, k: f64, rmax: f64) -> Vector3<f64> {
+    let l2 = r.norm_squared();
+    let r = if l2 > rmax * rmax { r * (rmax / l2.sqrt()) } else { *r };
+    Vector3::new(r.y * r.y + r.z * r.z, r.x * r.x + r.z * r.z, r.x * r.x + r.y * r.y) * k
+}
+
+/// A body's a-priori critical time step, split by kind.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CriticalStep {
+    /// √(m_inertial / max(K_tr, k_floor)), s.
+    pub translation_s: f64,
+    /// √(I_min / max(K_rot, k_floor,rot)), s.
+    pub rotation_s: f64,
+}
+
+impl CriticalStep {
+    pub fn min_s(&self) -> f64 {
+        self.translation_s.min(self.rotation_s)
+    }
+}
+
+/// Per-body a-priori stiffness sums (translational N/m, rotational N m/rad, per world axis) of
+/// the model as it stands: its intact bonds at the current poses, summed with the formulas of
+/// the model's time-step gather (Gershgorin: gersh(n, kn, ks) and k·|r × e|² + max(K̄t, K̄b)),
+/// in contact order. With `linear_in_parallel` the linear part on each bonded face is counted
+/// as if the face were compressed (kn += A·E/(R_A+R_B), ks += kn_l/κ): an upper bound on what
+/// the gather will see once the loading closes the faces, so a block's step does not fall
+/// back below its floor when it does. Without it this is exactly the model's first gather on
+/// a bonded assembly at rest (no face compressed yet, no other contact), which the tests check.
+/// With `walls`, a block whose bounding sphere reaches a wall also gets that wall's stiffest
+/// contact (its `stiffness_floor` term, kn_w = E_w·A_max/R) added, on the world axes
+/// gersh(n, kn_w, kn_w/κ_w) for a plane (kn_w for a cylinder) and kn_w·r_b² in rotation (the
+/// gather's lever arm is capped at the bounding radius r_b): the plates carry the load.
+pub fn a_priori_stiffness_sums(
+    model: &Model,
+    linear_in_parallel: bool,
+    walls: bool,
+) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+    let mut k = vec![(Vector3::zeros(), Vector3::zeros()); model.bodies.len()];
+    let lp = &model.params.linear;
+    for c in &model.contacts {
+        let Some(bond) = c.bond.as_ref().filter(|b| b.is_intact()) else { continue };
+        let (a, b) = (c.a as usize, c.b as usize);
+        let g = bond.current_geometry(&model.bodies[a].pose, &model.bodies[b].pose);
+        let (mut kn, mut ks) = bond.translational_stiffness_n_per_m();
+        let (kt, kb) = bond.rotational_stiffness_nm_per_rad();
+        if linear_in_parallel {
+            let (sa, sb) = (&model.shapes[a], &model.shapes[b]);
+            let kl = bond.face_area_m2() * lp.modulus_pa / (sa.enclosing_radius_m + sb.enclosing_radius_m);
+            kn += kl;
+            ks += kl / lp.stiffness_ratio;
+        }
+        let kmax = kn.max(ks);
+        let krot = Vector3::repeat(kt.max(kb));
+        let ktr = gersh(&g.normal, kn, ks);
+        let ra = g.point.coords - model.bodies[a].pose.translation.vector;
+        let rb = g.point.coords - model.bodies[b].pose.translation.vector;
+        k[a].0 += ktr;
+        k[a].1 += rot_k(&ra, kmax, model.shapes[a].bounding_radius_m) + krot;
+        k[b].0 += ktr;
+        k[b].1 += rot_k(&rb, kmax, model.shapes[b].bounding_radius_m) + krot;
+    }
+    if walls {
+        for (i, (b, ki)) in model.bodies.iter().zip(k.iter_mut()).enumerate() {
+            let s = &model.shapes[i];
+            let x = b.pose.translation.vector;
+            let rb = s.bounding_radius_m;
+            for w in &model.walls {
+                let kw = match w.stiffness {
+                    WallStiffness::Constant(k) => k,
+                    WallStiffness::Modulus(e) => e * s.max_face_area_m2 / s.enclosing_radius_m,
+                };
+                let ktr = match w.shape {
+                    WallShape::Plane { point, normal } if normal.dot(&(x - point.coords)) <= rb => {
+                        gersh(&normal, kw, kw / w.stiffness_ratio)
+                    }
+                    WallShape::Cylinder { axis_point, axis, radius } => {
+                        let d = x - axis_point.coords;
+                        if radius - (d - axis * axis.dot(&d)).norm() > rb {
+                            continue;
+                        }
+                        Vector3::repeat(kw.max(kw / w.stiffness_ratio))
+                    }
+                    _ => continue,
+                };
+                ki.0 += ktr;
+                ki.1 += Vector3::repeat(kw.max(kw / w.stiffness_ratio) * rb * rb);
+            }
+        }
+    }
+    k
+}
+
+/// The model's a-priori stiffness floor of a body (translational N/m, rotational N m/rad): the
+/// linear contact of its largest face against an equal block, or its stiffest wall contact,
+/// as `Model::new` sets it (the gather never uses less).
+pub fn stiffness_floor(model: &Model, i: usize) -> (f64, f64) {
+    let s = &model.shapes[i];
+    let wall = model
+        .walls
+        .iter()
+        .map(|w| match w.stiffness {
+            WallStiffness::Constant(k) => k,
+            WallStiffness::Modulus(e) => e * s.max_face_area_m2 / s.enclosing_radius_m,
+        })
+        .fold(0.0, f64::max);
+    let k = (model.params.linear.modulus_pa * s.max_face_area_m2 / (2.0 * s.enclosing_radius_m)).max(wall);
+    (k, k * s.bounding_radius_m * s.bounding_radius_m)
+}
+
+/// Every body's a-priori critical step ([`a_priori_stiffness_sums`] with the linear part in
+/// parallel as the model evaluates it, the walls in reach, and the stiffness floor) with its
+/// current inertial mass and inertia.
+pub fn a_priori_critical_steps(model: &Model) -> Vec<CriticalStep> {
+    let k = a_priori_stiffness_sums(model, model.linear_on_bonded_faces, true);
+    model
+        .bodies
+        .iter()
+        .enumerate()
+        .map(|(i, b)| {
+            let (kf, kfr) = stiffness_floor(model, i);
+            CriticalStep {
+                translation_s: (b.inertial_mass_kg / k[i].0.max().max(kf)).sqrt(),
+                rotation_s: (b.inertia.min() / k[i].1.max().max(kfr)).sqrt(),
+            }
+        })
+        .collect()
+}
+
+/// The smallest critical step among the free bodies and what sets it ("rotation of block 7").
+fn limiting(model: &Model, steps: &[CriticalStep]) -> (f64, String) {
+    let mut best = (f64::INFINITY, String::from("no free block"));
+    for (b, s) in model.bodies.iter().zip(steps) {
+        if !b.is_free() {
+            continue;
+        }
+        for (dt, kind) in [(s.translation_s, "translation"), (s.rotation_s, "rotation")] {
+            if dt < best.0 {
+                best = (dt, format!("{kind} of block {}", b.block_id));
+            }
+        }
+    }
+    best
+}
+
+/// Per-body density scaling (PFC's sense of the term: each body's inertial mass is set so that
+/// its critical step reaches a target). With Δt_t = √(m/K_tr), Δt_r = √(I_min/K_rot) a free
+/// body's a-priori steps ([`a_priori_critical_steps`]) and Δt_f = `fraction` × the median over
+/// the free bodies of min(Δt_t, Δt_r), the inertial mass is multiplied by (Δt_f/Δt_t)² where
+/// Δt_t < Δt_f and the three principal inertias by (Δt_f/Δt_r)² where Δt_r < Δt_f, so that both
+/// reach Δt_f; every other body is untouched, and gravity keeps acting on the real mass. The
+/// automatic step then restarts at the next step from the new masses (no 5 % per step growth
+/// from the old one). Fixed and prescribed-velocity bodies are never scaled (they do not set
+/// the step). Returns what was done, for summary.json.
+pub fn apply_body_dt_floor(model: &mut Model, fraction: f64) -> BodyDensityScaling {
+    let before = a_priori_critical_steps(model);
+    let mut mins: Vec<f64> =
+        model.bodies.iter().zip(&before).filter(|(b, _)| b.is_free()).map(|(_, s)| s.min_s()).collect();
+    mins.sort_by(f64::total_cmp);
+    let free = mins.len();
+    let median = mins.get(free / 2).copied().unwrap_or(f64::NAN);
+    let floor = fraction * median;
+    let (limit_dt, limit_before) = limiting(model, &before);
+    let mut r = BodyDensityScaling {
+        floor_fraction: fraction,
+        median_dt_critical_s: median,
+        floor_dt_s: floor,
+        free_bodies: free,
+        largest_mass_factor: 1.0,
+        largest_inertia_factor: 1.0,
+        dt_critical_before_s: limit_dt,
+        limit_before,
+        ..Default::default()
+    };
+    let (mut m0, mut m1, mut i0, mut i1) = (0.0, 0.0, 0.0, 0.0);
+    for (b, s) in model.bodies.iter_mut().zip(&before) {
+        m0 += b.inertial_mass_kg;
+        i0 += b.inertia.sum();
+        if b.is_free() && floor.is_finite() {
+            let mut scaled = false;
+            if s.translation_s < floor {
+                let f = (floor / s.translation_s).powi(2);
+                b.inertial_mass_kg *= f;
+                r.bodies_mass_scaled += 1;
+                r.largest_mass_factor = r.largest_mass_factor.max(f);
+                scaled = true;
+            }
+            if s.rotation_s < floor {
+                let f = (floor / s.rotation_s).powi(2);
+                b.inertia *= f;
+                b.inv_inertia = b.inertia.map(|x| if x > 0.0 { 1.0 / x } else { 0.0 });
+                r.bodies_inertia_scaled += 1;
+                r.largest_inertia_factor = r.largest_inertia_factor.max(f);
+                scaled = true;
+            }
+            r.bodies_scaled += usize::from(scaled);
+        }
+        m1 += b.inertial_mass_kg;
+        i1 += b.inertia.sum();
+    }
+    r.added_inertial_mass_fraction = if m0 > 0.0 { (m1 - m0) / m0 } else { 0.0 };
+    r.added_inertia_fraction = if i0 > 0.0 { (i1 - i0) / i0 } else { 0.0 };
+    let after = a_priori_critical_steps(model);
+    let (dt_after, limit_after) = limiting(model, &after);
+    r.dt_critical_after_s = dt_after;
+    r.limit_after = limit_after;
+    r.dt_gain = dt_after / limit_dt;
+    if r.bodies_scaled > 0 {
+        // the automatic step restarts from the new masses at the next step (Model::choose_dt)
+        model.dt_s = 0.0;
+    }
+    r
 }

@@ -41,6 +41,8 @@ pub struct SceneOptions {
     pub max_load_steps: u64,
     pub dt_factor: f64,
     pub density_scaling: f64,
+    /// Per-body density scaling floor, a fraction of the median block's critical step (`None` = off).
+    pub body_dt_floor_fraction: Option<f64>,
     pub gravity: bool,
     pub history_every_steps: u64,
     pub frame_every_steps: u64,
@@ -62,6 +64,7 @@ impl Default for SceneOptions {
             max_load_steps: 2_000_000,
             dt_factor: 0.8,
             density_scaling: 1.0,
+            body_dt_floor_fraction: None,
             gravity: true,
             history_every_steps: 100,
             frame_every_steps: 0,
@@ -91,6 +94,13 @@ pub fn blocks_bounds_m(blocks: &BlocksFile) -> Result<([f64; 3], [f64; 3]), Scen
 pub fn make_scene(blocks: &BlocksFile, opts: &SceneOptions) -> Result<SceneFile, SceneError> {
     if opts.density_kg_per_m3 <= 0.0 || opts.max_displacement_m <= 0.0 || opts.plate_speed_m_per_s <= 0.0 {
         return Err(SceneError::Param("density, max displacement and plate speed must be positive".into()));
+    }
+    if let Some(f) = opts.body_dt_floor_fraction {
+        if !(f > 0.0 && f <= 1.0) {
+            return Err(SceneError::Param(format!(
+                "body dt floor fraction {f} must be in (0, 1] (a fraction of the median block's critical step)"
+            )));
+        }
     }
     let (lo, hi) = blocks_bounds_m(blocks)?;
     let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
@@ -155,6 +165,7 @@ pub fn make_scene(blocks: &BlocksFile, opts: &SceneOptions) -> Result<SceneFile,
         threads: None,
         initial_overlap_tolerance_m: None,
         density_scaling: opts.density_scaling,
+        body_dt_floor_fraction: opts.body_dt_floor_fraction,
     })
 }
 
@@ -187,6 +198,19 @@ mod tests {
         assert!((b.point_m[2] - 10e-6).abs() < 1e-15 && (t.point_m[2] - 210e-6).abs() < 1e-15);
         assert_eq!(b.normal, [0.0, 0.0, 1.0]);
         assert_eq!(t.normal, [0.0, 0.0, -1.0]);
+    }
+
+    #[test]
+    fn body_dt_floor_fraction_outside_0_1_is_refused_and_kept_otherwise() {
+        for f in [0.0, 1.5, f64::NAN] {
+            let opts = SceneOptions { body_dt_floor_fraction: Some(f), ..Default::default() };
+            assert!(matches!(make_scene(&one_tet_um(), &opts), Err(SceneError::Param(_))), "{f} accepted");
+        }
+        let opts = SceneOptions { body_dt_floor_fraction: Some(0.75), ..Default::default() };
+        assert_eq!(make_scene(&one_tet_um(), &opts).unwrap().body_dt_floor_fraction, Some(0.75));
+        // off: the key is not written (scene files as before)
+        let text = serde_json::to_string(&make_scene(&one_tet_um(), &SceneOptions::default()).unwrap()).unwrap();
+        assert!(!text.contains("body_dt_floor_fraction"));
     }
 
     #[test]

@@ -92,6 +92,21 @@ fn run(args: &Args) -> anyhow::Result<()> {
             s.wall_time_s,
             args.out.display()
         );
+        if let Some(b) = &s.body_density_scaling {
+            println!(
+                "bbm-simulate: per-body density scaling to {} x the median critical step: {} of {} free blocks scaled \
+                 (mass x{:.3} at most, inertia x{:.3}), +{:.2} % inertial mass, a-priori dt x{:.3} ({} -> {})",
+                b.floor_fraction,
+                b.bodies_scaled,
+                b.free_bodies,
+                b.largest_mass_factor,
+                b.largest_inertia_factor,
+                100.0 * b.added_inertial_mass_fraction,
+                b.dt_gain,
+                b.limit_before,
+                b.limit_after
+            );
+        }
     }
     Ok(())
 }

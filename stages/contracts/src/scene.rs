@@ -47,6 +47,13 @@ pub struct SceneFile {
     /// 1 = none. Stated in summary.json.
     #[serde(default = "one")]
     pub density_scaling: f64,
+    /// Per-body density scaling (PFC's sense): every free block whose a-priori critical time
+    /// step is below this fraction (0 < f ≤ 1) of the median free block's gets its inertial
+    /// mass (translation) and inertia (rotation) raised until it reaches it; on top of
+    /// `density_scaling`, gravity still acts on the real mass. Absent = off (docs/sim.md
+    /// "Per-body density scaling"). Stated in summary.json as `body_density_scaling`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body_dt_floor_fraction: Option<f64>,
 }
 
 fn default_gravity() -> [f64; 3] {

@@ -54,6 +54,44 @@ pub struct SummaryFile {
     /// Fracture results written by the fracture module (breakage energy, fragments, ...).
     #[serde(default)]
     pub fracture: Option<serde_json::Value>,
+    /// What the per-body density scaling did (present when the scene's
+    /// `body_dt_floor_fraction` is set).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body_density_scaling: Option<BodyDensityScaling>,
+}
+
+/// Per-body density scaling (scene key `body_dt_floor_fraction`; docs/sim.md "Per-body density
+/// scaling"). Critical steps are the a-priori ones, √(m/k) and √(I/k_rot) from each block's
+/// intact bonds (with the linear part in parallel when it is on) and the stiffness floor, with
+/// the uniform `density_scaling` already applied; free blocks only.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct BodyDensityScaling {
+    /// The scene's floor, as a fraction of the median block's critical step.
+    pub floor_fraction: f64,
+    /// Median over the free blocks of min(translational, rotational) critical step, s.
+    pub median_dt_critical_s: f64,
+    /// floor_fraction × median, s: every free block's critical step is at least this after scaling.
+    pub floor_dt_s: f64,
+    /// Free blocks whose inertial mass or inertia was raised.
+    pub bodies_scaled: usize,
+    /// Of those, the ones whose inertial mass (translation) / inertia (rotation) was raised.
+    pub bodies_mass_scaled: usize,
+    pub bodies_inertia_scaled: usize,
+    pub free_bodies: usize,
+    /// Largest factor on one block's inertial mass / principal inertia (1 = none).
+    pub largest_mass_factor: f64,
+    pub largest_inertia_factor: f64,
+    /// Inertial mass added, as a fraction of the total inertial mass before (uniform scaling
+    /// included), and the same for the sum of the principal inertias.
+    pub added_inertial_mass_fraction: f64,
+    pub added_inertia_fraction: f64,
+    /// Smallest a-priori critical step of a free block before and after, s, and their ratio.
+    pub dt_critical_before_s: f64,
+    pub dt_critical_after_s: f64,
+    pub dt_gain: f64,
+    /// The block that set the a-priori step before and after ("rotation of block 2161").
+    pub limit_before: String,
+    pub limit_after: String,
 }
 
 /// Energy partitions at the end of the run, J (dem-notes §1.9; dissipations ≥ 0).

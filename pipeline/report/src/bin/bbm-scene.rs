@@ -84,6 +84,12 @@ struct Args {
     /// Inertial density scaling factor, ≥ 1 (1 = none).
     #[arg(long, default_value_t = 1.0)]
     density_scaling: f64,
+    /// Per-body density scaling: raise the inertial mass / inertia of every block whose
+    /// a-priori critical time step is below this fraction (0 < F ≤ 1) of the median block's
+    /// until it reaches it (on top of --density-scaling; gravity keeps the real mass; default
+    /// off). Scene key `body_dt_floor_fraction`, docs/sim.md "Per-body density scaling".
+    #[arg(long, value_name = "F")]
+    body_dt_floor_fraction: Option<f64>,
     /// A history row every this many steps (100).
     #[arg(long, default_value_t = 100)]
     history_every: u64,
@@ -179,6 +185,7 @@ fn run() -> anyhow::Result<()> {
         max_load_steps: a.max_load_steps,
         dt_factor: a.dt_factor,
         density_scaling: a.density_scaling,
+        body_dt_floor_fraction: a.body_dt_floor_fraction,
         gravity: true,
         history_every_steps: a.history_every,
         frame_every_steps: a.frame_every,
