@@ -49,7 +49,17 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n: usize = args.first().and_then(|a| a.parse().ok()).unwrap_or(256);
     let grains: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(60);
-    let v = pack(n, grains, 7);
+    // BBM_LABELS_RAW: read the labels (n³ little-endian u32, as written below) instead of
+    // generating them, so that an instruction count of this run is mostly `grain_surfaces`.
+    let v = match std::env::var("BBM_LABELS_RAW") {
+        Ok(p) => {
+            let bytes = std::fs::read(&p).expect("raw labels");
+            assert_eq!(bytes.len(), 4 * n * n * n, "{p} is not {n}³ u32 labels");
+            let data: Vec<u32> = bytes.chunks_exact(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect();
+            Volume::new(Array3::from_shape_vec((n, n, n), data).unwrap(), Spacing::isotropic(5.0))
+        }
+        Err(_) => pack(n, grains, 7),
+    };
     if let Some(p) = args.get(2) {
         let mut f = std::io::BufWriter::new(std::fs::File::create(p).expect("raw output"));
         for &l in v.data.iter() {

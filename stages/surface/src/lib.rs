@@ -136,61 +136,96 @@ pub struct LabelBox {
 /// Bounding boxes and voxel counts of every non-zero label, in label order.
 pub fn label_boxes(labels: &Volume<u32>) -> BTreeMap<u32, LabelBox> {
     let data = labels.data.as_standard_layout();
-    let (nz, ny, nx) = data.dim();
     let flat = data.as_slice().expect("standard layout");
-    let slab = |z: usize| {
-        let mut m: BTreeMap<u32, LabelBox> = BTreeMap::new();
-        let mut last: Option<(u32, LabelBox)> = None;
-        for y in 0..ny {
-            let row = &flat[(z * ny + y) * nx..(z * ny + y + 1) * nx];
-            let mut x = 0;
-            while x < nx {
-                // One run of equal labels [x0, x) at a time (a tight compare loop).
-                let (x0, l) = (x, row[x]);
-                x += 1;
-                // Whole blocks of eight equal labels skipped with one vector compare each;
-                // the run ends in the first block that differs.
-                while x + 8 <= nx {
-                    let c: &[u32; 8] = row[x..x + 8].try_into().expect("eight");
-                    if !c.iter().fold(true, |a, &v| a & (v == l)) {
-                        break;
-                    }
-                    x += 8;
+    boxes_of(&slab_runs_all(flat, labels.shape_zyx()))
+}
+
+/// One run of a label's voxels along x: row y of the z-slab it is listed under, x in [x0, x1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Run {
+    y: u32,
+    x0: u32,
+    x1: u32,
+}
+
+/// One z-slab's labels: each label's box within the slab and its runs, in y then x order.
+type SlabRuns = Vec<(u32, LabelBox, Vec<Run>)>;
+
+/// A label's runs over the volume: (z, that slab's runs of the label), in z order.
+type LabelRuns<'a> = Vec<(usize, &'a [Run])>;
+
+/// [`slab_runs`] of every z-slab of a standard-layout label volume, in parallel over slabs.
+fn slab_runs_all(flat: &[u32], shape: [usize; 3]) -> Vec<SlabRuns> {
+    let [nz, ny, nx] = shape;
+    (0..nz).into_par_iter().map(|z| slab_runs(&flat[z * ny * nx..(z + 1) * ny * nx], z, ny, nx)).collect()
+}
+
+/// The runs of equal non-zero labels of z-slab `z` (its rows `rows`, ny rows of nx labels),
+/// grouped by label (in order of first appearance) with each label's box and voxel count.
+/// The one pass over the label volume: the grains' crops are then made from the runs, with
+/// no second read of the volume (whose reads from memory, not the instructions, dominated
+/// the crops' time).
+fn slab_runs(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRuns {
+    let mut out: SlabRuns = Vec::new();
+    let mut index: BTreeMap<u32, usize> = BTreeMap::new();
+    // Runs of one label are common in a row's neighbourhood: its slot is kept out of the map.
+    let mut last = usize::MAX;
+    for y in 0..ny {
+        let row = &rows[y * nx..(y + 1) * nx];
+        let mut x = 0;
+        while x < nx {
+            // One run of equal labels [x0, x) at a time (a tight compare loop).
+            let (x0, l) = (x, row[x]);
+            x += 1;
+            // Whole blocks of eight equal labels skipped with one vector compare each;
+            // the run ends in the first block that differs.
+            while x + 8 <= nx {
+                let c: &[u32; 8] = row[x..x + 8].try_into().expect("eight");
+                if !c.iter().fold(true, |a, &v| a & (v == l)) {
+                    break;
                 }
-                while x < nx && row[x] == l {
-                    x += 1;
-                }
-                if l == 0 {
-                    continue;
-                }
-                let (x1, len) = (x - 1, x - x0);
-                // Runs of one label are common: keep the current one out of the map.
-                match &mut last {
-                    Some((ll, b)) if *ll == l => {
-                        b.hi[1] = b.hi[1].max(y);
-                        b.lo[2] = b.lo[2].min(x0);
-                        b.hi[2] = b.hi[2].max(x1);
-                        b.voxels += len;
-                    }
-                    _ => {
-                        if let Some((ll, b)) = last.take() {
-                            merge(&mut m, ll, b);
-                        }
-                        last = Some((l, LabelBox { lo: [z, y, x0], hi: [z, y, x1], voxels: len }));
-                    }
-                }
+                x += 8;
             }
+            while x < nx && row[x] == l {
+                x += 1;
+            }
+            if l == 0 {
+                continue;
+            }
+            if last == usize::MAX || out[last].0 != l {
+                last = *index.entry(l).or_insert_with(|| {
+                    out.push((l, LabelBox { lo: [z, y, x0], hi: [z, y, x0], voxels: 0 }, Vec::new()));
+                    out.len() - 1
+                });
+            }
+            let (_, b, runs) = &mut out[last];
+            b.hi[1] = b.hi[1].max(y);
+            b.lo[2] = b.lo[2].min(x0);
+            b.hi[2] = b.hi[2].max(x - 1);
+            b.voxels += x - x0;
+            runs.push(Run { y: y as u32, x0: x0 as u32, x1: x as u32 });
         }
-        if let Some((ll, b)) = last {
-            merge(&mut m, ll, b);
-        }
-        m
-    };
-    let parts: Vec<BTreeMap<u32, LabelBox>> = (0..nz).into_par_iter().map(slab).collect();
+    }
+    out
+}
+
+/// Every label's box from the slabs' runs, in label order.
+fn boxes_of(parts: &[SlabRuns]) -> BTreeMap<u32, LabelBox> {
     let mut all = BTreeMap::new();
     for p in parts {
-        for (l, b) in p {
+        for &(l, b, _) in p {
             merge(&mut all, l, b);
+        }
+    }
+    all
+}
+
+/// Every label's runs from the slabs' runs, in label order.
+fn runs_of(parts: &[SlabRuns]) -> BTreeMap<u32, LabelRuns<'_>> {
+    let mut all: BTreeMap<u32, LabelRuns<'_>> = BTreeMap::new();
+    for (z, p) in parts.iter().enumerate() {
+        for (l, _, runs) in p {
+            all.entry(*l).or_default().push((z, &runs[..]));
         }
     }
     all
@@ -228,9 +263,19 @@ pub fn grain_surface(labels: &Volume<u32>, label: u32, opts: &SurfaceOptions) ->
     if label == 0 {
         return Err(SurfaceError::LabelAbsent { label });
     }
-    let boxes = label_boxes(labels);
-    let b = boxes.get(&label).ok_or(SurfaceError::LabelAbsent { label })?;
-    surface_in_box(labels, label, b, opts)
+    match labels.data.as_slice() {
+        Some(flat) => {
+            let parts = slab_runs_all(flat, labels.shape_zyx());
+            let b = boxes_of(&parts).get(&label).copied().ok_or(SurfaceError::LabelAbsent { label })?;
+            let runs = runs_of(&parts).remove(&label);
+            surface_in_box(labels, label, &b, runs.as_deref(), opts)
+        }
+        None => {
+            let boxes = label_boxes(labels);
+            let b = boxes.get(&label).ok_or(SurfaceError::LabelAbsent { label })?;
+            surface_in_box(labels, label, b, None, opts)
+        }
+    }
 }
 
 /// One grain's label and its surface, or why it has none.
@@ -244,7 +289,13 @@ pub fn grain_surfaces(
     opts: &SurfaceOptions,
 ) -> Result<Vec<GrainResult>, SurfaceError> {
     check_options(opts)?;
-    let boxes = label_boxes(labels);
+    // Standard-layout labels: one pass over the volume gives the boxes and each label's runs
+    // (the crops are made from those); other layouts: the boxes, and ndarray crops.
+    let parts = labels.data.as_slice().map(|flat| slab_runs_all(flat, labels.shape_zyx()));
+    let (boxes, runs) = match &parts {
+        Some(p) => (boxes_of(p), runs_of(p)),
+        None => (label_boxes(labels), BTreeMap::new()),
+    };
     let mut wanted: Vec<u32> = match which {
         Some(w) => w.to_vec(),
         None => boxes.keys().copied().collect(),
@@ -260,7 +311,7 @@ pub fn grain_surfaces(
         .map(|&i| {
             let l = wanted[i];
             let r = match boxes.get(&l) {
-                Some(b) if l != 0 => surface_in_box(labels, l, b, opts),
+                Some(b) if l != 0 => surface_in_box(labels, l, b, runs.get(&l).map(|r| &r[..]), opts),
                 _ => Err(SurfaceError::LabelAbsent { label: l }),
             };
             (i, (l, r))
@@ -295,14 +346,15 @@ fn surface_in_box(
     labels: &Volume<u32>,
     label: u32,
     b: &LabelBox,
+    runs: Option<&[(usize, &[Run])]>,
     opts: &SurfaceOptions,
 ) -> Result<GrainSurface, SurfaceError> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
-        return unsafe { surface_in_box_avx2(labels, label, b, opts) };
+        return unsafe { surface_in_box_avx2(labels, label, b, runs, opts) };
     }
-    surface_in_box_impl(labels, label, b, opts)
+    surface_in_box_impl(labels, label, b, runs, opts)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -311,16 +363,20 @@ unsafe fn surface_in_box_avx2(
     labels: &Volume<u32>,
     label: u32,
     b: &LabelBox,
+    runs: Option<&[(usize, &[Run])]>,
     opts: &SurfaceOptions,
 ) -> Result<GrainSurface, SurfaceError> {
-    surface_in_box_impl(labels, label, b, opts)
+    surface_in_box_impl(labels, label, b, runs, opts)
 }
 
+/// One grain's surface in its label box `b`; `runs`, where given, are the label's runs
+/// ([`slab_runs`]) and the crop is made from them (else from `labels`).
 #[inline(always)]
 fn surface_in_box_impl(
     labels: &Volume<u32>,
     label: u32,
     b: &LabelBox,
+    runs: Option<&[(usize, &[Run])]>,
     opts: &SurfaceOptions,
 ) -> Result<GrainSurface, SurfaceError> {
     let sp = labels.spacing;
@@ -341,9 +397,9 @@ fn surface_in_box_impl(
     // Per-thread buffers, reused across grains (fresh arrays cost page faults per grain).
     let mut sc = SCRATCH.with(|c| c.take());
     let replicate = !opts.close_border && touches_border;
-    if labels.data.as_slice().is_some() && !replicate && kernel.len() > 1 {
-        // The row crop below writes each row's grain range, and the smoothing reads only
-        // those ranges: the rest of the buffer may keep the last grain's values.
+    if runs.is_some() && !replicate && kernel.len() > 1 {
+        // The crop from runs below writes each row's grain range, and the smoothing reads
+        // only those ranges: the rest of the buffer may keep the last grain's values.
         sc.a.truncate(n);
         sc.a.resize(n, 0.0);
     } else {
@@ -351,38 +407,42 @@ fn surface_in_box_impl(
         sc.a.resize(n, 0.0);
     }
     // Each row's x-range holding grain voxels, shared by the cube search and the smoothing.
-    let ext = match labels.data.as_slice() {
-        Some(flat) if !replicate => {
-            // One pass over the label box's rows: each row's first and last grain voxel,
-            // then the indicator and the inside flags between them (the rest stays 0).
+    let ext = match runs {
+        Some(slabs) if !replicate => {
+            // The indicator and the inside flags from the label's runs: each row's range
+            // from its first run's start to its last run's end (zeros between runs), the
+            // rest of the indicator left as it was (never read) and of the flags false.
             sc.inside.clear();
             sc.inside.resize(n, false);
             // Rows whose grain voxels form one run (most rows of a compact grain).
             sc.single.clear();
             sc.single.resize(dims[0] * dims[1], false);
             let mut ext = vec![(0usize, 0usize); dims[0] * dims[1]];
-            let (sny, snx) = (shape[1], shape[2]);
-            for z in b.lo[0]..=b.hi[0] {
-                for y in b.lo[1]..=b.hi[1] {
-                    let s0 = (z * sny + y) * snx;
-                    let src = &flat[s0 + b.lo[2]..=s0 + b.hi[2]];
-                    let Some(first) = first_of(src, label) else {
-                        continue;
-                    };
-                    let end = last_of(src, label).map_or(first + 1, |l| l + 1);
-                    let row = (z - b.lo[0] + pad) * dims[1] + (y - b.lo[1] + pad);
-                    let d0 = row * dims[2] + pad;
-                    let run = &src[first..end];
-                    let mut count = 0usize;
-                    for ((d, f), &l) in
-                        sc.a[d0 + first..d0 + end].iter_mut().zip(&mut sc.inside[d0 + first..d0 + end]).zip(run)
-                    {
-                        *d = f32::from(u8::from(l == label));
-                        *f = l == label;
-                        count += usize::from(l == label);
+            let x_off = pad as isize - b.lo[2] as isize;
+            let bx = |x: u32| (x as isize + x_off) as usize;
+            for &(z, runs) in slabs {
+                let mut k = 0;
+                while k < runs.len() {
+                    let y = runs[k].y;
+                    let mut e = k + 1;
+                    while e < runs.len() && runs[e].y == y {
+                        e += 1;
                     }
-                    ext[row] = (pad + first, pad + end);
-                    sc.single[row] = count == end - first;
+                    let row_runs = &runs[k..e];
+                    k = e;
+                    let row = (z - b.lo[0] + pad) * dims[1] + (y as usize - b.lo[1] + pad);
+                    let d0 = row * dims[2];
+                    let (first, end) = (bx(row_runs[0].x0), bx(row_runs[row_runs.len() - 1].x1));
+                    if row_runs.len() > 1 {
+                        sc.a[d0 + first..d0 + end].fill(0.0);
+                    }
+                    for r in row_runs {
+                        let (a0, a1) = (d0 + bx(r.x0), d0 + bx(r.x1));
+                        sc.a[a0..a1].fill(1.0);
+                        sc.inside[a0..a1].fill(true);
+                    }
+                    ext[row] = (first, end);
+                    sc.single[row] = row_runs.len() == 1;
                 }
             }
             ext
@@ -542,35 +602,6 @@ fn surface_in_box_impl(
     })
 }
 
-/// Index of the first `label` in `row`: eight labels compared at a time (the comparisons
-/// vectorise), then the one found located in its block.
-#[inline(always)]
-fn first_of(row: &[u32], label: u32) -> Option<usize> {
-    let mut blocks = row.chunks_exact(8);
-    let mut base = 0;
-    for c in blocks.by_ref() {
-        if c.iter().fold(false, |a, &l| a | (l == label)) {
-            return c.iter().position(|&l| l == label).map(|i| base + i);
-        }
-        base += 8;
-    }
-    blocks.remainder().iter().position(|&l| l == label).map(|i| base + i)
-}
-
-/// Index of the last `label` in `row`, as [`first_of`] from the end.
-#[inline(always)]
-fn last_of(row: &[u32], label: u32) -> Option<usize> {
-    let mut blocks = row.rchunks_exact(8);
-    let mut end = row.len();
-    for c in blocks.by_ref() {
-        if c.iter().fold(false, |a, &l| a | (l == label)) {
-            return c.iter().rposition(|&l| l == label).map(|i| end - 8 + i);
-        }
-        end -= 8;
-    }
-    blocks.remainder().iter().rposition(|&l| l == label)
-}
-
 /// Copy the indicator on the volume's border planes outwards through the padding.
 fn replicate_border(ind: &mut ndarray::ArrayViewMut3<f32>, b: &LabelBox, shape: [usize; 3], pad: usize) {
     let dims = ind.dim();
@@ -633,12 +664,14 @@ mod tests {
         });
         let v = Volume::new(data, bbm_volume::Spacing { x_um: 2.0, y_um: 2.5, z_um: 3.0 });
         let opts = SurfaceOptions { min_voxels: 1, ..SurfaceOptions::default() };
+        let parts = slab_runs_all(v.data.as_slice().unwrap(), v.shape_zyx());
+        let runs = runs_of(&parts);
         for (l, b) in label_boxes(&v) {
-            let portable = surface_in_box_impl(&v, l, &b, &opts).unwrap();
+            let portable = surface_in_box_impl(&v, l, &b, Some(&runs[&l]), &opts).unwrap();
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU has AVX2 (checked just above).
-                let wide = unsafe { surface_in_box_avx2(&v, l, &b, &opts) }.unwrap();
+                let wide = unsafe { surface_in_box_avx2(&v, l, &b, Some(&runs[&l]), &opts) }.unwrap();
                 assert_eq!(wide, portable, "label {l}");
             }
             assert!(portable.watertight && portable.manifold, "label {l}");
@@ -780,18 +813,37 @@ mod tests {
     }
 
     #[test]
-    fn first_and_last_label_of_a_row_by_blocks_match_a_plain_scan() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        for len in 0..40 {
-            for _ in 0..30 {
-                let row: Vec<u32> =
-                    (0..len).map(|_| if rng.gen_bool(0.06) { 5 } else { rng.gen_range(0..3) }).collect();
-                for l in [5, 0, 2, 9] {
-                    assert_eq!(first_of(&row, l), row.iter().position(|&v| v == l), "{row:?} {l}");
-                    assert_eq!(last_of(&row, l), row.iter().rposition(|&v| v == l), "{row:?} {l}");
+    fn label_runs_cover_exactly_each_labels_voxels() {
+        // The crops are made from the runs alone: painting every label's runs into an empty
+        // volume must give the labels back, with runs maximal (never two touching runs of
+        // one label in a row) and listed in y then x order.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut l = 0u32;
+        let data = ndarray::Array3::from_shape_fn((5, 6, 45), |_| {
+            if rng.gen_bool(0.1) {
+                l = rng.gen_range(0..5);
+            }
+            l
+        });
+        let v = Volume::new(data.clone(), bbm_volume::Spacing::isotropic(1.0));
+        let parts = slab_runs_all(v.data.as_slice().unwrap(), v.shape_zyx());
+        let mut painted = ndarray::Array3::<u32>::zeros(data.raw_dim());
+        for (l, slabs) in runs_of(&parts) {
+            for (z, runs) in slabs {
+                for w in runs.windows(2) {
+                    assert!((w[0].y, w[0].x1) < (w[1].y, w[1].x0), "label {l} z {z}: {w:?}");
+                }
+                for r in runs {
+                    assert!(r.x0 < r.x1);
+                    for x in r.x0..r.x1 {
+                        let p = &mut painted[[z, r.y as usize, x as usize]];
+                        assert_eq!(*p, 0, "voxel ({z}, {}, {x}) in two runs", r.y);
+                        *p = l;
+                    }
                 }
             }
         }
+        assert_eq!(painted, data);
     }
 
     #[test]
