@@ -283,8 +283,53 @@ mod avx {
         [gather(bs, |b| f(b).x), gather(bs, |b| f(b).y), gather(bs, |b| f(b).z)]
     }
 
-    #[target_feature(enable = "avx")]
+    /// The lane kernel built for AVX (16 `ymm` registers) and, where the CPU has it, for
+    /// AVX-512VL (the same 256-bit operations with 32 registers: fewer spills; the same source,
+    /// hence the same bits). `BBM_NO_EVEX` set: the AVX build everywhere (for comparisons).
     pub(super) unsafe fn kick_drift(
+        bs: &mut [Body; 4],
+        e: &mut [[f64; 5]; 4],
+        rm: &mut [Matrix3<f64>; 4],
+        dt: f64,
+        h: f64,
+        alpha: f64,
+        g: &Vector3<f64>,
+    ) {
+        if crate::bond::simd::evex() {
+            kick_drift_evex(bs, e, rm, dt, h, alpha, g)
+        } else {
+            kick_drift_avx(bs, e, rm, dt, h, alpha, g)
+        }
+    }
+
+    #[target_feature(enable = "avx")]
+    unsafe fn kick_drift_avx(
+        bs: &mut [Body; 4],
+        e: &mut [[f64; 5]; 4],
+        rm: &mut [Matrix3<f64>; 4],
+        dt: f64,
+        h: f64,
+        alpha: f64,
+        g: &Vector3<f64>,
+    ) {
+        kick_drift_body(bs, e, rm, dt, h, alpha, g)
+    }
+
+    #[target_feature(enable = "avx,avx2,avx512f,avx512vl")]
+    unsafe fn kick_drift_evex(
+        bs: &mut [Body; 4],
+        e: &mut [[f64; 5]; 4],
+        rm: &mut [Matrix3<f64>; 4],
+        dt: f64,
+        h: f64,
+        alpha: f64,
+        g: &Vector3<f64>,
+    ) {
+        kick_drift_body(bs, e, rm, dt, h, alpha, g)
+    }
+
+    #[inline(always)]
+    unsafe fn kick_drift_body(
         bs: &mut [Body; 4],
         e: &mut [[f64; 5]; 4],
         rm: &mut [Matrix3<f64>; 4],

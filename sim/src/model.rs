@@ -476,27 +476,32 @@ impl GatherCtx<'_> {
         let base = self.scatter.as_ptr() as *const u8;
         let n = self.scatter.len();
         // a masked load reads only the field's three f64 (x, y, z contiguous in a Vector3)
-        let ld =
-            |ci: usize, off: usize| _mm256_maskload_pd(base.add(ci * size_of::<Scatter>() + off) as *const f64, mask);
         let (mut f, mut t) = (_mm256_setzero_pd(), _mm256_setzero_pd());
         let (mut ktr, mut krot) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        // branch-free sides: side A subtracts the force (f − F = f + (−F) exactly in IEEE, signed
+        // zeros included) and reads the torque and rotational stiffness of A, side B those of B
+        let sign = [_mm256_set1_pd(-0.0), _mm256_setzero_pd()];
+        const T_A: usize = offset_of!(Scatter, torque_on_a);
+        const K_A: usize = offset_of!(Scatter, k_rot_a);
+        const T_STEP: usize = offset_of!(Scatter, torque_on_b) - T_A;
+        const K_STEP: usize = offset_of!(Scatter, k_rot_b) - K_A;
+        let status = self.status;
         for &e in &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize] {
             let ci = (e >> 1) as usize;
-            assert!(ci < n, "gather entry out of range");
-            if !self.compact && self.status[ci] == 0 {
+            assert!(ci < n && ci < status.len(), "gather entry out of range");
+            if !self.compact && *status.get_unchecked(ci) == 0 {
                 continue;
             }
-            let fv = ld(ci, offset_of!(Scatter, force_on_b));
-            if e & 1 == 0 {
-                f = _mm256_sub_pd(f, fv);
-                t = _mm256_add_pd(t, ld(ci, offset_of!(Scatter, torque_on_a)));
-                krot = _mm256_add_pd(krot, ld(ci, offset_of!(Scatter, k_rot_a)));
-            } else {
-                f = _mm256_add_pd(f, fv);
-                t = _mm256_add_pd(t, ld(ci, offset_of!(Scatter, torque_on_b)));
-                krot = _mm256_add_pd(krot, ld(ci, offset_of!(Scatter, k_rot_b)));
-            }
-            ktr = _mm256_add_pd(ktr, ld(ci, offset_of!(Scatter, k_tr)));
+            let side = (e & 1) as usize;
+            let rec = base.add(ci * size_of::<Scatter>());
+            let fv = _mm256_xor_pd(
+                _mm256_maskload_pd(rec.add(offset_of!(Scatter, force_on_b)) as *const f64, mask),
+                sign[side],
+            );
+            f = _mm256_add_pd(f, fv);
+            t = _mm256_add_pd(t, _mm256_maskload_pd(rec.add(T_A + side * T_STEP) as *const f64, mask));
+            krot = _mm256_add_pd(krot, _mm256_maskload_pd(rec.add(K_A + side * K_STEP) as *const f64, mask));
+            ktr = _mm256_add_pd(ktr, _mm256_maskload_pd(rec.add(offset_of!(Scatter, k_tr)) as *const f64, mask));
         }
         let out = |v: __m256d| {
             let mut a = [0.0; 4];

@@ -469,7 +469,7 @@ pub(crate) unsafe fn step_bonds(
 }
 
 /// Whether the kernel runs its AVX-512VL build (`BBM_NO_EVEX` set: the AVX2 build, for comparisons).
-fn evex() -> bool {
+pub(crate) fn evex() -> bool {
     static EVEX: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *EVEX.get_or_init(|| {
         std::arch::is_x86_feature_detected!("avx512f")
