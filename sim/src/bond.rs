@@ -173,14 +173,9 @@ pub struct BondGeometry {
 #[derive(Debug, Clone, PartialEq)]
 #[repr(C)]
 pub struct Bond {
-    // Cross-section (fixed at bonding).
+    // Cross-section (fixed at bonding); the fields the step never reads are at the end, so
+    // that the step's 37 f64 are one block (fewer cache lines per record).
     face_area_m2: f64,
-    radius_m: f64,
-    area_m2: f64,
-    inertia_m4: f64,
-    polar_m4: f64,
-    kn_pa_per_m: f64,
-    ks_pa_per_m: f64,
     /// K̄n = k̄n Ā, N/m.
     k_normal_n_per_m: f64,
     /// K̄s = k̄s Ā, N/m.
@@ -208,6 +203,13 @@ pub struct Bond {
     twist_moment_nm: f64,
     bending_moment_nm: Vector3<f64>,
     tensile_strength_pa: f64,
+    // (cold: read by reports, not by the step)
+    radius_m: f64,
+    area_m2: f64,
+    inertia_m4: f64,
+    polar_m4: f64,
+    kn_pa_per_m: f64,
+    ks_pa_per_m: f64,
     broken: Option<BreakMode>,
 }
 

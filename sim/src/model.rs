@@ -430,6 +430,8 @@ struct GatherCtx<'a> {
     wall_states: &'a [LinearState],
     wall_out: &'a [WallOut],
     wall_live: &'a [bool],
+    /// Per body: some pair in `wall_live` is set (the wall pass keeps it): its walls are visited.
+    wall_any: &'a [bool],
     k_floor: &'a [(f64, f64)],
     shapes: &'a [Shape],
     nw: usize,
@@ -516,8 +518,10 @@ impl GatherCtx<'_> {
     #[inline(always)]
     fn finish(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool), sums: [Vector3<f64>; 4]) {
         let [mut f, mut t, mut ktr, mut krot] = sums;
+        // (a block with no live wall pair, most of them, adds nothing: its walls are not visited)
         let nw = self.nw;
-        for k in 0..nw {
+        let visit = if self.wall_any[i] { nw } else { 0 };
+        for k in 0..visit {
             if !self.wall_live[i * nw + k] {
                 continue;
             }
@@ -1607,6 +1611,7 @@ impl Model {
             wall_states: &self.wall_states,
             wall_out: &self.wall_out,
             wall_live: &self.wall_live,
+            wall_any: &self.wall_any,
             k_floor: &self.k_floor,
             shapes,
             nw,

@@ -814,7 +814,10 @@ macro_rules! kernel {
                 _mm_store_sd(d.add(2), _mm256_extractf128_pd::<1>(fl[l]));
             }
             // rare, per lane: breaks, and without the linear part an active linear state to close
-            for l in 0..valid {
+            // (with the linear part and no break, the usual case, there is nothing to do:
+            // `residual_first` is read only without the linear part)
+            let lanes_left = if p.lob.is_some() && broke_bits == 0 { 0 } else { valid };
+            for l in 0..lanes_left {
                 let o = &mut *out.add(l);
                 o.residual_first = false;
                 let c = &mut *cp.add(ju[l]);
