@@ -240,6 +240,107 @@ pub fn smooth_in_place_with_extents(
     std::mem::swap(a, tmp);
 }
 
+/// [`smooth_in_place_with_extents`] z-plane by z-plane, the result in `out`: each plane's x
+/// and y passes go into one plane (`scratch`) and a ring of `k.len()` planes, and each output
+/// plane is summed from the ring as soon as its source planes are there. The same terms in
+/// the same order as the three whole-box passes (so the same bits), but the box is read once
+/// and written once (the passes' buffers stay in cache; no whole-box zeroing).
+///
+/// `out` is written, in each row (z, y), only over the hull of the ranges the z pass adds to
+/// (those of the rows z - r ..= z + r after the x and y passes); elsewhere it keeps what it
+/// held. Every point within one grid step of a non-zero point of `a` lies in those ranges
+/// (that is all a sign-preserving contour reads: crossed edges' ends and the corners of
+/// ambiguous faces, each next to an inside point), and outside them the whole-box result is 0.
+#[inline(always)]
+pub fn smooth_planes_with_extents(
+    a: &[f32],
+    out: &mut Vec<f32>,
+    scratch: &mut Vec<f32>,
+    dims: [usize; 3],
+    k: &[f32],
+    ext: &[(usize, usize)],
+) {
+    let [nz, ny, nx] = dims;
+    let (plane, taps) = (ny * nx, k.len());
+    let r = taps / 2;
+    if out.len() < a.len() {
+        out.resize(a.len(), 0.0);
+    }
+    if taps <= 1 {
+        out[..a.len()].copy_from_slice(a);
+        return;
+    }
+    let ext_x: Vec<(usize, usize)> =
+        ext.iter().map(|&(lo, hi)| if lo == hi { (0, 0) } else { (lo.saturating_sub(r), (hi + r).min(nx)) }).collect();
+    let mut ext_xy = vec![(0usize, 0usize); nz * ny];
+    for z in 0..nz {
+        for y in 0..ny {
+            let (mut lo, mut hi) = (usize::MAX, 0);
+            for yy in y.saturating_sub(r)..(y + r + 1).min(ny) {
+                let (l, h) = ext_x[z * ny + yy];
+                if l < h {
+                    lo = lo.min(l);
+                    hi = hi.max(h);
+                }
+            }
+            if lo < hi {
+                ext_xy[z * ny + y] = (lo, hi);
+            }
+        }
+    }
+    // One x-pass plane, then the ring of y-pass planes (plane z in slot z % taps).
+    if scratch.len() < (taps + 1) * plane {
+        scratch.resize((taps + 1) * plane, 0.0);
+    }
+    let (xp, ring) = scratch.split_at_mut(plane);
+    for z in 0..nz + r {
+        if z < nz {
+            let rows = z * ny..(z + 1) * ny;
+            if ext_xy[rows.clone()].iter().any(|&(lo, hi)| lo < hi) {
+                x_pass(&a[z * plane..(z + 1) * plane], xp, [1, ny, nx], k, &ext[rows.clone()], &ext_x[rows.clone()]);
+                let slot = &mut ring[(z % taps) * plane..(z % taps + 1) * plane];
+                convolve_axis(xp, slot, [1, ny, nx], k, 1, &ext_x[rows.clone()], Some(&ext_xy[rows]));
+            }
+        }
+        // Output plane zo = z - r: its source planes zo - r ..= zo + r = z are all in the ring.
+        let Some(zo) = z.checked_sub(r) else {
+            continue;
+        };
+        let (z0, z1) = (zo.saturating_sub(r), (zo + r + 1).min(nz));
+        for y in 0..ny {
+            let (mut lo, mut hi) = (usize::MAX, 0);
+            for zs in z0..z1 {
+                let (l, h) = ext_xy[zs * ny + y];
+                if l < h {
+                    lo = lo.min(l);
+                    hi = hi.max(h);
+                }
+            }
+            if lo >= hi {
+                continue;
+            }
+            let d0 = zo * plane + y * nx;
+            let d = &mut out[d0..d0 + nx];
+            d[lo..hi].iter_mut().for_each(|v| *v = 0.0);
+            for (j, &w) in k.iter().enumerate() {
+                let p = zo as isize + j as isize - r as isize;
+                if p < 0 || p >= nz as isize {
+                    continue;
+                }
+                let p = p as usize;
+                let (l, h) = ext_xy[p * ny + y];
+                if l == h {
+                    continue;
+                }
+                let s0 = (p % taps) * plane + y * nx;
+                for (dv, &sv) in d[l..h].iter_mut().zip(&ring[s0 + l..s0 + h]) {
+                    *dv += w * sv;
+                }
+            }
+        }
+    }
+}
+
 /// The smoothed field with its sign at every voxel centre forced to the segmentation's:
 /// grain voxels at least `iso + margin`, others at most `iso - margin`. The contour then has
 /// the topology of the voxel set (no thin feature vanishes, no gap closes) while keeping
@@ -295,6 +396,60 @@ mod tests {
                 assert_eq!(got[j].to_bits(), want[j].to_bits(), "row {i} x {x}");
             }
             assert!(lo == hi || want[i * nx + lo..i * nx + hi].iter().any(|&v| v > 0.0));
+        }
+    }
+
+    #[test]
+    fn plane_by_plane_smoothing_gives_the_whole_box_passes_bits_where_a_contour_reads() {
+        // Random sparse 0/1 boxes (thin features, empty rows and planes, points at the box
+        // faces), the default kernel and two others: the plane-by-plane result equals the
+        // three whole-box passes bit for bit at every point within one step of a non-zero
+        // input point, and the whole-box result is 0 wherever the planes left `out` alone.
+        let mut state = 7u64;
+        let mut rnd = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        for (case, sigma) in [0.7, 0.7, 1.2, 0.4, 0.7, 0.0].into_iter().enumerate() {
+            let k = gaussian_kernel(sigma);
+            let dims = [5 + rnd() % 9, 4 + rnd() % 9, 3 + rnd() % 14];
+            let [nz, ny, nx] = dims;
+            let n = nz * ny * nx;
+            let fill = 2 + rnd() % 5;
+            let a: Vec<f32> = (0..n).map(|_| f32::from(u8::from(rnd() % 10 < fill && case != 4))).collect();
+            let ext = row_extents(&a, dims);
+            let mut dense = a.clone();
+            let mut tmp = Vec::new();
+            smooth_in_place_with_extents(&mut dense, &mut tmp, dims, &k, &ext);
+            let stale = -7.25f32;
+            let (mut out, mut scratch) = (vec![stale; n], vec![stale; 3]);
+            smooth_planes_with_extents(&a, &mut out, &mut scratch, dims, &k, &ext);
+            let at = |z: usize, y: usize, x: usize| (z * ny + y) * nx + x;
+            for z in 0..nz {
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let i = at(z, y, x);
+                        let near =
+                            [[0isize, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]]
+                                .iter()
+                                .any(|d| {
+                                    let (pz, py, px) = (z as isize + d[0], y as isize + d[1], x as isize + d[2]);
+                                    (0..nz as isize).contains(&pz)
+                                        && (0..ny as isize).contains(&py)
+                                        && (0..nx as isize).contains(&px)
+                                        && a[at(pz as usize, py as usize, px as usize)] != 0.0
+                                });
+                        if near {
+                            assert_eq!(out[i].to_bits(), dense[i].to_bits(), "case {case} ({z},{y},{x})");
+                        }
+                        if out[i].to_bits() == stale.to_bits() {
+                            assert_eq!(dense[i], 0.0, "case {case} ({z},{y},{x})");
+                        } else {
+                            assert_eq!(out[i].to_bits(), dense[i].to_bits(), "case {case} ({z},{y},{x})");
+                        }
+                    }
+                }
+            }
         }
     }
 

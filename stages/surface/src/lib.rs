@@ -157,7 +157,25 @@ type LabelRuns<'a> = Vec<(usize, &'a [Run])>;
 /// [`slab_runs`] of every z-slab of a standard-layout label volume, in parallel over slabs.
 fn slab_runs_all(flat: &[u32], shape: [usize; 3]) -> Vec<SlabRuns> {
     let [nz, ny, nx] = shape;
-    (0..nz).into_par_iter().map(|z| slab_runs(&flat[z * ny * nx..(z + 1) * ny * nx], z, ny, nx)).collect()
+    (0..nz)
+        .into_par_iter()
+        .map(|z| {
+            let rows = &flat[z * ny * nx..(z + 1) * ny * nx];
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
+                return unsafe { slab_runs_avx2(rows, z, ny, nx) };
+            }
+            slab_runs(rows, z, ny, nx)
+        })
+        .collect()
+}
+
+/// [`slab_runs`] built for AVX2 (eight labels compared in one instruction).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn slab_runs_avx2(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRuns {
+    slab_runs(rows, z, ny, nx)
 }
 
 /// The runs of equal non-zero labels of z-slab `z` (its rows `rows`, ny rows of nx labels),
@@ -165,6 +183,7 @@ fn slab_runs_all(flat: &[u32], shape: [usize; 3]) -> Vec<SlabRuns> {
 /// The one pass over the label volume: the grains' crops are then made from the runs, with
 /// no second read of the volume (whose reads from memory, not the instructions, dominated
 /// the crops' time).
+#[inline(always)]
 fn slab_runs(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRuns {
     let mut out: SlabRuns = Vec::new();
     let mut index: BTreeMap<u32, usize> = BTreeMap::new();
@@ -327,6 +346,8 @@ pub fn grain_surfaces(
 struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
+    /// The smoothing's plane and ring of planes.
+    planes: Vec<f32>,
     inside: Vec<bool>,
     single: Vec<bool>,
 }
@@ -350,10 +371,39 @@ fn surface_in_box(
     opts: &SurfaceOptions,
 ) -> Result<GrainSurface, SurfaceError> {
     #[cfg(target_arch = "x86_64")]
+    if avx512() {
+        // SAFETY: the CPU has these AVX-512 subsets (checked just above), the only
+        // requirement of the call.
+        return unsafe { surface_in_box_avx512(labels, label, b, runs, opts) };
+    }
+    #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
         return unsafe { surface_in_box_avx2(labels, label, b, runs, opts) };
     }
+    surface_in_box_impl(labels, label, b, runs, opts)
+}
+
+/// Whether the CPU has the AVX-512 subsets [`surface_in_box_avx512`] is built for.
+#[cfg(target_arch = "x86_64")]
+fn avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+}
+
+/// [`surface_in_box_impl`] built for AVX-512 (16 lanes of f32): the same operations in the
+/// same order (Rust never fuses a multiply and an add), so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq")]
+unsafe fn surface_in_box_avx512(
+    labels: &Volume<u32>,
+    label: u32,
+    b: &LabelBox,
+    runs: Option<&[(usize, &[Run])]>,
+    opts: &SurfaceOptions,
+) -> Result<GrainSurface, SurfaceError> {
     surface_in_box_impl(labels, label, b, runs, opts)
 }
 
@@ -464,8 +514,9 @@ fn surface_in_box_impl(
         }
     };
     let cubes = mc::active_cubes_in(&sc.inside, dims, &ext, Some(&sc.single));
-    field::smooth_in_place_with_extents(&mut sc.a, &mut sc.b, dims, &kernel, &ext);
-    let (smooth, inside) = (&sc.a[..], &sc.inside[..]);
+    // The smoothed field in `b`, valid wherever the contour reads it (next to a grain voxel).
+    field::smooth_planes_with_extents(&sc.a[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext);
+    let (smooth, inside) = (&sc.b[..n], &sc.inside[..]);
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
     let o = labels.origin;
     let origin_xyz =
@@ -648,7 +699,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     #[test]
-    fn avx2_build_gives_the_same_bits_as_the_portable_one() {
+    fn avx2_and_avx512_builds_give_the_same_bits_as_the_portable_one() {
         // Two rough touching blobs and a thin plate: ambiguous faces, several cube cases.
         let data = ndarray::Array3::from_shape_fn((18, 20, 22), |(z, y, x)| {
             let (fz, fy, fx) = (z as f64, y as f64, x as f64);
@@ -673,6 +724,12 @@ mod tests {
                 // SAFETY: the CPU has AVX2 (checked just above).
                 let wide = unsafe { surface_in_box_avx2(&v, l, &b, Some(&runs[&l]), &opts) }.unwrap();
                 assert_eq!(wide, portable, "label {l}");
+            }
+            #[cfg(target_arch = "x86_64")]
+            if avx512() {
+                // SAFETY: the CPU has these AVX-512 subsets (checked just above).
+                let wider = unsafe { surface_in_box_avx512(&v, l, &b, Some(&runs[&l]), &opts) }.unwrap();
+                assert_eq!(wider, portable, "label {l}, AVX-512");
             }
             assert!(portable.watertight && portable.manifold, "label {l}");
         }
