@@ -410,8 +410,9 @@ pub fn evaluate(
     c.out.k_shear = ks;
 }
 
-/// Axis-aligned box.
+/// Axis-aligned box (`repr(C)`: six consecutive f64, min then max, read as lanes by [`scan_near_avx2`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 pub struct Aabb {
     pub min: Point3<f64>,
     pub max: Point3<f64>,
@@ -437,6 +438,79 @@ impl Aabb {
     pub fn overlaps(&self, o: &Aabb) -> bool {
         (0..3).all(|k| o.min[k] <= self.max[k] && o.max[k] >= self.min[k])
     }
+}
+
+/// The contacts of one chunk the contact loop must visit: `live` ones and those whose two
+/// bodies' boxes (`tight`) overlap ([`Aabb::overlaps`]); their indices, ascending, go to
+/// `todo` (at least `keys.len()` long), and the count is returned. Every other entry is a far
+/// dead candidate, most of the list where the broad phase's margin is wide (the bench pack:
+/// 17,808 candidates for 960 touching pairs), so this scan is built for AVX2 where the CPU has
+/// it: one box as two four-lane loads, two ordered ≤ comparisons, one mask: the same booleans
+/// as the scalar test (test `near_scan_avx2_matches_scalar`).
+pub fn scan_near(live: &[bool], keys: &[(u32, u32)], tight: &[Aabb], todo: &mut [u16]) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { scan_near_avx2(live, keys, tight, todo) };
+    }
+    scan_near_scalar(live, keys, tight, todo)
+}
+
+/// [`scan_near`], portable (the reference).
+pub fn scan_near_scalar(live: &[bool], keys: &[(u32, u32)], tight: &[Aabb], todo: &mut [u16]) -> usize {
+    let mut n = 0;
+    for (j, (&l, &(a, b))) in live.iter().zip(keys).enumerate() {
+        if l || tight[a as usize].overlaps(&tight[b as usize]) {
+            todo[n] = j as u16;
+            n += 1;
+        }
+    }
+    n
+}
+
+/// [`scan_near`] with AVX2: box `i` as (min.x, min.y, min.z, max.x) and (max.x, max.y, max.z, 0)
+/// (the second a masked load, so the last box of the slice is never read past), and b.min ≤
+/// a.max, a.min ≤ b.max compared in the first three lanes.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub unsafe fn scan_near_avx2(live: &[bool], keys: &[(u32, u32)], tight: &[Aabb], todo: &mut [u16]) -> usize {
+    use std::arch::x86_64::*;
+    let n_keys = live.len().min(keys.len());
+    assert!(todo.len() >= n_keys, "todo too short");
+    let nb = tight.len();
+    let base = tight.as_ptr() as *const f64;
+    let mask = _mm256_set_epi64x(0, -1, -1, -1);
+    let mut n = 0;
+    for j in 0..n_keys {
+        if live[j] {
+            // a live contact is visited whatever its boxes (after fracture most of the list)
+            // SAFETY: n ≤ j < n_keys ≤ todo.len()
+            *todo.get_unchecked_mut(n) = j as u16;
+            n += 1;
+            continue;
+        }
+        let (a, b) = keys[j];
+        let (a, b) = (a as usize, b as usize);
+        assert!(a < nb && b < nb, "contact key out of range");
+        // SAFETY: a, b < tight.len(), and `Aabb` is repr(C), six consecutive f64 (min then
+        // max): the plain load reads a box's first four, the masked one only its last three
+        let (lo_a, hi_a, lo_b, hi_b) = (
+            _mm256_loadu_pd(base.add(6 * a)),
+            _mm256_maskload_pd(base.add(6 * a + 3), mask),
+            _mm256_loadu_pd(base.add(6 * b)),
+            _mm256_maskload_pd(base.add(6 * b + 3), mask),
+        );
+        let ok = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(lo_b, hi_a), _mm256_cmp_pd::<_CMP_LE_OQ>(lo_a, hi_b));
+        let near = _mm256_movemask_pd(ok) & 7 == 7;
+        // written always, kept by advancing the count: no branch on the outcome
+        // SAFETY: n ≤ j < n_keys ≤ todo.len()
+        *todo.get_unchecked_mut(n) = j as u16;
+        n += near as usize;
+    }
+    n
 }
 
 /// Candidate pairs (i < j) whose boxes overlap, by sort-and-sweep along x; parallel over the

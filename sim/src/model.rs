@@ -1276,21 +1276,22 @@ impl Model {
                     }
                     #[cfg(target_arch = "x86_64")]
                     let mut next_batched = 0;
-                    // the pair from the compact keys: a far, dead candidate never touches its record
-                    for (j, ((((c, st), live), sc), &(a, b))) in cs
-                        .iter_mut()
-                        .zip(sts.iter_mut())
-                        .zip(lives.iter_mut())
-                        .zip(scs.iter_mut())
-                        .zip(kys.iter())
-                        .enumerate()
-                    {
-                        let (a, b) = (a as usize, b as usize);
+                    // the contacts to visit, from the compact flags and keys in one tight pass: live
+                    // ones and dead candidates whose tight boxes overlap. Every other one is a far
+                    // dead candidate (most of the list: the broad phase's margin): status 0, its
+                    // record untouched, as the visit would leave it
+                    // clipping buffers for the general polyhedron path, per chunk (two tetrahedra
+                    // never touch them, and an unused `Scratch` holds no allocation: no
+                    // thread-local look-up per evaluated pair)
+                    let mut scratch = crate::geom::Scratch::default();
+                    let mut todo = [0u16; CHUNK];
+                    let nt = crate::contact::scan_near(lives, kys, tight, &mut todo);
+                    sts.fill(0);
+                    for &j in &todo[..nt] {
+                        let j = j as usize;
+                        let (c, st, live, sc) = (&mut cs[j], &mut sts[j], &mut lives[j], &mut scs[j]);
+                        let (a, b) = (kys[j].0 as usize, kys[j].1 as usize);
                         debug_assert_eq!((c.a as usize, c.b as usize), (a, b), "contact keys are stale");
-                        if !*live && !tight[a].overlaps(&tight[b]) {
-                            *st = 0;
-                            continue;
-                        }
                         sums.evaluated += 1;
                         #[cfg(target_arch = "x86_64")]
                         if batch && batched.0.get(next_batched) == Some(&(j as u32)) {
@@ -1328,13 +1329,13 @@ impl Model {
                                 *st = 0;
                                 continue;
                             }
-                            with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
+                            evaluate(c, &view(a), &view(b), &lp, lob, dt, &mut scratch);
                         } else if !bonded_intact && !tight[a].overlaps(&tight[b]) {
                             c.out = Default::default();
                             c.out.residual_j = c.linear.deactivate();
                         } else {
                             debug_assert!(fresh[a] && fresh[b], "pose cache of an unbonded pair is stale");
-                            with_scratch(|s| evaluate(c, &view(a), &view(b), &lp, lob, dt, s));
+                            evaluate(c, &view(a), &view(b), &lp, lob, dt, &mut scratch);
                         }
                         *st = if c.bond.is_some() || c.linear.active { 3 } else { 1 };
                         *live = *st == 3;
