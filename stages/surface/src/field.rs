@@ -240,6 +240,14 @@ pub fn smooth_in_place_with_extents(
     std::mem::swap(a, tmp);
 }
 
+/// Work buffers of [`smooth_planes_with_extents`], reused across calls (no allocation per grain).
+#[derive(Debug, Default)]
+pub struct PlaneScratch {
+    planes: Vec<f32>,
+    ext_x: Vec<(usize, usize)>,
+    ext_xy: Vec<(usize, usize)>,
+}
+
 /// [`smooth_in_place_with_extents`] z-plane by z-plane, the result in `out`: each plane's x
 /// and y passes go into one plane (`scratch`) and a ring of `k.len()` planes, and each output
 /// plane is summed from the ring as soon as its source planes are there. The same terms in
@@ -255,7 +263,7 @@ pub fn smooth_in_place_with_extents(
 pub fn smooth_planes_with_extents(
     a: &[f32],
     out: &mut Vec<f32>,
-    scratch: &mut Vec<f32>,
+    scratch: &mut PlaneScratch,
     dims: [usize; 3],
     k: &[f32],
     ext: &[(usize, usize)],
@@ -270,9 +278,11 @@ pub fn smooth_planes_with_extents(
         out[..a.len()].copy_from_slice(a);
         return;
     }
-    let ext_x: Vec<(usize, usize)> =
-        ext.iter().map(|&(lo, hi)| if lo == hi { (0, 0) } else { (lo.saturating_sub(r), (hi + r).min(nx)) }).collect();
-    let mut ext_xy = vec![(0usize, 0usize); nz * ny];
+    let PlaneScratch { planes, ext_x, ext_xy } = scratch;
+    ext_x.clear();
+    ext_x.extend(ext.iter().map(|&(lo, hi)| if lo == hi { (0, 0) } else { (lo.saturating_sub(r), (hi + r).min(nx)) }));
+    ext_xy.clear();
+    ext_xy.resize(nz * ny, (0, 0));
     for z in 0..nz {
         for y in 0..ny {
             let (mut lo, mut hi) = (usize::MAX, 0);
@@ -288,11 +298,12 @@ pub fn smooth_planes_with_extents(
             }
         }
     }
+    let (ext_x, ext_xy) = (&ext_x[..], &ext_xy[..]);
     // One x-pass plane, then the ring of y-pass planes (plane z in slot z % taps).
-    if scratch.len() < (taps + 1) * plane {
-        scratch.resize((taps + 1) * plane, 0.0);
+    if planes.len() < (taps + 1) * plane {
+        planes.resize((taps + 1) * plane, 0.0);
     }
-    let (xp, ring) = scratch.split_at_mut(plane);
+    let (xp, ring) = planes.split_at_mut(plane);
     for z in 0..nz + r {
         if z < nz {
             let rows = z * ny..(z + 1) * ny;
@@ -422,7 +433,8 @@ mod tests {
             let mut tmp = Vec::new();
             smooth_in_place_with_extents(&mut dense, &mut tmp, dims, &k, &ext);
             let stale = -7.25f32;
-            let (mut out, mut scratch) = (vec![stale; n], vec![stale; 3]);
+            let (mut out, mut scratch) = (vec![stale; n], PlaneScratch::default());
+            scratch.planes = vec![stale; 3];
             smooth_planes_with_extents(&a, &mut out, &mut scratch, dims, &k, &ext);
             let at = |z: usize, y: usize, x: usize| (z * ny + y) * nx + x;
             for z in 0..nz {

@@ -346,8 +346,11 @@ pub fn grain_surfaces(
 struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
-    /// The smoothing's plane and ring of planes.
-    planes: Vec<f32>,
+    /// The smoothing's plane, ring of planes and row ranges.
+    planes: field::PlaneScratch,
+    /// The active cubes and each row's grain range.
+    cubes: Vec<(u32, u8)>,
+    ext: Vec<(usize, usize)>,
     inside: Vec<bool>,
     single: Vec<bool>,
 }
@@ -467,7 +470,9 @@ fn surface_in_box_impl(
             // Rows whose grain voxels form one run (most rows of a compact grain).
             sc.single.clear();
             sc.single.resize(dims[0] * dims[1], false);
-            let mut ext = vec![(0usize, 0usize); dims[0] * dims[1]];
+            let mut ext = std::mem::take(&mut sc.ext);
+            ext.clear();
+            ext.resize(dims[0] * dims[1], (0, 0));
             let x_off = pad as isize - b.lo[2] as isize;
             let bx = |x: u32| (x as isize + x_off) as usize;
             for &(z, runs) in slabs {
@@ -513,7 +518,8 @@ fn surface_in_box_impl(
             field::row_extents(&sc.a, dims)
         }
     };
-    let cubes = mc::active_cubes_in(&sc.inside, dims, &ext, Some(&sc.single));
+    let mut cubes = std::mem::take(&mut sc.cubes);
+    mc::active_cubes_into(&sc.inside, dims, &ext, Some(&sc.single), &mut cubes);
     // The smoothed field in `b`, valid wherever the contour reads it (next to a grain voxel).
     field::smooth_planes_with_extents(&sc.a[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext);
     let (smooth, inside) = (&sc.b[..n], &sc.inside[..]);
@@ -630,6 +636,7 @@ fn surface_in_box_impl(
             opts.warn_diameter_vox
         ));
     }
+    (sc.cubes, sc.ext) = (cubes, ext);
     SCRATCH.with(|c| c.set(sc));
     Ok(GrainSurface {
         label,

@@ -300,11 +300,25 @@ pub fn active_cubes_in(
     ext: &[(usize, usize)],
     single: Option<&[bool]>,
 ) -> Vec<(u32, u8)> {
+    let mut out = Vec::new();
+    active_cubes_into(inside, dims, ext, single, &mut out);
+    out
+}
+
+/// [`active_cubes_in`] into `out` (cleared first; a reused buffer grows no more per grain).
+#[inline(always)]
+pub fn active_cubes_into(
+    inside: &[bool],
+    dims: [usize; 3],
+    ext: &[(usize, usize)],
+    single: Option<&[bool]>,
+    out: &mut Vec<(u32, u8)>,
+) {
     let [nz, ny, nx] = dims;
     let plane = nx * ny;
-    let mut out = Vec::new();
+    out.clear();
     if nz < 2 || ny < 2 || nx < 2 {
-        return out;
+        return;
     }
     // Per x, the four corner rows' bits at corners 0, 2, 4, 6; a cube's case is then
     // col[x] | col[x + 1] << 1.
@@ -363,18 +377,17 @@ pub fn active_cubes_in(
                 let l0 = lo.saturating_sub(1);
                 let h0 = min_hi - 1;
                 if max_lo + 1 >= h0 {
-                    scan(inside, &mut col, &rows, l0, (hi + 1).min(nx), &mut out);
+                    scan(inside, &mut col, &rows, l0, (hi + 1).min(nx), out);
                 } else {
-                    scan(inside, &mut col, &rows, l0, max_lo + 1, &mut out);
-                    scan(inside, &mut col, &rows, h0, (hi + 1).min(nx), &mut out);
+                    scan(inside, &mut col, &rows, l0, max_lo + 1, out);
+                    scan(inside, &mut col, &rows, h0, (hi + 1).min(nx), out);
                 }
                 continue;
             }
             // Cubes x in [lo - 1, hi - 1] can touch an inside corner: corner columns lo - 1 ..= hi.
-            scan(inside, &mut col, &rows, lo.saturating_sub(1), (hi + 1).min(nx), &mut out);
+            scan(inside, &mut col, &rows, lo.saturating_sub(1), (hi + 1).min(nx), out);
         }
     }
-    out
 }
 
 /// Contour `field` (shape (nz, ny, nx)) at `iso`, inside where `field > iso`.
