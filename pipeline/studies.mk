@@ -52,13 +52,16 @@ $(OUT)/cube/mesh/blocks.json: $(OUT)/cube/phantom/cube.stl $(MESH)
 # CUBE_PARAMS="--plate-modulus-gpa 814.4 --bond-modulus-gpa 431.0 --bond-strength-mpa 1151.0", or
 # CUBE_PARAMS="$$(cat out/calibrate/scene-args.txt)" for a fresh one; `make calibrate` from Table 1 +
 # min_enclosing (577 blocks) gave "--plate-modulus-gpa 273.2 --bond-modulus-gpa 126.6 --bond-strength-mpa 367.6
-# --bond-radius-rule min-enclosing" (docs/results.md). Loading as in calibrate (0.05 m/s:
-# the plate's impact force at 0.5 m/s is ~700 N), stopped at 80% of the peak past 1.5× its
-# displacement, or at 60 µm. With much stiffer plates the impact transient is an early "peak" that
-# the 80% rule stops on: use --stop-fraction 0 there.
+# --bond-radius-rule min-enclosing" (docs/results.md). Loading: quasi-static at the paper's 0.035 m/s
+# to a 50% post-peak drop (or 80 µm), density scaling 10³ (peak within 1.4% of 10²) with per-body
+# density scaling to the median block's critical step (--body-dt-floor-fraction 1: the sliver
+# blocks that set the step get the median's; 23,588 steps instead of 63,260, peak +0.01%;
+# docs/results.md "Density scaling"). The former default was 10⁴ at 0.05 m/s to 80% of the peak
+# or 60 µm (peak 8% higher from inertia). With much stiffer plates the impact transient is an early
+# "peak" that the force-drop rule stops on: use --stop-fraction 0 there.
 CUBE_PARAMS ?= --plate-modulus-gpa 70 --bond-modulus-gpa 70 --bond-strength-mpa 290 --bond-radius-rule min-enclosing
-CUBE_SCENE_ARGS ?= --max-displacement-um 60 --density-scaling 1e4 --plate-speed-m-per-s 0.05 --settle-steps 100 \
-	--stop-fraction 0.8 --history-every 20
+CUBE_SCENE_ARGS ?= --max-displacement-um 80 --density-scaling 1e3 --body-dt-floor-fraction 1 \
+	--plate-speed-m-per-s 0.035 --settle-steps 100 --stop-fraction 0.5 --history-every 20
 $(OUT)/cube/%: SCENE_ARGS = $(CUBE_SCENE_ARGS) $(CUBE_PARAMS)
 $(OUT)/cube/report.html: $(OUT)/cube/sim/summary.json $(REPORT)
 	$(REPORT) $(OUT)/cube --out $(OUT)/cube
