@@ -1418,9 +1418,11 @@ impl Model {
             *w = Vector3::zeros();
         }
         if nw > 0 {
-            for ((st, out), live) in
-                self.wall_states.chunks(nw).zip(self.wall_out.chunks(nw)).zip(self.wall_live.chunks(nw))
-            {
+            // only the blocks with a live pair (`wall_any`, kept by the wall pass): the others add
+            // nothing, and skipping them keeps the order of the additions
+            for (i, _) in self.wall_any.iter().enumerate().filter(|(_, &any)| any) {
+                let r = i * nw..(i + 1) * nw;
+                let (st, out, live) = (&self.wall_states[r.clone()], &self.wall_out[r.clone()], &self.wall_live[r]);
                 for k in 0..nw {
                     if !live[k] {
                         continue; // default output, inactive state: adds nothing
