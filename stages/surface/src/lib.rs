@@ -166,7 +166,8 @@ fn slab_runs_all(flat: &[u32], shape: [usize; 3]) -> Vec<SlabRuns> {
                 // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
                 return unsafe { slab_runs_avx2(rows, z, ny, nx) };
             }
-            slab_runs(rows, z, ny, nx)
+            // SAFETY: the portable build needs nothing of the CPU.
+            unsafe { slab_runs::<false>(rows, z, ny, nx) }
         })
         .collect()
 }
@@ -175,7 +176,8 @@ fn slab_runs_all(flat: &[u32], shape: [usize; 3]) -> Vec<SlabRuns> {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn slab_runs_avx2(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRuns {
-    slab_runs(rows, z, ny, nx)
+    // SAFETY: this function is only called where the CPU has AVX2.
+    unsafe { slab_runs::<true>(rows, z, ny, nx) }
 }
 
 /// The runs of equal non-zero labels of z-slab `z` (its rows `rows`, ny rows of nx labels),
@@ -183,8 +185,11 @@ unsafe fn slab_runs_avx2(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRu
 /// The one pass over the label volume: the grains' crops are then made from the runs, with
 /// no second read of the volume (whose reads from memory, not the instructions, dominated
 /// the crops' time).
+///
+/// # Safety
+/// With `AVX2` the CPU must have AVX2 (the caller checks; `AVX2 = false` needs nothing).
 #[inline(always)]
-fn slab_runs(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRuns {
+unsafe fn slab_runs<const AVX2: bool>(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRuns {
     let mut out: SlabRuns = Vec::new();
     let mut index: BTreeMap<u32, usize> = BTreeMap::new();
     // Runs of one label are common in a row's neighbourhood: its slot is kept out of the map.
@@ -196,17 +201,22 @@ fn slab_runs(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRuns {
             // One run of equal labels [x0, x) at a time (a tight compare loop).
             let (x0, l) = (x, row[x]);
             x += 1;
-            // Whole blocks of eight equal labels skipped with one vector compare each;
-            // the run ends in the first block that differs.
+            // Blocks of eight labels compared at once; in the first block that differs, the
+            // run's end is the first differing lane of the compare mask (no per-label loop,
+            // whose exit at a random lane cost a mispredicted branch per run).
             while x + 8 <= nx {
                 let c: &[u32; 8] = row[x..x + 8].try_into().expect("eight");
-                if !c.iter().fold(true, |a, &v| a & (v == l)) {
+                let m = ne_mask8::<AVX2>(c, l);
+                if m != 0 {
+                    x += m.trailing_zeros() as usize;
                     break;
                 }
                 x += 8;
             }
-            while x < nx && row[x] == l {
-                x += 1;
+            if x + 8 > nx {
+                while x < nx && row[x] == l {
+                    x += 1;
+                }
             }
             if l == 0 {
                 continue;
@@ -226,6 +236,34 @@ fn slab_runs(rows: &[u32], z: usize, ny: usize, nx: usize) -> SlabRuns {
         }
     }
     out
+}
+
+/// Bit i set where `c[i] != l`.
+///
+/// # Safety
+/// With `AVX2` the CPU must have AVX2.
+#[inline(always)]
+unsafe fn ne_mask8<const AVX2: bool>(c: &[u32; 8], l: u32) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // SAFETY: the caller's guarantee.
+        return unsafe { ne_mask8_avx2(c, l) };
+    }
+    c.iter().enumerate().fold(0u32, |m, (i, &v)| m | u32::from(v != l) << i)
+}
+
+/// [`ne_mask8`] in three AVX2 instructions (compare, move mask, not).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn ne_mask8_avx2(c: &[u32; 8], l: u32) -> u32 {
+    use std::arch::x86_64::{
+        _mm256_castsi256_ps, _mm256_cmpeq_epi32, _mm256_loadu_si256, _mm256_movemask_ps, _mm256_set1_epi32,
+    };
+    // SAFETY: `c` is eight readable u32 (an unaligned load).
+    let v = unsafe { _mm256_loadu_si256(c.as_ptr().cast()) };
+    let eq = _mm256_cmpeq_epi32(v, _mm256_set1_epi32(l as i32));
+    !(_mm256_movemask_ps(_mm256_castsi256_ps(eq)) as u32) & 0xff
 }
 
 /// Every label's box from the slabs' runs, in label order.
@@ -908,6 +946,14 @@ mod tests {
             }
         }
         assert_eq!(painted, data);
+        // The portable scan gives the same runs as the one the CPU chose.
+        let (nz, ny, nx) = data.dim();
+        for (z, p) in parts.iter().enumerate() {
+            let flat = &v.data.as_slice().unwrap()[z * ny * nx..(z + 1) * ny * nx];
+            // SAFETY: the portable build needs nothing of the CPU.
+            assert_eq!(&unsafe { slab_runs::<false>(flat, z, ny, nx) }, p, "slab {z}");
+        }
+        assert_eq!(parts.len(), nz);
     }
 
     #[test]
