@@ -425,13 +425,19 @@ fn surface_in_box(
     surface_in_box_impl(labels, label, b, runs, opts)
 }
 
-/// Whether the CPU has the AVX-512 subsets [`surface_in_box_avx512`] is built for.
+/// Whether the CPU has the AVX-512 subsets [`surface_in_box_avx512`] is built for, and
+/// `BBM_SURFACE_NO_AVX512` is not set (it selects the AVX2 build, to compare the two
+/// builds' speed on one machine; both give the same bits).
 #[cfg(target_arch = "x86_64")]
 fn avx512() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f")
-        && std::arch::is_x86_feature_detected!("avx512bw")
-        && std::arch::is_x86_feature_detected!("avx512vl")
-        && std::arch::is_x86_feature_detected!("avx512dq")
+    static USE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *USE.get_or_init(|| {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::env::var_os("BBM_SURFACE_NO_AVX512").is_none()
+    })
 }
 
 /// [`surface_in_box_impl`] built for AVX-512 (16 lanes of f32): the same operations in the
