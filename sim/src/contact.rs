@@ -484,13 +484,13 @@ pub unsafe fn scan_near_avx2(live: &[bool], keys: &[(u32, u32)], tight: &[Aabb],
     let base = tight.as_ptr() as *const f64;
     let mask = _mm256_set_epi64x(0, -1, -1, -1);
     let mut n = 0;
-    for j in 0..n_keys {
+    let one = |j: usize, n: &mut usize, todo: &mut [u16]| {
         if live[j] {
             // a live contact is visited whatever its boxes (after fracture most of the list)
             // SAFETY: n ≤ j < n_keys ≤ todo.len()
-            *todo.get_unchecked_mut(n) = j as u16;
-            n += 1;
-            continue;
+            *todo.get_unchecked_mut(*n) = j as u16;
+            *n += 1;
+            return;
         }
         let (a, b) = keys[j];
         let (a, b) = (a as usize, b as usize);
@@ -507,8 +507,30 @@ pub unsafe fn scan_near_avx2(live: &[bool], keys: &[(u32, u32)], tight: &[Aabb],
         let near = _mm256_movemask_pd(ok) & 7 == 7;
         // written always, kept by advancing the count: no branch on the outcome
         // SAFETY: n ≤ j < n_keys ≤ todo.len()
-        *todo.get_unchecked_mut(n) = j as u16;
-        n += near as usize;
+        *todo.get_unchecked_mut(*n) = j as u16;
+        *n += near as usize;
+    };
+    // eight flags at a time: a run of live contacts (intact bonds, pairs in touch) is listed
+    // without a test per contact
+    let mut j = 0;
+    while j + 8 <= n_keys {
+        // SAFETY: j + 8 ≤ live.len(); a bool is one byte, 0 or 1
+        let w = (live.as_ptr().add(j) as *const u64).read_unaligned();
+        if w == 0x0101_0101_0101_0101 {
+            for t in 0..8 {
+                // SAFETY: n + t ≤ j + t < n_keys ≤ todo.len()
+                *todo.get_unchecked_mut(n + t) = (j + t) as u16;
+            }
+            n += 8;
+        } else {
+            for t in j..j + 8 {
+                one(t, &mut n, todo);
+            }
+        }
+        j += 8;
+    }
+    for t in j..n_keys {
+        one(t, &mut n, todo);
     }
     n
 }

@@ -24,7 +24,10 @@ proptest! {
         let boxes: Vec<Aabb> = corners.into_iter().map(grid_box).collect();
         let n = boxes.len();
         let keys: Vec<(u32, u32)> = pairs.iter().map(|&(a, b, _)| ((a % n) as u32, (b % n) as u32)).collect();
-        let live: Vec<bool> = pairs.iter().map(|p| p.2).collect();
+        let sparse: Vec<bool> = pairs.iter().map(|p| p.2).collect();
+        // and with runs of eight and more live contacts (the AVX2 build lists a run of eight at once)
+        let runs: Vec<bool> = sparse.iter().enumerate().map(|(j, &l)| l || (j / 8) % 3 != 1).collect();
+        for live in [sparse, runs] {
         let mut want = vec![0u16; keys.len()];
         let nw = scan_near_scalar(&live, &keys, &boxes, &mut want);
         // the reference is the plain test
@@ -43,5 +46,6 @@ proptest! {
         let mut via = vec![0u16; keys.len()];
         let nv = bbm_sim::contact::scan_near(&live, &keys, &boxes, &mut via);
         prop_assert_eq!(&via[..nv], &want[..nw]);
+        }
     }
 }
