@@ -27,6 +27,18 @@ use nalgebra::{Isometry3, Point3, Vector3};
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod simd;
 
+/// Whether the lane kernels (the batched bonds, the free-body kick–drift) may take their
+/// AVX-512VL builds where the CPU has them (default true; false: the AVX2 / AVX builds, as with
+/// `BBM_NO_EVEX=1`). Process-wide; both builds give the same bits, so this is for comparing them
+/// (sim/tests/lane_builds.rs) and for timing.
+#[doc(hidden)]
+pub fn allow_evex_builds(allow: bool) {
+    #[cfg(target_arch = "x86_64")]
+    simd::ALLOW_EVEX.store(allow, std::sync::atomic::Ordering::Relaxed);
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = allow;
+}
+
 /// Bond group parameters (paper Table 1 defaults via `Default`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BondParams {

@@ -471,12 +471,16 @@ pub(crate) unsafe fn step_bonds(
 /// Whether the kernel runs its AVX-512VL build (`BBM_NO_EVEX` set: the AVX2 build, for comparisons).
 pub(crate) fn evex() -> bool {
     static EVEX: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *EVEX.get_or_init(|| {
-        std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::env::var_os("BBM_NO_EVEX").is_none()
-    })
+    ALLOW_EVEX.load(std::sync::atomic::Ordering::Relaxed)
+        && *EVEX.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+                && std::env::var_os("BBM_NO_EVEX").is_none()
+        })
 }
+
+/// Cleared by [`super::allow_evex_builds`] (tests: both builds compared in one process).
+pub(crate) static ALLOW_EVEX: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
 
 #[inline]
 #[target_feature(enable = "avx2")]
