@@ -81,9 +81,6 @@ fn main() {
     // least disturbed by other load on a shared machine).
     let reps: usize = std::env::var("BBM_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
     for _ in 0..reps.max(1) {
-        // The previous repetition's surfaces are freed before the clock starts: only the
-        // call is timed (a plain `out = ...` would free them inside the timed span).
-        drop(std::mem::take(&mut out));
         let t = Instant::now();
         out = grain_surfaces(&v, None, &opts).unwrap();
         times.push(t.elapsed().as_secs_f64());
