@@ -509,8 +509,11 @@ fn surface_in_box_impl(
             // The indicator and the inside flags from the label's runs: each row's range
             // from its first run's start to its last run's end (zeros between runs), the
             // rest of the indicator left as it was (never read) and of the flags false.
-            sc.inside.clear();
-            sc.inside.resize(n, false);
+            // The flags are all false on entry (a grain made from runs clears the ones it set
+            // before it returns the buffers; other grains clear them all).
+            if sc.inside.len() < n {
+                sc.inside.resize(n, false);
+            }
             // Rows whose grain voxels form one run (most rows of a compact grain).
             sc.single.clear();
             sc.single.resize(dims[0] * dims[1], false);
@@ -563,10 +566,10 @@ fn surface_in_box_impl(
         }
     };
     let mut cubes = std::mem::take(&mut sc.cubes);
-    mc::active_cubes_into(&sc.inside, dims, &ext, Some(&sc.single), &mut cubes);
+    mc::active_cubes_into(&sc.inside[..n], dims, &ext, Some(&sc.single), &mut cubes);
     // The smoothed field in `b`, valid wherever the contour reads it (next to a grain voxel).
     field::smooth_planes_with_extents(&sc.a[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext);
-    let (smooth, inside) = (&sc.b[..n], &sc.inside[..]);
+    let (smooth, inside) = (&sc.b[..n], &sc.inside[..n]);
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
     let o = labels.origin;
     let origin_xyz =
@@ -679,6 +682,14 @@ fn surface_in_box_impl(
              a few percent (docs/mesh.md, resolution sweep)",
             opts.warn_diameter_vox
         ));
+    }
+    if runs.is_some() && !replicate {
+        // Only each row's grain range can hold a set flag: cleared for the next grain.
+        for (row, &(lo, hi)) in ext.iter().enumerate() {
+            sc.inside[row * dims[2] + lo..row * dims[2] + hi].fill(false);
+        }
+    } else {
+        sc.inside.clear();
     }
     (sc.cubes, sc.ext) = (cubes, ext);
     SCRATCH.with(|c| c.set(sc));
