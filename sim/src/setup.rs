@@ -630,9 +630,13 @@ pub fn apply_body_dt_floor(model: &mut Model, fraction: f64) -> BodyDensityScali
         model.bodies.iter().zip(&before).filter(|(b, _)| b.is_free()).map(|(_, s)| s.min_s()).collect();
     mins.sort_by(f64::total_cmp);
     let free = mins.len();
-    let median = mins.get(free / 2).copied().unwrap_or(f64::NAN);
+    // no free block: nothing sets the step, nothing is scaled (and every figure stays finite for JSON)
+    let median = mins.get(free / 2).copied().unwrap_or(0.0);
     let floor = fraction * median;
-    let (limit_dt, limit_before) = limiting(model, &before);
+    let (mut limit_dt, limit_before) = limiting(model, &before);
+    if free == 0 {
+        limit_dt = 0.0;
+    }
     let mut r = BodyDensityScaling {
         floor_fraction: fraction,
         median_dt_critical_s: median,
@@ -648,7 +652,7 @@ pub fn apply_body_dt_floor(model: &mut Model, fraction: f64) -> BodyDensityScali
     for (b, s) in model.bodies.iter_mut().zip(&before) {
         m0 += b.inertial_mass_kg;
         i0 += b.inertia.sum();
-        if b.is_free() && floor.is_finite() {
+        if b.is_free() {
             let mut scaled = false;
             if s.translation_s < floor {
                 let f = (floor / s.translation_s).powi(2);
@@ -674,9 +678,13 @@ pub fn apply_body_dt_floor(model: &mut Model, fraction: f64) -> BodyDensityScali
     r.added_inertia_fraction = if i0 > 0.0 { (i1 - i0) / i0 } else { 0.0 };
     let after = a_priori_critical_steps(model);
     let (dt_after, limit_after) = limiting(model, &after);
-    r.dt_critical_after_s = dt_after;
     r.limit_after = limit_after;
-    r.dt_gain = dt_after / limit_dt;
+    if free > 0 {
+        r.dt_critical_after_s = dt_after;
+        r.dt_gain = dt_after / limit_dt;
+    } else {
+        r.dt_gain = 1.0;
+    }
     if r.bodies_scaled > 0 {
         // the automatic step restarts from the new masses at the next step (Model::choose_dt)
         model.dt_s = 0.0;

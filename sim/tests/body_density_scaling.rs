@@ -250,3 +250,20 @@ fn a_floor_fraction_outside_0_1_is_refused_with_its_key() {
         assert!(msg.contains("body_dt_floor_fraction"), "{bad}: {msg}");
     }
 }
+
+#[test]
+fn no_free_block_scales_nothing_and_reports_finite_figures() {
+    // every block fixed: no step to set; the summary must still be valid JSON numbers
+    let dir = tempfile::tempdir().unwrap();
+    let (bf, mut scene) = tet_cube_scene(1, 1e6);
+    scene["fixity"] = json!([{"region": {"kind": "box", "min_m": [-1.0, -1.0, -1.0], "max_m": [1.0, 1.0, 1.0]}}]);
+    scene["body_dt_floor_fraction"] = json!(1.0);
+    let b = built(dir.path(), &bf, scene);
+    let r = b.body_scaling.unwrap();
+    assert_eq!((r.free_bodies, r.bodies_scaled), (0, 0));
+    assert_eq!(r.dt_gain, 1.0);
+    let text = serde_json::to_string(&r).unwrap();
+    let back: bbm_contracts::summary::BodyDensityScaling = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, r);
+    assert!(b.model.bodies.iter().all(|x| x.inertial_mass_kg == x.mass_kg));
+}
