@@ -412,8 +412,8 @@ fn surface_in_box(
     opts: &SurfaceOptions,
 ) -> Result<GrainSurface, SurfaceError> {
     #[cfg(target_arch = "x86_64")]
-    if avx512() {
-        // SAFETY: the CPU has these AVX-512 subsets (checked just above), the only
+    if use_avx512() {
+        // SAFETY: the CPU has these AVX-512 subsets (checked by `use_avx512`), the only
         // requirement of the call.
         return unsafe { surface_in_box_avx512(labels, label, b, runs, opts) };
     }
@@ -425,19 +425,23 @@ fn surface_in_box(
     surface_in_box_impl(labels, label, b, runs, opts)
 }
 
-/// Whether the CPU has the AVX-512 subsets [`surface_in_box_avx512`] is built for, and
-/// `BBM_SURFACE_NO_AVX512` is not set (it selects the AVX2 build, to compare the two
-/// builds' speed on one machine; both give the same bits).
+/// Whether to run the AVX-512 build [`surface_in_box_avx512`]: only where
+/// `BBM_SURFACE_AVX512` is set (its speed against the AVX2 build is not measured yet: wide
+/// vectors can lower the clock of the scalar code around them) and the CPU has its subsets.
+/// Both builds give the same bits.
+#[cfg(target_arch = "x86_64")]
+fn use_avx512() -> bool {
+    static USE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *USE.get_or_init(|| avx512() && std::env::var_os("BBM_SURFACE_AVX512").is_some())
+}
+
+/// Whether the CPU has the AVX-512 subsets [`surface_in_box_avx512`] is built for.
 #[cfg(target_arch = "x86_64")]
 fn avx512() -> bool {
-    static USE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *USE.get_or_init(|| {
-        std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::env::var_os("BBM_SURFACE_NO_AVX512").is_none()
-    })
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
 }
 
 /// [`surface_in_box_impl`] built for AVX-512 (16 lanes of f32): the same operations in the
