@@ -412,8 +412,8 @@ fn surface_in_box(
     opts: &SurfaceOptions,
 ) -> Result<GrainSurface, SurfaceError> {
     #[cfg(target_arch = "x86_64")]
-    if avx512() {
-        // SAFETY: the CPU has these AVX-512 subsets (checked just above), the only
+    if use_avx512() {
+        // SAFETY: the CPU has these AVX-512 subsets (checked by `use_avx512`), the only
         // requirement of the call.
         return unsafe { surface_in_box_avx512(labels, label, b, runs, opts) };
     }
@@ -425,19 +425,23 @@ fn surface_in_box(
     surface_in_box_impl(labels, label, b, runs, opts)
 }
 
-/// Whether the CPU has the AVX-512 subsets [`surface_in_box_avx512`] is built for, and
-/// `BBM_SURFACE_NO_AVX512` is not set (it selects the AVX2 build, to compare the two
-/// builds' speed on one machine; both give the same bits).
+/// Whether to run the AVX-512 build [`surface_in_box_avx512`]: only where
+/// `BBM_SURFACE_AVX512` is set (its speed against the AVX2 build is not measured yet: wide
+/// vectors can lower the clock of the scalar code around them) and the CPU has its subsets.
+/// Both builds give the same bits.
+#[cfg(target_arch = "x86_64")]
+fn use_avx512() -> bool {
+    static USE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *USE.get_or_init(|| avx512() && std::env::var_os("BBM_SURFACE_AVX512").is_some())
+}
+
+/// Whether the CPU has the AVX-512 subsets [`surface_in_box_avx512`] is built for.
 #[cfg(target_arch = "x86_64")]
 fn avx512() -> bool {
-    static USE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *USE.get_or_init(|| {
-        std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::env::var_os("BBM_SURFACE_NO_AVX512").is_none()
-    })
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
 }
 
 /// [`surface_in_box_impl`] built for AVX-512 (16 lanes of f32): the same operations in the
@@ -509,8 +513,11 @@ fn surface_in_box_impl(
             // The indicator and the inside flags from the label's runs: each row's range
             // from its first run's start to its last run's end (zeros between runs), the
             // rest of the indicator left as it was (never read) and of the flags false.
-            sc.inside.clear();
-            sc.inside.resize(n, false);
+            // The flags are all false on entry (a grain made from runs clears the ones it set
+            // before it returns the buffers; other grains clear them all).
+            if sc.inside.len() < n {
+                sc.inside.resize(n, false);
+            }
             // Rows whose grain voxels form one run (most rows of a compact grain).
             sc.single.clear();
             sc.single.resize(dims[0] * dims[1], false);
@@ -563,10 +570,10 @@ fn surface_in_box_impl(
         }
     };
     let mut cubes = std::mem::take(&mut sc.cubes);
-    mc::active_cubes_into(&sc.inside, dims, &ext, Some(&sc.single), &mut cubes);
+    mc::active_cubes_into(&sc.inside[..n], dims, &ext, Some(&sc.single), &mut cubes);
     // The smoothed field in `b`, valid wherever the contour reads it (next to a grain voxel).
     field::smooth_planes_with_extents(&sc.a[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext);
-    let (smooth, inside) = (&sc.b[..n], &sc.inside[..]);
+    let (smooth, inside) = (&sc.b[..n], &sc.inside[..n]);
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
     let o = labels.origin;
     let origin_xyz =
@@ -679,6 +686,14 @@ fn surface_in_box_impl(
              a few percent (docs/mesh.md, resolution sweep)",
             opts.warn_diameter_vox
         ));
+    }
+    if runs.is_some() && !replicate {
+        // Only each row's grain range can hold a set flag: cleared for the next grain.
+        for (row, &(lo, hi)) in ext.iter().enumerate() {
+            sc.inside[row * dims[2] + lo..row * dims[2] + hi].fill(false);
+        }
+    } else {
+        sc.inside.clear();
     }
     (sc.cubes, sc.ext) = (cubes, ext);
     SCRATCH.with(|c| c.set(sc));
