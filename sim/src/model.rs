@@ -1093,22 +1093,29 @@ impl Model {
         if fresh.is_empty() {
             return;
         }
-        // bonded pairs and still-active ones are already listed
-        let mut listed: Vec<(u32, u32)> = if self.keys.len() == self.contacts.len() {
-            self.keys.clone()
+        // bonded pairs and still-active ones are already listed. The list is sorted by pair up to
+        // the pairs appended since the last sweep (`filter_contacts` sorts it): a binary search
+        // in that prefix and in a sorted copy of the short tail give the membership a sort of the
+        // whole list gave (≈ 40,000 keys after fracture, at every split)
+        let listed: std::borrow::Cow<[(u32, u32)]> = if self.keys.len() == self.contacts.len() {
+            std::borrow::Cow::Borrowed(&self.keys[..])
         } else {
-            self.contacts.iter().map(|c| (c.a, c.b)).collect()
+            std::borrow::Cow::Owned(self.contacts.iter().map(|c| (c.a, c.b)).collect())
         };
-        listed.sort_unstable();
-        for (a, b) in fresh {
-            if listed.binary_search(&(a, b)).is_err() {
-                self.contacts.push(Contact::new(a, b));
-                self.keys.push((a, b));
-                self.live.push(false);
-                self.intact.push(false);
-                self.unbonded[a as usize] = true;
-                self.unbonded[b as usize] = true;
-            }
+        let sorted = listed.windows(2).position(|w| w[0] > w[1]).map_or(listed.len(), |p| p + 1);
+        let (head, tail) = listed.split_at(sorted);
+        let mut tail = tail.to_vec();
+        tail.sort_unstable();
+        let absent: Vec<(u32, u32)> =
+            fresh.into_iter().filter(|k| head.binary_search(k).is_err() && tail.binary_search(k).is_err()).collect();
+        drop(listed);
+        for (a, b) in absent {
+            self.contacts.push(Contact::new(a, b));
+            self.keys.push((a, b));
+            self.live.push(false);
+            self.intact.push(false);
+            self.unbonded[a as usize] = true;
+            self.unbonded[b as usize] = true;
         }
     }
 
