@@ -55,10 +55,23 @@ fn x_taps5(out: &mut [f32], b: &[f32], k: &[f32; 5]) {
 /// outside the span) are the `k * 0.0 = +0.0` added here, so the same bits.
 #[inline(always)]
 fn x_pass(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], ext: &[(usize, usize)], ext_x: &[(usize, usize)]) {
+    x_pass_buf(src, dst, dims, k, ext, ext_x, &mut Vec::new());
+}
+
+/// [`x_pass`] with the zero-padded row copy in `buf` (reused across calls).
+#[inline(always)]
+fn x_pass_buf(
+    src: &[f32],
+    dst: &mut [f32],
+    dims: [usize; 3],
+    k: &[f32],
+    ext: &[(usize, usize)],
+    ext_x: &[(usize, usize)],
+    buf: &mut Vec<f32>,
+) {
     let [nz, ny, nx] = dims;
     let r = k.len() / 2;
     let k5: Option<&[f32; 5]> = k.try_into().ok();
-    let mut buf: Vec<f32> = Vec::new();
     for i in 0..nz * ny {
         let (lo, hi) = ext[i];
         if lo == hi {
@@ -71,7 +84,7 @@ fn x_pass(src: &[f32], dst: &mut [f32], dims: [usize; 3], k: &[f32], ext: &[(usi
             buf.resize(2 * r, 0.0);
             buf.extend_from_slice(&s[lo..hi]);
             buf.resize(hi - lo + 4 * r, 0.0);
-            x_taps5(&mut d[lo - r..hi + r], &buf, k5);
+            x_taps5(&mut d[lo - r..hi + r], buf, k5);
             continue;
         }
         let (dlo, dhi) = ext_x[i];
@@ -246,6 +259,8 @@ pub struct PlaneScratch {
     planes: Vec<f32>,
     ext_x: Vec<(usize, usize)>,
     ext_xy: Vec<(usize, usize)>,
+    /// The x pass's zero-padded copy of one row.
+    row_buf: Vec<f32>,
 }
 
 /// [`smooth_in_place_with_extents`] z-plane by z-plane, the result in `out`: each plane's x
@@ -278,7 +293,7 @@ pub fn smooth_planes_with_extents(
         out[..a.len()].copy_from_slice(a);
         return;
     }
-    let PlaneScratch { planes, ext_x, ext_xy } = scratch;
+    let PlaneScratch { planes, ext_x, ext_xy, row_buf } = scratch;
     ext_x.clear();
     ext_x.extend(ext.iter().map(|&(lo, hi)| if lo == hi { (0, 0) } else { (lo.saturating_sub(r), (hi + r).min(nx)) }));
     ext_xy.clear();
@@ -308,7 +323,8 @@ pub fn smooth_planes_with_extents(
         if z < nz {
             let rows = z * ny..(z + 1) * ny;
             if ext_xy[rows.clone()].iter().any(|&(lo, hi)| lo < hi) {
-                x_pass(&a[z * plane..(z + 1) * plane], xp, [1, ny, nx], k, &ext[rows.clone()], &ext_x[rows.clone()]);
+                let (src, ext_z, ext_x_z) = (&a[z * plane..(z + 1) * plane], &ext[rows.clone()], &ext_x[rows.clone()]);
+                x_pass_buf(src, xp, [1, ny, nx], k, ext_z, ext_x_z, row_buf);
                 let slot = &mut ring[(z % taps) * plane..(z % taps + 1) * plane];
                 convolve_axis(xp, slot, [1, ny, nx], k, 1, &ext_x[rows.clone()], Some(&ext_xy[rows]));
             }

@@ -223,7 +223,8 @@ unsafe fn slab_runs<const AVX2: bool>(rows: &[u32], z: usize, ny: usize, nx: usi
             }
             if last == usize::MAX || out[last].0 != l {
                 last = *index.entry(l).or_insert_with(|| {
-                    out.push((l, LabelBox { lo: [z, y, x0], hi: [z, y, x0], voxels: 0 }, Vec::new()));
+                    // Room for a typical label's runs in a slab (tens): fewer regrowths.
+                    out.push((l, LabelBox { lo: [z, y, x0], hi: [z, y, x0], voxels: 0 }, Vec::with_capacity(32)));
                     out.len() - 1
                 });
             }

@@ -326,7 +326,9 @@ pub fn active_cubes_into(
     // Cubes x in [x0, x1 - 1) of the cube row at r0, from corner columns [x0, x1).
     #[inline(always)]
     fn scan(inside: &[bool], col: &mut [u8], rows: &[usize; 4], x0: usize, x1: usize, out: &mut Vec<(u32, u8)>) {
-        let [a, b, c, d] = rows.map(|r| &inside[r + x0..r + x1]);
+        // Written out: `rows.map(..)` stayed an out-of-line call per scan (52 instructions).
+        let row = |k: usize| &inside[rows[k] + x0..rows[k] + x1];
+        let [a, b, c, d] = [row(0), row(1), row(2), row(3)];
         let cl = &mut col[x0..x1];
         let mut any = 0u8;
         let mut all = 0x55u8;
