@@ -1273,14 +1273,23 @@ impl Model {
                         // from the compact flags (kept in step with breaks and appended pairs), not
                         // the ~650-byte records: reading one byte of each record was a cache miss
                         // per contact, ~1/3 of this closure's time after fracture
-                        for (j, (&int, &live)) in ints.iter().zip(lives.iter()).enumerate() {
-                            debug_assert_eq!(
-                                int,
-                                cs[j].bond.as_ref().is_some_and(|b| b.is_intact()),
+                        if ints.iter().zip(lives.iter()).all(|(&int, &live)| int && live) {
+                            // every contact a live intact bond (an intact fragment): all of them
+                            debug_assert!(
+                                cs.iter().all(|c| c.bond.as_ref().is_some_and(|b| b.is_intact())),
                                 "intact flags are stale"
                             );
-                            if live && int {
-                                sel.push(j as u32);
+                            sel.extend(0..cs.len() as u32);
+                        } else {
+                            for (j, (&int, &live)) in ints.iter().zip(lives.iter()).enumerate() {
+                                debug_assert_eq!(
+                                    int,
+                                    cs[j].bond.as_ref().is_some_and(|b| b.is_intact()),
+                                    "intact flags are stale"
+                                );
+                                if live && int {
+                                    sel.push(j as u32);
+                                }
                             }
                         }
                         let lin = if lob { Some(&lp) } else { None };
