@@ -1316,6 +1316,7 @@ impl Model {
                     // never touch them, and an unused `Scratch` holds no allocation: no
                     // thread-local look-up per evaluated pair)
                     let mut scratch = crate::geom::Scratch::default();
+                    const { assert!(CHUNK <= 1 << 16, "contact indices within a chunk are u16") };
                     let mut todo = [0u16; CHUNK];
                     let nt = crate::contact::scan_near(lives, kys, tight, &mut todo);
                     sts.fill(0);
