@@ -9,30 +9,8 @@ mod common;
 
 use bbm_sim::bond::allow_evex_builds;
 use bbm_sim::model::Model;
-use common::{build_model, tet_cube_scene};
+use common::{build_model, state, tet_cube_scene, Rng};
 use nalgebra::Vector3;
-
-/// Small deterministic generator (splitmix64), uniform in [-1, 1).
-struct Rng(u64);
-impl Rng {
-    fn u(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-    fn v(&mut self, s: f64) -> Vector3<f64> {
-        Vector3::new(self.u() * s, self.u() * s, self.u() * s)
-    }
-}
-
-/// Everything the step leaves behind, printed exactly (Debug prints each f64 so that it reads
-/// back to the same bits, signed zeros included).
-fn state(m: &Model) -> String {
-    format!("{:?}\n{:?}\n{:?}\n{:?}\n{}", m.contacts, m.bodies, m.energy, m.breaks, m.dt_s)
-}
 
 fn model(lob: bool) -> (Model, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();

@@ -172,3 +172,25 @@ pub fn bonded_box_pair_scene(bond: serde_json::Value) -> (BlocksFile, serde_json
                        "gravity_m_per_s2": [0.0, 0.0, 0.0], "stages": [{"kind": "settle", "max_steps": 1}]});
     (blocks, scene)
 }
+
+/// Small deterministic generator (splitmix64), uniform in [-1, 1).
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn u(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+    pub fn v(&mut self, s: f64) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::new(self.u() * s, self.u() * s, self.u() * s)
+    }
+}
+
+/// Everything the step leaves behind, printed exactly (Debug prints each f64 so that it reads
+/// back to the same bits, signed zeros included).
+pub fn state(m: &bbm_sim::model::Model) -> String {
+    format!("{:?}\n{:?}\n{:?}\n{:?}\n{}", m.contacts, m.bodies, m.energy, m.breaks, m.dt_s)
+}
