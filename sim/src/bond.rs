@@ -27,6 +27,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod simd;
 
+/// The intact bonds' hot data in lanes of four, kept by the engine between steps.
+pub(crate) mod soa;
+
 /// Whether the lane kernels (the batched bonds, the free-body kick–drift) may take their
 /// AVX-512VL builds where the CPU has them (default true; false: the AVX2 / AVX builds, as with
 /// `BBM_NO_EVEX=1`). Process-wide; both builds give the same bits, so this is for comparing them

@@ -246,6 +246,61 @@ fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut Chunk
     })
 }
 
+impl Model {
+    /// Writes into `contacts` the state of intact bonds that only the bond lanes hold
+    /// ([`Model::lazy_contacts`]); nothing to do in the default mode. After a sweep re-sorted the
+    /// list, each lane finds its record by pair.
+    pub fn sync_contacts(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let lanes = &mut self.bond_lanes;
+            if !lanes.dirty() {
+                return;
+            }
+            let lob = lanes.generation.lob.is_some();
+            let bond_off = crate::bond::soa::bond_offset();
+            // the indices the lanes were built for hold unless a sweep re-sorted the list since
+            // (appended pairs go at its end)
+            let moved = lanes.generation.sweeps != self.broadphase_rebuilds;
+            let at: Option<std::collections::HashMap<(u32, u32), usize>> =
+                moved.then(|| self.contacts.iter().enumerate().map(|(i, c)| ((c.a, c.b), i)).collect());
+            let cp = self.contacts.as_mut_ptr();
+            let nc = self.contacts.len();
+            for (k, ch) in lanes.chunks.iter_mut().enumerate() {
+                if !ch.dirty || !ch.valid {
+                    ch.dirty = false;
+                    continue;
+                }
+                for g in &ch.groups {
+                    let last = g.valid as usize - 1;
+                    let idx = |l: usize| -> usize {
+                        let l = l.min(last);
+                        match &at {
+                            Some(map) => map[&g.keys[l]],
+                            None => k * CHUNK + g.ju[l] as usize,
+                        }
+                    };
+                    let recs = [idx(0), idx(1), idx(2), idx(3)];
+                    assert!(recs.iter().all(|&i| i < nc), "bond lanes out of step with the contact list");
+                    // SAFETY: the lanes exist only where AVX2 is (`batch`); each index is a contact
+                    // with the lane's pair, an intact bond (bonded pairs are never dropped, and a
+                    // break syncs its chunk at once)
+                    unsafe {
+                        let recs = [
+                            cp.add(recs[0]) as *mut u8,
+                            cp.add(recs[1]) as *mut u8,
+                            cp.add(recs[2]) as *mut u8,
+                            cp.add(recs[3]) as *mut u8,
+                        ];
+                        crate::bond::simd::sync_group(g, recs, lob, bond_off);
+                    }
+                }
+                ch.dirty = false;
+            }
+        }
+    }
+}
+
 /// Kick, damp and drift one body (see [`Model::integrate`]); `e` receives its energy terms
 /// (damping, body work, boundary work of a prescribed body, kinetic, half-step contact work).
 #[inline]
@@ -824,6 +879,15 @@ pub struct Model {
     /// (`crate::bond::simd`; the same bits as one at a time). Default true; false runs the
     /// scalar reference path (`bond_step`).
     pub batch_bonds: bool,
+    /// The intact bonds' hot data in lanes of four, kept between steps (`crate::bond::soa`):
+    /// what the batched bonded step reads and writes instead of the contact records.
+    bond_lanes: crate::bond::soa::BondLanes,
+    /// Lazy contact records (default false): the batched bonded step leaves the state of intact
+    /// bonds in its lanes only, and `contacts` shows it after [`Model::sync_contacts`] (call it
+    /// before reading `contacts`, or anything derived from them: [`Model::counts`],
+    /// [`Model::unbalanced_force_ratio`], output). Saves writing ≈ 6 cache lines per bond and
+    /// step; the `bbm-simulate` run loop sets it. False: the records are current after every step.
+    pub lazy_contacts: bool,
 }
 
 /// Counts of contacts by kind at the current step.
@@ -973,6 +1037,8 @@ impl Model {
             linear_on_bonded_faces: true,
             watchdog_energy_factor: 1.5,
             batch_bonds: true,
+            bond_lanes: Default::default(),
+            lazy_contacts: false,
         };
         m.update_caches();
         m.compute_forces();
@@ -1227,6 +1293,26 @@ impl Model {
             // the contact list was edited (split pairs appended, or from outside)
             self.index_contacts();
         }
+        // the bond lanes: rebuilt (after the records took what they held) when the list, its order
+        // or the linear part changed, or the scalar path runs
+        #[cfg(target_arch = "x86_64")]
+        let batch = self.batch_bonds && crate::bond::simd::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let batch = false;
+        {
+            let lin = if self.linear_on_bonded_faces { Some(&self.params.linear) } else { None };
+            let generation = crate::bond::soa::Generation::of(nc, self.broadphase_rebuilds, lin);
+            if !batch || generation != self.bond_lanes.generation {
+                self.sync_contacts();
+                for ch in &mut self.bond_lanes.chunks {
+                    ch.valid = false;
+                }
+                self.bond_lanes.generation = generation;
+            }
+            self.bond_lanes.chunks.resize_with(nc.div_ceil(CHUNK), Default::default);
+        }
+        #[cfg(target_arch = "x86_64")]
+        let (write_records, bond_off) = (!self.lazy_contacts, crate::bond::soa::bond_offset());
         let bodies = &self.bodies;
         let posed = &self.posed;
         let shapes = &self.shapes;
@@ -1235,8 +1321,6 @@ impl Model {
         let lp = self.params.linear;
         let lob = self.linear_on_bonded_faces;
         let fresh = &self.fresh;
-        #[cfg(target_arch = "x86_64")]
-        let batch = self.batch_bonds && crate::bond::simd::available();
         let view = |i: usize| BodyView {
             pose: &bodies[i].pose,
             rot: &rotm[i],
@@ -1256,11 +1340,12 @@ impl Model {
                 .zip(self.scatter.par_chunks_mut(CHUNK))
                 .zip(self.keys.par_chunks(CHUNK))
                 .zip(self.intact.par_chunks(CHUNK))
+                .zip(self.bond_lanes.chunks.par_iter_mut())
                 .enumerate()
-                .map(|(k, (((((cs, sts), lives), scs), kys), ints))| {
+                .map(|(k, ((((((cs, sts), lives), scs), kys), ints), lanes))| {
                     let mut sums = ChunkSums::default();
                     #[cfg(not(target_arch = "x86_64"))]
-                    let _ = ints;
+                    let _ = (ints, lanes, batch);
                     // intact bonds (always live): their whole bonded step first, four at a time
                     // (each reads only the poses and its own record, so the order is free); their
                     // energies and scatter records below, in contact order
@@ -1293,11 +1378,31 @@ impl Model {
                             }
                         }
                         let lin = if lob { Some(&lp) } else { None };
-                        let pass = crate::bond::simd::Pass { bodies, rotm, shapes, dt_s: dt, lob: lin };
-                        // SAFETY: AVX2 is available (`batch`); `sel` lists intact bonded contacts of
-                        // `cs`, and `kys` holds their pairs (valid body indices).
+                        if !lanes.valid || lanes.sel != *sel {
+                            if lanes.valid && lanes.dirty {
+                                // SAFETY: AVX2 (`batch`); the lanes were built from this chunk
+                                unsafe { crate::bond::simd::sync_chunk(cs, lanes, lob, bond_off) };
+                            }
+                            // the records are current here: the lanes start from them
+                            lanes.build(cs, kys, sel, shapes, lin);
+                        }
+                        let pass = crate::bond::simd::Pass { bodies, rotm, dt_s: dt, lob: lin };
+                        // SAFETY: AVX2 is available (`batch`); the lanes were built from `cs` for
+                        // its intact bonds `sel` (valid body indices).
                         let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
-                        unsafe { crate::bond::simd::step_bonds(cs, kys, sel, &pass, out, direct) };
+                        let broke = unsafe {
+                            crate::bond::simd::step_bonds(cs, lanes, &pass, out, direct, write_records, bond_off)
+                        };
+                        if broke {
+                            // the chunk's intact bonds change: its records take the lanes' state,
+                            // the lanes are rebuilt next step
+                            if !write_records {
+                                // SAFETY: as above
+                                unsafe { crate::bond::simd::sync_chunk(cs, lanes, lob, bond_off) };
+                            }
+                            lanes.valid = false;
+                        }
+                        lanes.dirty = !write_records && !broke;
                         // a chunk of intact bonds only (an intact fragment: the usual case before
                         // fracture): every contact is live and batched, so the walk below reduces
                         // to the energy sums in contact order (the same additions, same order)

@@ -105,6 +105,9 @@ pub fn run_scene(
     let built = build(&scene, scene_dir, scene.timestep.dt_factor, threads)?;
     let staging = Staging::new(out_dir)?;
     let mut model = built.model;
+    // intact bonds' state stays in the engine's bond lanes; the records are synced before every
+    // read below (`sync_contacts`: history rows, frames, settle checks, the summary)
+    model.lazy_contacts = true;
     let faces = built.faces;
     let body_density_scaling = built.body_scaling;
     let mut history = vec![HistoryRow::of(&model, 0.0)];
@@ -177,6 +180,7 @@ pub fn run_scene(
                 ke_peak = ke_peak.max(model.energy.kinetic_j);
                 if s >= *min_steps && s.is_multiple_of(10) {
                     if let Some(r) = unbalanced_force_ratio {
+                        model.sync_contacts();
                         if model.unbalanced_force_ratio() < *r {
                             end_reason = "unbalanced_force_ratio".into();
                         }
@@ -190,12 +194,14 @@ pub fn run_scene(
             }
             let done = end_reason != "max_steps";
             if model.step.is_multiple_of(every) || done {
+                model.sync_contacts();
                 history.push(HistoryRow::of(&model, plate_disp));
                 if bonded {
                     fracture_log.sync(&model);
                 }
             }
             if frame_every > 0 && model.step.is_multiple_of(frame_every) {
+                model.sync_contacts();
                 write_frame(&model, &mut frames)?;
             }
             if last_progress.elapsed().as_millis() >= 200 {
@@ -219,6 +225,7 @@ pub fn run_scene(
             model.walls[k].velocity = nalgebra::Vector3::zeros();
         }
         if history.last().map(|r| r.step) != Some(model.step) {
+            model.sync_contacts();
             history.push(HistoryRow::of(&model, plate_disp));
             if bonded {
                 fracture_log.sync(&model);
@@ -226,6 +233,7 @@ pub fn run_scene(
         }
         stages.push(StageSummary { kind: kind.into(), steps: s, end_time_s: model.time_s, end_reason });
     }
+    model.sync_contacts();
     if frames.last().map(|f| f.0) != Some(model.time_s) {
         write_frame(&model, &mut frames)?;
     }

@@ -23,8 +23,8 @@
 
 #![cfg(target_arch = "x86_64")]
 
+use super::soa::{ChunkLanes, Group, L};
 use super::{small_sin_cos, BreakMode};
-use crate::body::Shape;
 use crate::contact::{BreakEvent, Contact, LinearParams, LinearState};
 use crate::model::Body;
 use nalgebra::{Matrix3, Point3, Vector3};
@@ -102,7 +102,6 @@ impl BondOut {
 pub(crate) struct Pass<'a> {
     pub bodies: &'a [Body],
     pub rotm: &'a [Matrix3<f64>],
-    pub shapes: &'a [Shape],
     pub dt_s: f64,
     /// The linear part in parallel on bonded faces (`active_on_bonded_faces`), or none.
     pub lob: Option<&'a LinearParams>,
@@ -116,48 +115,22 @@ pub(crate) fn available() -> bool {
 use super::Bond;
 use std::mem::offset_of;
 
-// Byte offsets of the fields the kernel reads and writes (constants: folded into the gathers'
-// and stores' addressing).
-const B_PIA: usize = offset_of!(Bond, point_in_a);
-const B_PIB: usize = offset_of!(Bond, point_in_b);
-const B_NIA: usize = offset_of!(Bond, normal_in_a);
-const B_NIB: usize = offset_of!(Bond, normal_in_b);
+// Byte offsets of the record fields the kernel writes (eager mode, breaks, sync): the bond's
+// state block and the linear state, as the scalar path leaves them.
 const B_STATE: usize = offset_of!(Bond, normal);
-const B_FNORM: usize = offset_of!(Bond, normal_force_n);
 const B_SHEAR: usize = offset_of!(Bond, shear_force_n);
-const B_TWIST: usize = offset_of!(Bond, twist_moment_nm);
 const B_BEND: usize = offset_of!(Bond, bending_moment_nm);
-const B_TENSILE: usize = offset_of!(Bond, tensile_strength_pa);
-const B_KN: usize = offset_of!(Bond, k_normal_n_per_m);
-const B_KS: usize = offset_of!(Bond, k_shear_n_per_m);
-const B_KT: usize = offset_of!(Bond, k_twist_nm_per_rad);
-const B_KB: usize = offset_of!(Bond, k_bend_nm_per_rad);
-const B_INV_AREA: usize = offset_of!(Bond, inv_area);
-const B_R_OVER_I: usize = offset_of!(Bond, r_over_i);
-const B_R_OVER_J: usize = offset_of!(Bond, r_over_j);
-const B_SHEAR_STRENGTH: usize = offset_of!(Bond, shear_strength_pa);
-const B_HALF_INV_K: usize = offset_of!(Bond, half_inv_k);
-const B_FACE: usize = offset_of!(Bond, face_area_m2);
 // the state block is 12 consecutive f64 (Bond is repr(C))
 const _: () = assert!(
-    B_FNORM == B_STATE + 24
+    offset_of!(Bond, normal_force_n) == B_STATE + 24
         && B_SHEAR == B_STATE + 32
-        && B_TWIST == B_STATE + 56
+        && offset_of!(Bond, twist_moment_nm) == B_STATE + 56
         && B_BEND == B_STATE + 64
-        && B_TENSILE == B_STATE + 88
+        && offset_of!(Bond, tensile_strength_pa) == B_STATE + 88
 );
-const L_BASE: usize = offset_of!(Contact, linear);
-const L_NORMAL: usize = L_BASE + offset_of!(LinearState, normal);
-const L_AREA: usize = L_BASE + offset_of!(LinearState, area_m2);
-const L_OVERLAP: usize = L_BASE + offset_of!(LinearState, overlap_m);
-const L_KN: usize = L_BASE + offset_of!(LinearState, kn_n_per_m);
-const L_KS: usize = L_BASE + offset_of!(LinearState, ks_n_per_m);
-const L_FNORM: usize = L_BASE + offset_of!(LinearState, normal_force_n);
-const L_SHEAR: usize = L_BASE + offset_of!(LinearState, shear_force_n);
-const L_ENERGY: usize = L_BASE + offset_of!(LinearState, energy_j);
-const L_ACTIVE: usize = L_BASE + offset_of!(LinearState, active);
-const L_SLIPPING: usize = L_BASE + offset_of!(LinearState, slipping);
-// 15 consecutive f64 then the two flags (LinearState is repr(C))
+const L_NORMAL: usize = offset_of!(Contact, linear) + offset_of!(LinearState, normal);
+// 15 consecutive f64 then the two flags (LinearState is repr(C)): the lanes' flags word is the
+// 16th word (`active` in byte 0, `slipping` in byte 1)
 const _: () = assert!(
     offset_of!(LinearState, point) == 24
         && offset_of!(LinearState, area_m2) == 48
@@ -175,8 +148,6 @@ const C_OUT_FORCE: usize = offset_of!(Contact, out) + offset_of!(crate::contact:
 const BODY_X: usize = offset_of!(Body, pose.translation.vector);
 const BODY_V: usize = offset_of!(Body, velocity);
 const BODY_W: usize = offset_of!(Body, omega);
-const SHAPE_ENC: usize = offset_of!(Shape, enclosing_radius_m);
-const SHAPE_BOUND: usize = offset_of!(Shape, bounding_radius_m);
 /// Size of the model's scatter record when [`step_bonds`] writes it directly: force on B,
 /// torques on A and B, translational and rotational stiffnesses, 18 consecutive f64.
 pub(crate) const SCATTER_BYTES: usize = 144;
@@ -307,16 +278,6 @@ unsafe fn lanes(a: D) -> [f64; 4] {
     _mm256_storeu_pd(out.as_mut_ptr(), a);
     out
 }
-/// The bool at byte offset `off` of a record.
-#[inline(always)]
-unsafe fn flag(rec: *const u8, off: usize) -> bool {
-    *(rec.add(off) as *const bool)
-}
-/// All ones for true, as a lane mask.
-#[inline(always)]
-fn m64(b: bool) -> i64 {
-    -(b as i64)
-}
 /// One f64 field at byte offset `off` from `base` plus each lane's byte index.
 #[inline]
 #[target_feature(enable = "avx2")]
@@ -441,30 +402,142 @@ unsafe fn store4(dst: [*mut u8; 4], valid: usize, off: usize, r: [D; 4]) {
     }
 }
 
-/// The bonded step of every intact bond `sel` (indices into the chunk `cs`, whose pairs are
-/// `keys`), four at a time (the last group padded with repeats of its last bond, whose results
-/// are not stored twice); `out[i]` receives bond `sel[i]`'s scatter values and energy terms.
-/// Contact records are updated as the scalar path updates them.
+/// The bonded step of every intact bond of one chunk, four at a time, from and into the chunk's
+/// lanes ([`super::soa::ChunkLanes`], built for this chunk's intact bonds); `out[i]` receives bond
+/// `lanes.sel[i]`'s scatter values and energy terms. With `write_records` (eager mode) each
+/// bond's new state also goes into its contact record, as the scalar path leaves it; without, only
+/// the lanes hold it until [`sync_chunk`]. Breaks are recorded in the records at once. Returns
+/// whether any bond broke.
 ///
 /// `scatter`: the model's scatter records of the chunk (`SCATTER_BYTES` each, the 18 f64 of
 /// [`BondOut`]'s first six fields in that order), written directly instead of `out`'s.
 ///
 /// # Safety
-/// The CPU must have AVX2 ([`available`]); every `sel` entry must index an intact bonded
-/// contact of `cs`, and `keys` must hold each contact's pair, valid body indices of `p`;
-/// `scatter`, if given, must point to one such record per contact of `cs`.
+/// The CPU must have AVX2 ([`available`]); `lanes` must have been built from `cs` (its lanes
+/// index intact bonded contacts of `cs` and valid bodies of `p`); `scatter`, if given, must point
+/// to one such record per contact of `cs`.
 pub(crate) unsafe fn step_bonds(
     cs: &mut [Contact],
-    keys: &[(u32, u32)],
-    sel: &[u32],
+    lanes: &mut ChunkLanes,
     p: &Pass,
     out: &mut Vec<BondOut>,
     scatter: Option<*mut u8>,
-) {
+    write_records: bool,
+    bond_off: usize,
+) -> bool {
     if evex() {
-        step_bonds_evex(cs, keys, sel, p, out, scatter)
+        step_bonds_evex(cs, lanes, p, out, scatter, write_records, bond_off)
     } else {
-        step_bonds_avx2(cs, keys, sel, p, out, scatter)
+        step_bonds_avx2(cs, lanes, p, out, scatter, write_records, bond_off)
+    }
+}
+
+/// Writes the state the lanes of `g` hold into the contact records `recs` (one per lane; those
+/// past `g.valid` are not written).
+///
+/// # Safety
+/// AVX2 ([`available`]); every record the lanes name must be an intact bonded contact.
+pub(crate) unsafe fn sync_group(g: &Group, recs: [*mut u8; 4], lob: bool, bond_off: usize) {
+    sync_group_avx2(g, recs, lob, bond_off)
+}
+
+#[target_feature(enable = "avx2")]
+unsafe fn sync_group_avx2(g: &Group, recs: [*mut u8; 4], lob: bool, bond_off: usize) {
+    let valid = g.valid as usize;
+    let lin = if lob {
+        Some(LinOut {
+            n: ld3(&g.l_n),
+            point: ld3(&g.l_p),
+            area: ld(&g.l_area),
+            depth: ld(&g.l_overlap),
+            kn: ld(&g.l_kn),
+            ks: ld(&g.l_ks),
+            fnorm: ld(&g.l_fn),
+            s: ld3(&g.l_s),
+            energy: ld(&g.l_e),
+            word: ld(&g.l_word),
+        })
+    } else {
+        None
+    };
+    let st = BondState { n: ld3(&g.n), fnorm: ld(&g.fnorm), sf: ld3(&g.sf), mt: ld(&g.mt), bm: ld3(&g.bm) };
+    put_records(recs, bond_off, valid, &st, ld(&g.tensile), lin.as_ref(), ld3(&g.f));
+}
+
+/// Contact record pointers of a group's lanes within the chunk at `cp`.
+#[inline(always)]
+pub(crate) unsafe fn group_records(cp: *mut Contact, g: &Group) -> [*mut u8; 4] {
+    [
+        cp.add(g.ju[0] as usize) as *mut u8,
+        cp.add(g.ju[1] as usize) as *mut u8,
+        cp.add(g.ju[2] as usize) as *mut u8,
+        cp.add(g.ju[3] as usize) as *mut u8,
+    ]
+}
+
+/// [`sync_group`] for every group of a chunk whose records are where the lanes were built.
+///
+/// # Safety
+/// As [`sync_group`]; `cs` is the chunk the lanes were built from.
+pub(crate) unsafe fn sync_chunk(cs: &mut [Contact], lanes: &ChunkLanes, lob: bool, bond_off: usize) {
+    let cp = cs.as_mut_ptr();
+    for g in &lanes.groups {
+        sync_group(g, group_records(cp, g), lob, bond_off);
+    }
+}
+
+/// The bond's state after a step, four lanes.
+struct BondState {
+    n: V3,
+    fnorm: D,
+    sf: V3,
+    mt: D,
+    bm: V3,
+}
+
+/// The linear part's new state, four lanes (the record's 16 words).
+struct LinOut {
+    n: V3,
+    point: V3,
+    area: D,
+    depth: D,
+    kn: D,
+    ks: D,
+    fnorm: D,
+    s: V3,
+    energy: D,
+    word: D,
+}
+
+/// The state of the first `valid` lanes into their contact records (the bond's state block, the
+/// linear state with the linear part on bonded faces, the force on B).
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn put_records(
+    rec: [*mut u8; 4],
+    bond_off: usize,
+    valid: usize,
+    st: &BondState,
+    tensile: D,
+    lin: Option<&LinOut>,
+    f: V3,
+) {
+    let brec = [rec[0].add(bond_off), rec[1].add(bond_off), rec[2].add(bond_off), rec[3].add(bond_off)];
+    store4(brec, valid, B_STATE, [st.n.x, st.n.y, st.n.z, st.fnorm]);
+    store4(brec, valid, B_SHEAR, [st.sf.x, st.sf.y, st.sf.z, st.mt]);
+    store4(brec, valid, B_BEND, [st.bm.x, st.bm.y, st.bm.z, tensile]);
+    if let Some(l) = lin {
+        store4(rec, valid, L_NORMAL, [l.n.x, l.n.y, l.n.z, l.point.x]);
+        store4(rec, valid, L_NORMAL + 32, [l.point.y, l.point.z, l.area, l.depth]);
+        store4(rec, valid, L_NORMAL + 64, [l.kn, l.ks, l.fnorm, l.s.x]);
+        store4(rec, valid, L_NORMAL + 96, [l.s.y, l.s.z, l.energy, l.word]);
+    }
+    // the contact record's force on B (3 words), lane by lane
+    let fl = transpose([f.x, f.y, f.z, _mm256_setzero_pd()]);
+    for l in 0..valid {
+        let d = rec[l].add(C_OUT_FORCE) as *mut f64;
+        _mm_storeu_pd(d, _mm256_castpd256_pd128(fl[l]));
+        _mm_store_sd(d.add(2), _mm256_extractf128_pd::<1>(fl[l]));
     }
 }
 
@@ -482,10 +555,33 @@ pub(crate) fn evex() -> bool {
 /// Cleared by [`super::allow_evex_builds`] (tests: both builds compared in one process).
 pub(crate) static ALLOW_EVEX: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
 
+/// One lane vector from the lanes (aligned load).
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn idx4(v: [usize; 4], stride: usize) -> __m256i {
-    _mm256_set_epi64x((v[3] * stride) as i64, (v[2] * stride) as i64, (v[1] * stride) as i64, (v[0] * stride) as i64)
+unsafe fn ld(v: &L) -> D {
+    _mm256_load_pd(v.as_ptr())
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn ld3(v: &[L; 3]) -> V3 {
+    V3 { x: ld(&v[0]), y: ld(&v[1]), z: ld(&v[2]) }
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn ldi(v: &[i64; 4]) -> __m256i {
+    _mm256_load_si256(v.as_ptr() as *const __m256i)
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn put(v: &mut L, x: D) {
+    _mm256_store_pd(v.as_mut_ptr(), x)
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn put3(v: &mut [L; 3], x: V3) {
+    put(&mut v[0], x.x);
+    put(&mut v[1], x.y);
+    put(&mut v[2], x.z);
 }
 
 /// The kernel ([`step_bonds`]) and its group of four, compiled for the target features `$feat`:
@@ -497,64 +593,42 @@ macro_rules! kernel {
         #[target_feature(enable = $feat)]
         unsafe fn $step(
             cs: &mut [Contact],
-            keys: &[(u32, u32)],
-            sel: &[u32],
+            lanes: &mut ChunkLanes,
             p: &Pass,
             out: &mut Vec<BondOut>,
             scatter: Option<*mut u8>,
-        ) {
-            let Some(&first) = sel.first() else { return };
-            if out.len() < sel.len() {
-                out.resize(sel.len(), BondOut::default());
+            write_records: bool,
+            bond_off: usize,
+        ) -> bool {
+            let n = lanes.sel.len();
+            if out.len() < n {
+                out.resize(n, BondOut::default());
             }
-            // where the bond sits inside a contact record (the payload of `Some`)
-            let c0 = &cs[first as usize];
-            let bond_off =
-                c0.bond.as_ref().expect("an intact bond") as *const Bond as usize - c0 as *const Contact as usize;
-            for (g, group) in sel.chunks(4).enumerate() {
-                let valid = group.len();
-                let last = valid - 1;
-                let js = [group[0], group[1.min(last)], group[2.min(last)], group[3.min(last)]];
-                $group(cs.as_mut_ptr(), bond_off, keys, js, valid, p, out.as_mut_ptr().add(4 * g), scatter);
+            let mut broke = false;
+            let cp = cs.as_mut_ptr();
+            for (gi, g) in lanes.groups.iter_mut().enumerate() {
+                broke |= $group(cp, bond_off, g, p, out.as_mut_ptr().add(4 * gi), scatter, write_records);
             }
+            broke
         }
 
         #[inline]
         #[target_feature(enable = $feat)]
-        #[allow(clippy::too_many_arguments)]
         unsafe fn $group(
             cp: *mut Contact,
             bond_off: usize,
-            keys: &[(u32, u32)],
-            js: [u32; 4],
-            valid: usize,
+            g: &mut Group,
             p: &Pass,
             out: *mut BondOut,
             scatter: Option<*mut u8>,
-        ) {
-            // (plain array literals: `array::map` with closures is not inlined into the AVX2 code)
-            let ju = [js[0] as usize, js[1] as usize, js[2] as usize, js[3] as usize];
-            let ab = [keys[ju[0]], keys[ju[1]], keys[ju[2]], keys[ju[3]]];
-            let ia = [ab[0].0 as usize, ab[1].0 as usize, ab[2].0 as usize, ab[3].0 as usize];
-            let ib = [ab[0].1 as usize, ab[1].1 as usize, ab[2].1 as usize, ab[3].1 as usize];
-            let cbase = cp as *const u8;
-            let bbase = cbase.add(bond_off);
-            let ic = idx4(ju, std::mem::size_of::<Contact>());
+            write_records: bool,
+        ) -> bool {
+            let ju = [g.ju[0] as usize, g.ju[1] as usize, g.ju[2] as usize, g.ju[3] as usize];
+            let valid = g.valid as usize;
             let body = p.bodies.as_ptr() as *const u8;
-            let (xa_i, xb_i) = (idx4(ia, std::mem::size_of::<Body>()), idx4(ib, std::mem::size_of::<Body>()));
+            let (xa_i, xb_i) = (ldi(&g.xa), ldi(&g.xb));
             let rbase = p.rotm.as_ptr() as *const u8;
-            let (ra_i, rb_i) =
-                (idx4(ia, std::mem::size_of::<Matrix3<f64>>()), idx4(ib, std::mem::size_of::<Matrix3<f64>>()));
-            let sbase = p.shapes.as_ptr() as *const u8;
-            let (sa_i, sb_i) = (idx4(ia, std::mem::size_of::<Shape>()), idx4(ib, std::mem::size_of::<Shape>()));
-            // destinations, lane by lane
-            let rec = [
-                cp.add(ju[0]) as *mut u8,
-                cp.add(ju[1]) as *mut u8,
-                cp.add(ju[2]) as *mut u8,
-                cp.add(ju[3]) as *mut u8,
-            ];
-            let brec = [rec[0].add(bond_off), rec[1].add(bond_off), rec[2].add(bond_off), rec[3].add(bond_off)];
+            let (ra_i, rb_i) = (ldi(&g.ra), ldi(&g.rb));
             let last = valid - 1;
             let orec = [
                 out as *mut u8,
@@ -577,9 +651,9 @@ macro_rules! kernel {
             let (n, point) = {
                 let ra = mat(ra_i);
                 let rb = mat(rb_i);
-                let pa = vadd(matvec(&ra, gather3(bbase, B_PIA, ic)), xa);
-                let pb = vadd(matvec(&rb, gather3(bbase, B_PIB, ic)), xb);
-                let s = vadd(matvec(&ra, gather3(bbase, B_NIA, ic)), matvec(&rb, gather3(bbase, B_NIB, ic)));
+                let pa = vadd(matvec(&ra, ld3(&g.pia)), xa);
+                let pb = vadd(matvec(&rb, ld3(&g.pib)), xb);
+                let s = vadd(matvec(&ra, ld3(&g.nia)), matvec(&rb, ld3(&g.nib)));
                 (vdiv(s, sqrt(dot(s, s))), vscale(vadd(pa, pb), half))
             };
 
@@ -612,14 +686,14 @@ macro_rules! kernel {
             // ---- the bond law (Bond::update, intact) ----
             let du_n = dot(n, du);
             let du_s = vsub(du, vscale(n, du_n));
-            let kn = gather(bbase, B_KN, ic);
-            let ks = gather(bbase, B_KS, ic);
-            let kt = gather(bbase, B_KT, ic);
-            let kb = gather(bbase, B_KB, ic);
-            let (fnorm, sf, mt, bm, tension, broke, released, bond_strain) = {
-                let n_old = gather3(bbase, B_STATE, ic);
-                let mut sf = gather3(bbase, B_SHEAR, ic);
-                let mut bm = gather3(bbase, B_BEND, ic);
+            let kn = ld(&g.kn);
+            let ks = ld(&g.ks);
+            let kt = ld(&g.kt);
+            let kb = ld(&g.kb);
+            let (st, tension, broke, released, bond_strain) = {
+                let n_old = ld3(&g.n);
+                let mut sf = ld3(&g.sf);
+                let mut bm = ld3(&g.bm);
                 let k = cross(n_old, n);
                 let c = dot(n_old, n);
                 let tilt = and(gt(dot(k, k), zero), gt(c, splat(-0.5)));
@@ -634,23 +708,17 @@ macro_rules! kernel {
                 bm = vsub(bm, vscale(n, dot(n, bm)));
                 let dth_t = dot(n, dth);
                 let dth_b = vsub(dth, vscale(n, dth_t));
-                let fnorm = sub(gather(bbase, B_FNORM, ic), mul(kn, du_n));
+                let fnorm = sub(ld(&g.fnorm), mul(kn, du_n));
                 sf = vsub(sf, vscale(du_s, ks));
-                let mt = sub(gather(bbase, B_TWIST, ic), mul(kt, dth_t));
+                let mt = sub(ld(&g.mt), mul(kt, dth_t));
                 bm = vsub(bm, vscale(dth_b, kb));
-                let inv_area = gather(bbase, B_INV_AREA, ic);
-                let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), gather(bbase, B_R_OVER_I, ic)));
-                let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), gather(bbase, B_R_OVER_J, ic)));
-                let tensile = gather(bbase, B_TENSILE, ic);
-                let tension = gt(sigma, tensile);
-                let shear = andnot(tension, gt(tau, gather(bbase, B_SHEAR_STRENGTH, ic)));
+                let inv_area = ld(&g.inv_area);
+                let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), ld(&g.r_over_i)));
+                let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), ld(&g.r_over_j)));
+                let tension = gt(sigma, ld(&g.tensile));
+                let shear = andnot(tension, gt(tau, ld(&g.shear_strength)));
                 let broke = or(tension, shear);
-                let h = [
-                    gather(bbase, B_HALF_INV_K, ic),
-                    gather(bbase, B_HALF_INV_K + 8, ic),
-                    gather(bbase, B_HALF_INV_K + 16, ic),
-                    gather(bbase, B_HALF_INV_K + 24, ic),
-                ];
+                let h = [ld(&g.half_inv_k[0]), ld(&g.half_inv_k[1]), ld(&g.half_inv_k[2]), ld(&g.half_inv_k[3])];
                 let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
                     add(
                         add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),
@@ -667,17 +735,19 @@ macro_rules! kernel {
                     let bm = vsel(broke, vzero(), bm);
                     (fnorm, sf, mt, bm, strain(fnorm, sf, mt, bm))
                 };
-                // the bond's state block: normal, normal force, shear force, twist, bending, tensile strength
-                store4(brec, valid, B_STATE, [n.x, n.y, n.z, fnorm]);
-                store4(brec, valid, B_SHEAR, [sf.x, sf.y, sf.z, mt]);
-                store4(brec, valid, B_BEND, [bm.x, bm.y, bm.z, tensile]);
-                (fnorm, sf, mt, bm, tension, broke, released, bond_strain)
+                // the bond's state: normal, normal force, shear force, twist, bending
+                put3(&mut g.n, n);
+                put(&mut g.fnorm, fnorm);
+                put3(&mut g.sf, sf);
+                put(&mut g.mt, mt);
+                put3(&mut g.bm, bm);
+                (BondState { n, fnorm, sf, mt, bm }, tension, broke, released, bond_strain)
             };
             let broke_bits = mask_bits(broke);
 
             // ---- forces on B, torques (bond_step / bond_step_linear) ----
-            let mut f = vadd(vscale(n, fnorm), sf);
-            let m = vadd(vscale(n, mt), bm);
+            let mut f = vadd(vscale(n, st.fnorm), st.sf);
+            let m = vadd(vscale(n, st.mt), st.bm);
             let mut torque_b = vadd(cross(rb_arm, f), m);
             let mut torque_a = vsub(vneg(cross(ra_arm, f)), m);
             let k_rot = fmax(kt, kb);
@@ -685,29 +755,25 @@ macro_rules! kernel {
             let (mut slip_out, mut residual_out, mut strain_out) = (zero, zero, zero);
 
             // ---- the linear part in parallel on the bonded face (contact::linear_update) ----
-            let mut was = [false; 4];
+            let mut was = 0;
+            let mut lin = None;
             if let Some(lp) = p.lob {
-                was = [flag(rec[0], L_ACTIVE), flag(rec[1], L_ACTIVE), flag(rec[2], L_ACTIVE), flag(rec[3], L_ACTIVE)];
-                let slip0 = [
-                    flag(rec[0], L_SLIPPING),
-                    flag(rec[1], L_SLIPPING),
-                    flag(rec[2], L_SLIPPING),
-                    flag(rec[3], L_SLIPPING),
-                ];
-                let active = _mm256_castsi256_pd(_mm256_set_epi64x(m64(was[3]), m64(was[2]), m64(was[1]), m64(was[0])));
-                let old_slipping = _mm256_set_epi64x(m64(slip0[3]), m64(slip0[2]), m64(slip0[1]), m64(slip0[0]));
-                let depth = sub(gather(cbase, L_OVERLAP, ic), du_n);
+                let word_old = _mm256_castpd_si256(ld(&g.l_word));
+                let bit = |b: i64| {
+                    _mm256_cmpeq_epi64(_mm256_and_si256(word_old, _mm256_set1_epi64x(b)), _mm256_set1_epi64x(b))
+                };
+                let active = _mm256_castsi256_pd(bit(1));
+                let old_slipping = bit(1 << 8);
+                was = mask_bits(active);
+                let depth = sub(ld(&g.l_overlap), du_n);
                 let pos = gt(depth, zero);
-                let face = gather(bbase, B_FACE, ic);
-                let kl = div(
-                    mul(face, splat(lp.modulus_pa)),
-                    add(gather(sbase, SHAPE_ENC, sa_i), gather(sbase, SHAPE_ENC, sb_i)),
-                );
-                let ksl = div(kl, splat(lp.stiffness_ratio));
+                let face = ld(&g.face);
+                let kl = ld(&g.kl);
+                let ksl = ld(&g.ksl);
                 // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
-                let l_s = gather3(cbase, L_SHEAR, ic);
+                let l_s = ld3(&g.l_s);
                 let s_rot = {
-                    let l_n = gather3(cbase, L_NORMAL, ic);
+                    let l_n = ld3(&g.l_n);
                     let k2 = cross(l_n, n);
                     let c2 = dot(l_n, n);
                     let minimal =
@@ -733,8 +799,8 @@ macro_rules! kernel {
                     (du_slip, sel(slips, max0(mul(splat(-0.5), dot(vadd(s_rot, s_new), du_slip))), zero))
                 };
                 let elastic = vsub(du_s, du_slip);
-                let l_fnorm = gather(cbase, L_FNORM, ic);
-                let l_energy = gather(cbase, L_ENERGY, ic);
+                let l_fnorm = ld(&g.l_fn);
+                let l_energy = ld(&g.l_e);
                 let e_kept = sub(
                     sub(l_energy, mul(mul(half, add(l_fnorm, n_force)), du_n)),
                     mul(half, dot(vadd(s_rot, s_new), elastic)),
@@ -753,9 +819,9 @@ macro_rules! kernel {
                 // the new linear state: updated where the face is compressed; else deactivated (an active
                 // one reset to the defaults) with the bond's normal, point and the face's overlap
                 let kept = |v: D| sel(pos, zero, andnot(active, v)); // closed: 0 if it was active, else as it was
-                let area = sel(pos, face, kept(gather(cbase, L_AREA, ic)));
-                let lkn = sel(pos, kl, kept(gather(cbase, L_KN, ic)));
-                let lks = sel(pos, ksl, kept(gather(cbase, L_KS, ic)));
+                let area = sel(pos, face, kept(ld(&g.l_area)));
+                let lkn = sel(pos, kl, kept(ld(&g.l_kn)));
+                let lks = sel(pos, ksl, kept(ld(&g.l_ks)));
                 let lfn = sel(pos, n_force, kept(l_fnorm));
                 let lsf = V3 {
                     x: sel(pos, s_new.x, kept(l_s.x)),
@@ -769,53 +835,56 @@ macro_rules! kernel {
                     _mm256_and_si256(posi, _mm256_castpd_si256(slipping)),
                     _mm256_andnot_si256(posi, _mm256_andnot_si256(_mm256_castpd_si256(active), old_slipping)),
                 );
-                let word = _mm256_or_si256(
+                let word = _mm256_castsi256_pd(_mm256_or_si256(
                     _mm256_and_si256(posi, _mm256_set1_epi64x(1)),
                     _mm256_and_si256(slip_i, _mm256_set1_epi64x(1 << 8)),
-                );
-                store4(rec, valid, L_NORMAL, [n.x, n.y, n.z, point.x]);
-                store4(rec, valid, L_NORMAL + 32, [point.y, point.z, area, depth]);
-                store4(rec, valid, L_NORMAL + 64, [lkn, lks, lfn, lsf.x]);
-                store4(rec, valid, L_NORMAL + 96, [lsf.y, lsf.z, len, _mm256_castsi256_pd(word)]);
+                ));
+                put3(&mut g.l_n, n);
+                put3(&mut g.l_p, point);
+                put(&mut g.l_area, area);
+                put(&mut g.l_overlap, depth);
+                put(&mut g.l_kn, lkn);
+                put(&mut g.l_ks, lks);
+                put(&mut g.l_fn, lfn);
+                put3(&mut g.l_s, lsf);
+                put(&mut g.l_e, len);
+                put(&mut g.l_word, word);
+                lin = Some(LinOut { n, point, area, depth, kn: lkn, ks: lks, fnorm: lfn, s: lsf, energy: len, word });
             }
+            put3(&mut g.f, f);
             let kmax = fmax(kn_all, ks_all);
             let k_tr = gersh(n, kn_all, ks_all);
-            let k_rot_a = rot_k(ra_arm, kmax, gather(sbase, SHAPE_BOUND, sa_i), k_rot);
-            let k_rot_b = rot_k(rb_arm, kmax, gather(sbase, SHAPE_BOUND, sb_i), k_rot);
+            let k_rot_a = rot_k(ra_arm, kmax, ld(&g.rmax_a), k_rot);
+            let k_rot_b = rot_k(rb_arm, kmax, ld(&g.rmax_b), k_rot);
 
             // ---- the scatter values and energy terms ----
             let mode = sel(tension, one, sel(broke, splat(2.0), zero));
             // the scatter values straight into the model's scatter records where their layout allows
             // (18 consecutive f64, `SCATTER_BYTES` each), else into `out`
-            let (srec, soff) = match scatter {
-                Some(b) => (
-                    [
-                        b.add(ju[0] * SCATTER_BYTES),
-                        b.add(ju[1] * SCATTER_BYTES),
-                        b.add(ju[2] * SCATTER_BYTES),
-                        b.add(ju[3] * SCATTER_BYTES),
-                    ],
-                    0,
-                ),
-                None => (orec, 0),
+            let srec = match scatter {
+                Some(b) => [
+                    b.add(ju[0] * SCATTER_BYTES),
+                    b.add(ju[1] * SCATTER_BYTES),
+                    b.add(ju[2] * SCATTER_BYTES),
+                    b.add(ju[3] * SCATTER_BYTES),
+                ],
+                None => orec,
             };
-            store4(srec, valid, soff, [f.x, f.y, f.z, torque_a.x]);
-            store4(srec, valid, soff + 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
-            store4(srec, valid, soff + 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
-            store4(srec, valid, soff + 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
+            store4(srec, valid, 0, [f.x, f.y, f.z, torque_a.x]);
+            store4(srec, valid, 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
+            store4(srec, valid, 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
+            store4(srec, valid, 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
             let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
             for l in 0..valid {
-                _mm_storeu_pd(srec[l].add(soff + 128) as *mut f64, _mm256_castpd256_pd128(t[l]));
+                _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
                 _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
             }
             store4(orec, valid, 160, [strain_out, bond_strain, released, point.x]);
             store4(orec, valid, 192, [point.y, point.z, mode, zero]);
-            // the contact record's force on B (3 words), lane by lane
-            let fl = transpose([f.x, f.y, f.z, zero]);
-            for l in 0..valid {
-                let d = rec[l].add(C_OUT_FORCE) as *mut f64;
-                _mm_storeu_pd(d, _mm256_castpd256_pd128(fl[l]));
-                _mm_store_sd(d.add(2), _mm256_extractf128_pd::<1>(fl[l]));
+            let rec = group_records(cp, g);
+            if write_records || broke_bits != 0 {
+                // eager mode, or a break: the records take the new state now
+                put_records(rec, bond_off, valid, &st, ld(&g.tensile), lin.as_ref(), f);
             }
             // rare, per lane: breaks, and without the linear part an active linear state to close
             // (with the linear part and no break, the usual case, there is nothing to do:
@@ -833,13 +902,14 @@ macro_rules! kernel {
                     let bond = c.bond.as_mut().expect("an intact bond");
                     bond.broken = o.broke().map(|e| e.mode);
                     if p.lob.is_some() {
-                        c.fresh_break = !was[l];
+                        c.fresh_break = was & (1 << l) == 0;
                     } else {
                         c.fresh_break = true;
                         c.out = Default::default();
                     }
                 }
             }
+            broke_bits != 0
         }
     };
 }
