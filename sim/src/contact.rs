@@ -605,6 +605,150 @@ pub fn merge_contacts_outside_fragments(old: Vec<Contact>, pairs: &[(u32, u32)],
     out
 }
 
+/// After bonds broke: the pieces that split off their fragments, found by searching from the
+/// broken bonds' ends only (not the union-find over every intact bond of
+/// [`crate::fracture::fragments`]).
+///
+/// `adj_start`/`adj`: the body → contact adjacency (entries `contact << 1 | side`, side 1 = B),
+/// `keys` and `intact` per contact, the broken bonds already not intact; `fragment`: the labels
+/// before the breaks (components over the intact bonds before them); `ends`: the broken bonds'
+/// pairs. A fragment can only split where a bond broke, so every new component of an old
+/// fragment holds an end of one of its broken bonds. One breadth-first search starts from
+/// every end, all advanced one block at a time in turn; two that meet are one group (their
+/// ends are still connected); a group whose searches are all closed is a whole component. Per
+/// fragment the searches stop once one group is left: that one is the rest of the fragment
+/// and keeps its label, so the cost is bounded by the pieces that split off (a few blocks at a
+/// crack), not by the fragment (the whole grain). Returns each piece's blocks, in the order
+/// found (deterministic); none when no fragment split. Test `split_pieces_match_fragments`.
+pub fn split_pieces(
+    adj_start: &[u32],
+    adj: &[u32],
+    keys: &[(u32, u32)],
+    intact: &[bool],
+    fragment: &[u32],
+    ends: &[(u32, u32)],
+) -> Vec<Vec<u32>> {
+    struct Search {
+        /// Blocks reached, in order; `list[head..]` is the frontier.
+        list: Vec<u32>,
+        head: usize,
+        /// Index into `classes` (the old fragment).
+        class: usize,
+    }
+    let n = fragment.len();
+    let mut owner = vec![u32::MAX; n];
+    let mut searches: Vec<Search> = Vec::new();
+    // (old label, groups still open in it)
+    let mut classes: Vec<(u32, usize)> = Vec::new();
+    for &(u, v) in ends {
+        let (u, v) = (u as usize, v as usize);
+        if u >= n || v >= n || fragment[u] != fragment[v] {
+            continue;
+        }
+        let ci = match classes.iter().position(|c| c.0 == fragment[u]) {
+            Some(i) => i,
+            None => {
+                classes.push((fragment[u], 0));
+                classes.len() - 1
+            }
+        };
+        for x in [u, v] {
+            if owner[x] == u32::MAX {
+                owner[x] = searches.len() as u32;
+                searches.push(Search { list: vec![x as u32], head: 0, class: ci });
+                classes[ci].1 += 1;
+            }
+        }
+    }
+    let m = searches.len();
+    // groups of searches that met (union-find), and how many of a group's searches are open
+    let mut parent: Vec<u32> = (0..m as u32).collect();
+    let mut open_in: Vec<u32> = vec![1; m];
+    fn find(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            let g = p[p[x as usize] as usize];
+            p[x as usize] = g;
+            x = g;
+        }
+        x
+    }
+    let mut pieces = Vec::new();
+    let mut unresolved = classes.iter().filter(|c| c.1 > 1).count();
+    while unresolved > 0 {
+        for k in 0..m {
+            let ci = searches[k].class;
+            if classes[ci].1 <= 1 || searches[k].head == searches[k].list.len() {
+                continue;
+            }
+            let x = searches[k].list[searches[k].head] as usize;
+            searches[k].head += 1;
+            let lo = adj_start[x] as usize;
+            let hi = adj_start[x + 1] as usize;
+            for &e in &adj[lo..hi] {
+                let c = (e >> 1) as usize;
+                if !intact[c] {
+                    continue;
+                }
+                let y = if e & 1 == 0 { keys[c].1 } else { keys[c].0 } as usize;
+                let o = owner[y];
+                if o == u32::MAX {
+                    owner[y] = k as u32;
+                    searches[k].list.push(y as u32);
+                    continue;
+                }
+                let (g, h) = (find(&mut parent, o), find(&mut parent, k as u32));
+                if g != h {
+                    // two searches met: their ends are still connected
+                    parent[g as usize] = h;
+                    open_in[h as usize] += open_in[g as usize];
+                    classes[ci].1 -= 1;
+                    if classes[ci].1 == 1 {
+                        unresolved -= 1;
+                        break;
+                    }
+                }
+            }
+            if classes[ci].1 <= 1 || searches[k].head < searches[k].list.len() {
+                continue;
+            }
+            // this search is closed; its group too once all of its searches are
+            let r = find(&mut parent, k as u32) as usize;
+            open_in[r] -= 1;
+            if open_in[r] == 0 {
+                let mut piece = Vec::new();
+                for (j, sj) in searches.iter().enumerate() {
+                    if find(&mut parent, j as u32) as usize == r {
+                        piece.extend_from_slice(&sj.list);
+                    }
+                }
+                pieces.push(piece);
+                classes[ci].1 -= 1;
+                if classes[ci].1 == 1 {
+                    unresolved -= 1;
+                }
+            }
+        }
+    }
+    pieces
+}
+
+/// Renumber labels 0, 1, 2, … in the order of their first appearance: the numbering of
+/// [`crate::fracture::fragments`] (each component by its first block), so two labellings of one
+/// partition become the same vector.
+pub fn renumber_by_first(labels: &mut [u32]) {
+    let top = labels.iter().copied().max().map_or(0, |m| m as usize + 1);
+    let mut map = vec![u32::MAX; top];
+    let mut next = 0u32;
+    for l in labels.iter_mut() {
+        let m = &mut map[*l as usize];
+        if *m == u32::MAX {
+            *m = next;
+            next += 1;
+        }
+        *l = *m;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -18,6 +18,29 @@ use crate::wall::{evaluate_wall, Wall, WallBody, WallOut, WallRole};
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
+/// Per body, the indices of the pairs it is in (CSR: `start[i]..start[i + 1]` of the second
+/// vector), ascending: the last sweep's pairs visited from a few bodies
+/// ([`Model::add_split_pairs`]).
+fn pair_adjacency(n: usize, pairs: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; n + 1];
+    for &(a, b) in pairs {
+        start[a as usize + 1] += 1;
+        start[b as usize + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut adj = vec![0u32; 2 * pairs.len()];
+    for (k, &(a, b)) in pairs.iter().enumerate() {
+        adj[fill[a as usize] as usize] = k as u32;
+        fill[a as usize] += 1;
+        adj[fill[b as usize] as usize] = k as u32;
+        fill[b as usize] += 1;
+    }
+    (start, adj)
+}
+
 /// Contacts per evaluation chunk: the unit of parallel work and of the order-fixed energy sums.
 const CHUNK: usize = 512;
 
@@ -824,6 +847,17 @@ pub struct Model {
     /// (`crate::bond::simd`; the same bits as one at a time). Default true; false runs the
     /// scalar reference path (`bond_step`).
     pub batch_bonds: bool,
+    /// (block id, body) sorted by block id, built at the first incremental fragment update
+    /// (empty when block ids repeat: no look-up, the full recomputation runs).
+    body_of_block: Option<Vec<(u32, u32)>>,
+    /// The blocks of the pieces the last [`Model::update_fragments`] split off, where it was
+    /// incremental (`None`: [`Model::add_split_pairs`] filters every swept pair).
+    split_bodies: Option<Vec<u32>>,
+    /// Per-body adjacency of `all_pairs` (indices, CSR) for [`Model::add_split_pairs`], and the
+    /// sweep (`broadphase_rebuilds`) it was built for.
+    pair_start: Vec<u32>,
+    pair_adj: Vec<u32>,
+    pair_adj_of: u64,
 }
 
 /// Counts of contacts by kind at the current step.
@@ -973,6 +1007,11 @@ impl Model {
             linear_on_bonded_faces: true,
             watchdog_energy_factor: 1.5,
             batch_bonds: true,
+            body_of_block: None,
+            split_bodies: None,
+            pair_start: Vec::new(),
+            pair_adj: Vec::new(),
+            pair_adj_of: u64::MAX,
         };
         m.update_caches();
         m.compute_forces();
@@ -1061,35 +1100,123 @@ impl Model {
 
     /// Recompute the fragments over intact bonds after breaks; true when the partition changed
     /// (most breaks do not split a fragment).
+    ///
+    /// Incremental where the compact per-contact arrays and the adjacency are current: only the
+    /// pieces that split off are searched, from the broken bonds' ends
+    /// ([`crate::contact::split_pieces`]), instead of a union-find over every intact bond per
+    /// break step; the labels are then renumbered as [`crate::fracture::fragments`] numbers them
+    /// (by first block), so `fragment` is the same vector either way (checked against the full
+    /// recomputation in dev-profile builds). The pieces' blocks go to `split_bodies` for
+    /// [`Model::add_split_pairs`].
     fn update_fragments(&mut self) -> bool {
-        let f = if self.keys.len() == self.contacts.len() && self.intact.len() == self.contacts.len() {
-            // the compact per-contact arrays (kept in step with breaks and appended pairs)
-            let intact = self.keys.iter().zip(&self.intact).filter(|(_, &i)| i).map(|(&k, _)| k);
-            crate::fracture::fragments(self.bodies.len(), intact)
-        } else {
-            let intact = self.contacts.iter().filter(|c| c.has_intact_bond());
-            crate::fracture::fragments(self.bodies.len(), intact.map(|c| (c.a, c.b)))
-        };
+        self.split_bodies = None;
+        if let Some(ends) = self.broken_ends() {
+            let pieces = crate::contact::split_pieces(
+                &self.adj_start,
+                &self.adj,
+                &self.keys,
+                &self.intact,
+                &self.fragment,
+                &ends,
+            );
+            self.fragment_breaks = self.breaks.len();
+            let changed = !pieces.is_empty();
+            if changed {
+                let mut next = self.fragment.iter().copied().max().unwrap_or(0);
+                for p in &pieces {
+                    next += 1;
+                    for &x in p {
+                        self.fragment[x as usize] = next;
+                    }
+                }
+                crate::contact::renumber_by_first(&mut self.fragment);
+            }
+            debug_assert_eq!(self.fragment, self.full_fragments(), "incremental fragments differ");
+            self.split_bodies = Some(pieces.concat());
+            return changed;
+        }
+        let f = self.full_fragments();
         self.fragment_breaks = self.breaks.len();
         let changed = f != self.fragment;
         self.fragment = f;
         changed
     }
 
+    /// The fragments over intact bonds, by union-find over all of them.
+    fn full_fragments(&self) -> Vec<u32> {
+        if self.keys.len() == self.contacts.len() && self.intact.len() == self.contacts.len() {
+            // the compact per-contact arrays (kept in step with breaks and appended pairs)
+            let intact = self.keys.iter().zip(&self.intact).filter(|(_, &i)| i).map(|(&k, _)| k);
+            crate::fracture::fragments(self.bodies.len(), intact)
+        } else {
+            let intact = self.contacts.iter().filter(|c| c.has_intact_bond());
+            crate::fracture::fragments(self.bodies.len(), intact.map(|c| (c.a, c.b)))
+        }
+    }
+
+    /// The body pairs of the bonds broken since the fragments were last computed, when the
+    /// incremental update of [`Model::update_fragments`] applies: fragments computed before,
+    /// the compact arrays and the adjacency current, and every break's block ids mapping to one
+    /// body each. `None` otherwise (the full recomputation then runs).
+    fn broken_ends(&mut self) -> Option<Vec<(u32, u32)>> {
+        let (n, nc) = (self.bodies.len(), self.contacts.len());
+        let current = self.fragment.len() == n
+            && self.fragment_breaks <= self.breaks.len()
+            && self.keys.len() == nc
+            && self.intact.len() == nc
+            && self.indexed_len == nc
+            && self.adj_start.len() == n + 1
+            && self.adj.len() == 2 * nc;
+        if !current {
+            return None;
+        }
+        if self.body_of_block.is_none() {
+            let mut map: Vec<(u32, u32)> =
+                self.bodies.iter().enumerate().map(|(i, b)| (b.block_id, i as u32)).collect();
+            map.sort_unstable();
+            if map.windows(2).any(|w| w[0].0 == w[1].0) {
+                map.clear(); // block ids not unique: no look-up
+            }
+            self.body_of_block = Some(map);
+        }
+        let map = self.body_of_block.as_deref()?;
+        let body = |id: u32| map.binary_search_by_key(&id, |e| e.0).ok().map(|k| map[k].1);
+        self.breaks[self.fragment_breaks..].iter().map(|r| Some((body(r.a)?, body(r.b)?))).collect()
+    }
+
     /// After a fragment split: append contacts for the swept pairs that were inside one fragment
     /// and are not any more (fragments only split, bonds never re-form). Appending keeps the
     /// list's order deterministic; it is sorted again at the next sweep.
+    ///
+    /// Such a pair has a block in a piece that split off (the rest of the old fragment keeps
+    /// one label), so where [`Model::update_fragments`] listed the pieces (`split_bodies`) only
+    /// their blocks' swept pairs are tested (a per-body adjacency of the last sweep's pairs,
+    /// built at the first split after it), in the sweep's order: the same pairs as filtering
+    /// all of them. The contact index is then extended for the appended pairs
+    /// ([`Model::append_index`]) instead of rebuilt.
     fn add_split_pairs(&mut self, before: &[u32]) {
         let f = &self.fragment;
-        let fresh: Vec<(u32, u32)> = self
-            .all_pairs
-            .iter()
-            .copied()
-            .filter(|&(a, b)| {
-                let (a, b) = (a as usize, b as usize);
-                before[a] == before[b] && f[a] != f[b]
-            })
-            .collect();
+        let split = |&(a, b): &(u32, u32)| {
+            let (a, b) = (a as usize, b as usize);
+            before[a] == before[b] && f[a] != f[b]
+        };
+        let fresh: Vec<(u32, u32)> = match &self.split_bodies {
+            Some(pieces) => {
+                if self.pair_adj_of != self.broadphase_rebuilds {
+                    (self.pair_start, self.pair_adj) = pair_adjacency(self.bodies.len(), &self.all_pairs);
+                    self.pair_adj_of = self.broadphase_rebuilds;
+                }
+                let mut at: Vec<u32> = Vec::new();
+                for &x in pieces {
+                    let x = x as usize;
+                    at.extend_from_slice(&self.pair_adj[self.pair_start[x] as usize..self.pair_start[x + 1] as usize]);
+                }
+                at.sort_unstable();
+                at.dedup();
+                at.iter().map(|&k| self.all_pairs[k as usize]).filter(split).collect()
+            }
+            None => self.all_pairs.iter().copied().filter(split).collect(),
+        };
         if fresh.is_empty() {
             return;
         }
@@ -1109,6 +1236,8 @@ impl Model {
         let absent: Vec<(u32, u32)> =
             fresh.into_iter().filter(|k| head.binary_search(k).is_err() && tail.binary_search(k).is_err()).collect();
         drop(listed);
+        let from = self.contacts.len();
+        let indexed = self.indexed_len == from && self.keys.len() == from && self.intact.len() == from;
         for (a, b) in absent {
             self.contacts.push(Contact::new(a, b));
             self.keys.push((a, b));
@@ -1117,6 +1246,60 @@ impl Model {
             self.unbonded[a as usize] = true;
             self.unbonded[b as usize] = true;
         }
+        if indexed {
+            self.append_index(from);
+        }
+    }
+
+    /// [`Model::index_contacts`] after contacts `from..` were appended (with their keys, flags
+    /// and bodies' `unbonded` marks, as [`Model::add_split_pairs`] appends them) to a list
+    /// indexed up to `from`: the same arrays without a pass over the contact records. Between
+    /// two index builds the list only grows and bonds only break, so the kept keys, `live`,
+    /// `intact` and `unbonded` are what a rebuild derives (checked in dev-profile builds); each
+    /// body's new adjacency entries have the largest contact indices, so they go at the end of
+    /// its run, in contact order.
+    fn append_index(&mut self, from: usize) {
+        let (n, nc) = (self.bodies.len(), self.contacts.len());
+        #[cfg(debug_assertions)]
+        for (j, c) in self.contacts.iter().enumerate() {
+            assert_eq!(self.keys[j], (c.a, c.b), "keys are stale");
+            assert_eq!(self.live[j], c.bond.is_some() || c.linear.active, "live flags are stale");
+            assert_eq!(self.intact[j], c.has_intact_bond(), "intact flags are stale");
+            if !self.intact[j] {
+                assert!(self.unbonded[c.a as usize] && self.unbonded[c.b as usize], "unbonded marks are stale");
+            }
+        }
+        self.status.clear();
+        self.status.resize(nc, 0);
+        self.scatter.resize(nc, Scatter::default());
+        let mut extra = vec![0u32; n + 1];
+        for &(a, b) in &self.keys[from..] {
+            extra[a as usize + 1] += 1;
+            extra[b as usize + 1] += 1;
+        }
+        for i in 0..n {
+            extra[i + 1] += extra[i];
+        }
+        let mut adj = vec![0u32; 2 * nc];
+        let mut start = vec![0u32; n + 1];
+        let mut fill = vec![0u32; n];
+        for i in 0..n {
+            let (s, e) = (self.adj_start[i] as usize, self.adj_start[i + 1] as usize);
+            let at = s + extra[i] as usize;
+            adj[at..at + (e - s)].copy_from_slice(&self.adj[s..e]);
+            start[i] = at as u32;
+            fill[i] = (at + (e - s)) as u32;
+        }
+        start[n] = (2 * nc) as u32;
+        for (ci, &(a, b)) in self.keys.iter().enumerate().skip(from) {
+            adj[fill[a as usize] as usize] = (ci as u32) << 1;
+            fill[a as usize] += 1;
+            adj[fill[b as usize] as usize] = ((ci as u32) << 1) | 1;
+            fill[b as usize] += 1;
+        }
+        self.adj_start = start;
+        self.adj = adj;
+        self.indexed_len = nc;
     }
 
     /// Sort-and-sweep over the inflated boxes, then the fragment filter.
@@ -1157,7 +1340,10 @@ impl Model {
     fn filter_contacts(&mut self) {
         let mut old = std::mem::take(&mut self.contacts);
         if !old.is_sorted_by_key(|c| (c.a, c.b)) {
-            old.sort_unstable_by_key(|c| (c.a, c.b));
+            // sorted up to the pairs appended at fragment splits: the stable sort finds that
+            // run and merges the sorted tail into it (a few moves per ~650-byte record instead
+            // of the unstable sort's log n); the pairs are unique, so the order is the same
+            old.sort_by_key(|c| (c.a, c.b));
         }
         self.contacts = merge_contacts_outside_fragments(old, &self.all_pairs, &self.fragment);
         self.index_contacts();
