@@ -8,6 +8,7 @@ pub mod field;
 pub mod io;
 
 pub mod mc;
+mod overlap;
 pub mod remesh;
 
 pub mod spatial;
@@ -156,20 +157,20 @@ type LabelRuns<'a> = Vec<(usize, &'a [Run])>;
 
 /// [`slab_runs`] of every z-slab of a standard-layout label volume, in parallel over slabs.
 fn slab_runs_all(flat: &[u32], shape: [usize; 3]) -> Vec<SlabRuns> {
-    let [nz, ny, nx] = shape;
-    (0..nz)
-        .into_par_iter()
-        .map(|z| {
-            let rows = &flat[z * ny * nx..(z + 1) * ny * nx];
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
-                return unsafe { slab_runs_avx2(rows, z, ny, nx) };
-            }
-            // SAFETY: the portable build needs nothing of the CPU.
-            unsafe { slab_runs::<false>(rows, z, ny, nx) }
-        })
-        .collect()
+    (0..shape[0]).into_par_iter().map(|z| scan_slab(flat, shape, z)).collect()
+}
+
+/// [`slab_runs`] of z-slab `z` of a standard-layout label volume, built for AVX2 where the CPU has it.
+fn scan_slab(flat: &[u32], shape: [usize; 3], z: usize) -> SlabRuns {
+    let [_, ny, nx] = shape;
+    let rows = &flat[z * ny * nx..(z + 1) * ny * nx];
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
+        return unsafe { slab_runs_avx2(rows, z, ny, nx) };
+    }
+    // SAFETY: the portable build needs nothing of the CPU.
+    unsafe { slab_runs::<false>(rows, z, ny, nx) }
 }
 
 /// [`slab_runs`] built for AVX2 (eight labels compared in one instruction).
@@ -290,15 +291,16 @@ fn runs_of(parts: &[SlabRuns]) -> BTreeMap<u32, LabelRuns<'_>> {
 }
 
 fn merge(m: &mut BTreeMap<u32, LabelBox>, l: u32, b: LabelBox) {
-    m.entry(l)
-        .and_modify(|a| {
-            for k in 0..3 {
-                a.lo[k] = a.lo[k].min(b.lo[k]);
-                a.hi[k] = a.hi[k].max(b.hi[k]);
-            }
-            a.voxels += b.voxels;
-        })
-        .or_insert(b);
+    m.entry(l).and_modify(|a| grow(a, &b)).or_insert(b);
+}
+
+/// `a` grown to hold `b` too (box and voxel count).
+fn grow(a: &mut LabelBox, b: &LabelBox) {
+    for k in 0..3 {
+        a.lo[k] = a.lo[k].min(b.lo[k]);
+        a.hi[k] = a.hi[k].max(b.hi[k]);
+    }
+    a.voxels += b.voxels;
 }
 
 fn check_options(o: &SurfaceOptions) -> Result<(), SurfaceError> {
@@ -347,19 +349,20 @@ pub fn grain_surfaces(
     opts: &SurfaceOptions,
 ) -> Result<Vec<GrainResult>, SurfaceError> {
     check_options(opts)?;
+    let wanted: Option<Vec<u32>> = which.map(|w| {
+        let mut w = w.to_vec();
+        w.sort_unstable();
+        w.dedup();
+        w
+    });
     // Standard-layout labels: one pass over the volume gives the boxes and each label's runs
-    // (the crops are made from those); other layouts: the boxes, and ndarray crops.
-    let parts = labels.data.as_slice().map(|flat| slab_runs_all(flat, labels.shape_zyx()));
-    let (boxes, runs) = match &parts {
-        Some(p) => (boxes_of(p), runs_of(p)),
-        None => (label_boxes(labels), BTreeMap::new()),
-    };
-    let mut wanted: Vec<u32> = match which {
-        Some(w) => w.to_vec(),
-        None => boxes.keys().copied().collect(),
-    };
-    wanted.sort_unstable();
-    wanted.dedup();
+    // (the crops are made from those), overlapped with the grains' work.
+    if let Some(flat) = labels.data.as_slice() {
+        return Ok(overlap::grain_surfaces_overlapped(labels, flat, wanted.as_deref(), opts));
+    }
+    // Other layouts: the boxes, then ndarray crops.
+    let boxes = label_boxes(labels);
+    let wanted = wanted.unwrap_or_else(|| boxes.keys().copied().collect());
     // Largest boxes first keeps the threads busy to the end; results are put back in order.
     let mut order: Vec<usize> = (0..wanted.len()).collect();
     let vol = |l: u32| boxes.get(&l).map_or(0, |b| (0..3).map(|k| b.hi[k] + 1 - b.lo[k]).product::<usize>());
@@ -369,7 +372,7 @@ pub fn grain_surfaces(
         .map(|&i| {
             let l = wanted[i];
             let r = match boxes.get(&l) {
-                Some(b) if l != 0 => surface_in_box(labels, l, b, runs.get(&l).map(|r| &r[..]), opts),
+                Some(b) if l != 0 => surface_in_box(labels, l, b, None, opts),
                 _ => Err(SurfaceError::LabelAbsent { label: l }),
             };
             (i, (l, r))
@@ -501,9 +504,12 @@ fn surface_in_box_impl(
     let replicate = !opts.close_border && touches_border;
     if runs.is_some() && !replicate && kernel.len() > 1 {
         // The crop from runs below writes each row's grain range, and the smoothing reads
-        // only those ranges: the rest of the buffer may keep the last grain's values.
-        sc.a.truncate(n);
-        sc.a.resize(n, 0.0);
+        // only those ranges: the rest of the buffer may keep the last grain's values. The
+        // buffer never shrinks, so it is zeroed only where it grows past the largest grain
+        // the thread has made (not once per call, nor whenever a grain is larger than the last).
+        if sc.a.len() < n {
+            sc.a.resize(n, 0.0);
+        }
     } else {
         sc.a.clear();
         sc.a.resize(n, 0.0);
@@ -860,6 +866,46 @@ mod tests {
                 assert_eq!(figures(&rows), figures(&cached), "{what}");
                 assert!(rows.triangles > 100, "{what}");
             }
+        }
+    }
+
+    #[test]
+    fn overlapped_scan_gives_every_grain_the_surface_it_has_alone_on_any_thread_count() {
+        // A small pack plus one label in two pieces along z (its first piece is queued, and on
+        // one thread started, before the second is scanned: it must be made again with both),
+        // on pools of 1, 2 and 3 threads, all grains and a chosen few (unsorted, repeated,
+        // absent, 0): each grain's result equals its own `grain_surface` (the barrier path).
+        let mut v = small_pack(34, 7, 11);
+        for ((z, y, x), l) in v.data.indexed_iter_mut() {
+            let d = |c: [f64; 3]| (x as f64 - c[0]).powi(2) + (y as f64 - c[1]).powi(2) + (z as f64 - c[2]).powi(2);
+            if d([8.0, 9.0, 4.0]) < 9.0 || d([24.0, 22.0, 27.0]) < 12.0 {
+                *l = 40;
+            }
+        }
+        let opts = SurfaceOptions { min_voxels: 20, ..SurfaceOptions::default() };
+        let boxes = label_boxes(&v);
+        assert!(boxes[&40].hi[0] - boxes[&40].lo[0] > 20, "label 40 in two pieces along z");
+        let alone = |l: u32| grain_surface(&v, l, &opts);
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let all = pool.install(|| grain_surfaces(&v, None, &opts)).unwrap();
+            assert_eq!(all.iter().map(|r| r.0).collect::<Vec<_>>(), boxes.keys().copied().collect::<Vec<_>>());
+            for (l, r) in &all {
+                match (r, alone(*l)) {
+                    (Ok(a), Ok(b)) => assert_eq!(*a, b, "label {l}, {threads} threads"),
+                    (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                    (a, b) => panic!("label {l}, {threads} threads: {a:?} against {b:?}"),
+                }
+            }
+            assert!(all.iter().filter(|r| r.1.is_ok()).count() >= 6);
+            let some = pool.install(|| grain_surfaces(&v, Some(&[40, 999, 3, 0, 40]), &opts)).unwrap();
+            assert_eq!(some.iter().map(|r| r.0).collect::<Vec<_>>(), vec![0, 3, 40, 999]);
+            assert!(matches!(some[0].1, Err(SurfaceError::LabelAbsent { label: 0 })));
+            assert!(matches!(some[3].1, Err(SurfaceError::LabelAbsent { label: 999 })));
+            assert_eq!(*some[1].1.as_ref().unwrap(), alone(3).unwrap());
+            let forty = some[2].1.as_ref().unwrap();
+            assert_eq!(*forty, alone(40).unwrap());
+            assert_eq!(forty.components, 2, "both pieces of label 40");
         }
     }
 
