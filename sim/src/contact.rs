@@ -556,8 +556,37 @@ pub fn candidate_pairs(boxes: &[Aabb], skip: impl Fn(u32, u32) -> bool + Sync) -
                 .filter(move |&(x, y)| !skip(x, y))
         })
         .collect();
-    pairs.par_sort_unstable();
+    sort_pairs(&mut pairs, boxes.len());
     pairs
+}
+
+/// Sort distinct pairs (a, b), a < `n`, by (a, b): a counting sort by a (one pass to count,
+/// one to place), then each a's short run by b. The sweep reports ≈ 10² pairs per body of a
+/// bonded cube (≈ 5·10⁵ in all), where a comparison sort of the whole list cost ≈ 200
+/// instructions per pair; the pairs are distinct, so any sort gives the same list.
+fn sort_pairs(pairs: &mut Vec<(u32, u32)>, n: usize) {
+    if pairs.iter().any(|p| p.0 as usize >= n) {
+        pairs.sort_unstable(); // not from a sweep over `n` boxes (never here): the plain sort
+        return;
+    }
+    let mut start = vec![0u32; n + 1];
+    for &(a, _) in pairs.iter() {
+        start[a as usize + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut out = vec![(0u32, 0u32); pairs.len()];
+    for &p in pairs.iter() {
+        let f = &mut fill[p.0 as usize];
+        out[*f as usize] = p;
+        *f += 1;
+    }
+    for w in start.windows(2) {
+        out[w[0] as usize..w[1] as usize].sort_unstable_by_key(|p| p.1);
+    }
+    *pairs = out;
 }
 
 /// Merge the new candidate pairs into the contact list, keeping the state of pairs that
@@ -782,6 +811,30 @@ mod tests {
         linear_update(&mut st, n, Point3::origin(), -1e-3, 1.0, 1000.0, 500.0, 0.5, Vector3::zeros(), 0.0);
         assert_eq!(st.normal_force_n, 0.0);
         assert!(st.shear_force_n.norm() == 0.0);
+    }
+
+    #[test]
+    fn pair_sort_matches_comparison_sort() {
+        // distinct pairs in a scrambled order, with empty, single and long runs per first body
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut pairs = std::collections::BTreeSet::new();
+        for _ in 0..3000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let a = ((x >> 8) % 97) as u32 * !(x >> 40).is_multiple_of(3) as u32;
+            pairs.insert((a, a + 1 + ((x >> 20) % 300) as u32));
+        }
+        let mut got: Vec<(u32, u32)> = pairs.iter().copied().collect();
+        got.reverse();
+        let len = got.len();
+        for k in 0..len / 2 {
+            got.swap(k, (k * 7919) % len);
+        }
+        let mut want = got.clone();
+        want.sort_unstable();
+        sort_pairs(&mut got, 400);
+        assert_eq!(got, want);
     }
 
     #[test]
