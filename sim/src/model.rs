@@ -824,6 +824,10 @@ pub struct Model {
     /// (`crate::bond::simd`; the same bits as one at a time). Default true; false runs the
     /// scalar reference path (`bond_step`).
     pub batch_bonds: bool,
+    /// Let the wall pass visit only the blocks whose reach masks (from the integration pass) or
+    /// live pairs say a wall may touch them. Default true; false visits every block with the
+    /// `is_far` test (the reference the fast path is tested against: the same bits).
+    pub wall_reach_masks: bool,
 }
 
 /// Counts of contacts by kind at the current step.
@@ -973,6 +977,7 @@ impl Model {
             linear_on_bonded_faces: true,
             watchdog_energy_factor: 1.5,
             batch_bonds: true,
+            wall_reach_masks: true,
         };
         m.update_caches();
         m.compute_forces();
@@ -1506,35 +1511,72 @@ impl Model {
             // live pair; every other block's pairs are far and not live, which the loop below
             // skips untouched anyway.
             let near = &self.wall_near;
-            let use_near = self.wall_near_valid
+            let use_near = self.wall_reach_masks
+                && self.wall_near_valid
                 && near.len() == bodies.len()
                 && self.wall_near_shapes.len() == nw
                 && walls.iter().zip(&self.wall_near_shapes).all(|(w, s)| w.shape == *s);
-            // each visited block's pair slices carved off in body order (disjoint borrows)
-            let mut todo = Vec::with_capacity(self.wall_todo_len);
-            let (mut sts, mut outs) = (&mut self.wall_states[..], &mut self.wall_out[..]);
-            let (mut lives, mut anys) = (&mut self.wall_live[..], &mut self.wall_any[..]);
-            let mut pos = 0;
-            for i in 0..bodies.len() {
-                if use_near && near[i] == 0 && !anys[i - pos] {
-                    continue;
-                }
-                let skip = i - pos;
-                let (st, r) = std::mem::take(&mut sts)[skip * nw..].split_at_mut(nw);
-                sts = r;
-                let (out, r) = std::mem::take(&mut outs)[skip * nw..].split_at_mut(nw);
-                outs = r;
-                let (live, r) = std::mem::take(&mut lives)[skip * nw..].split_at_mut(nw);
-                lives = r;
-                let (any, r) = std::mem::take(&mut anys)[skip..].split_first_mut().expect("one flag per body");
-                anys = r;
-                todo.push((i, st, out, live, any));
-                pos = i + 1;
+            // the blocks to visit, in body order
+            let mut todo: Vec<u32> = Vec::with_capacity(self.wall_todo_len);
+            let any_of = &self.wall_any;
+            if use_near {
+                todo.extend((0..bodies.len() as u32).filter(|&i| near[i as usize] != 0 || any_of[i as usize]));
+            } else {
+                todo.extend(0..bodies.len() as u32);
             }
             self.wall_todo_len = todo.len();
+            /// The block–wall pair arrays as the workers share them: each worker touches only the
+            /// pairs of its own block, and `todo` lists each block once, so the ranges are disjoint.
+            struct Pairs {
+                st: *mut LinearState,
+                out: *mut WallOut,
+                live: *mut bool,
+                any: *mut bool,
+                nw: usize,
+                n: usize,
+            }
+            // SAFETY: the pointers are only dereferenced through `Pairs::of`, for distinct blocks
+            unsafe impl Sync for Pairs {}
+            impl Pairs {
+                /// Block `i`'s pairs. SAFETY: no other reference to block `i`'s pairs is live.
+                #[allow(clippy::mut_from_ref)]
+                #[inline(always)]
+                unsafe fn of(&self, i: usize) -> (&mut [LinearState], &mut [WallOut], &mut [bool], &mut bool) {
+                    assert!(i < self.n, "wall pass block out of range");
+                    let (a, nw) = (i * self.nw, self.nw);
+                    (
+                        std::slice::from_raw_parts_mut(self.st.add(a), nw),
+                        std::slice::from_raw_parts_mut(self.out.add(a), nw),
+                        std::slice::from_raw_parts_mut(self.live.add(a), nw),
+                        &mut *self.any.add(i),
+                    )
+                }
+            }
+            let n = bodies.len();
+            assert!(
+                self.wall_states.len() == n * nw
+                    && self.wall_out.len() == n * nw
+                    && self.wall_live.len() == n * nw
+                    && self.wall_any.len() == n,
+                "block–wall pair arrays out of step with the bodies"
+            );
+            let pairs = Pairs {
+                st: self.wall_states.as_mut_ptr(),
+                out: self.wall_out.as_mut_ptr(),
+                live: self.wall_live.as_mut_ptr(),
+                any: self.wall_any.as_mut_ptr(),
+                nw,
+                n,
+            };
+            let pairs = &pairs;
             self.pool.install(|| {
-                todo.par_iter_mut().with_min_len(16).for_each(|(i, st, out, live, any)| {
-                    let i = *i;
+                todo.par_iter().with_min_len(16).for_each(|&i| {
+                    let i = i as usize;
+                    // SAFETY: `todo` holds distinct blocks, each visited by one worker
+                    let (st, out, live, any) = unsafe { pairs.of(i) };
+                    // with the reach masks: a wall is far exactly when its bit is clear (the same
+                    // `is_far` test at the same poses and wall positions)
+                    let mask = if use_near { near[i] } else { 0 };
                     // the block view only for a wall in reach (most blocks have none)
                     let wb = || WallBody {
                         pose: bodies[i].pose,
@@ -1547,7 +1589,7 @@ impl Model {
                     let x = bodies[i].position();
                     let r = shapes[i].bounding_radius_m;
                     for (k, w) in walls.iter().enumerate() {
-                        let far = w.is_far(&x, r);
+                        let far = if use_near { mask & (1 << k) == 0 } else { w.is_far(&x, r) };
                         if far && !live[k] {
                             continue;
                         }
@@ -1576,7 +1618,7 @@ impl Model {
                         };
                         live[k] = st[k].active || out[k] != WallOut::default();
                     }
-                    **any = live.iter().any(|&l| l);
+                    *any = live.iter().any(|&l| l);
                 });
             });
         }
