@@ -833,6 +833,7 @@ fn contour_rows<const VA: bool>(
         parent.extend(0..mesh.vertices.len() as u32);
     }
     // Pass 2: the triangles.
+    let avx2 = has_avx2();
     let coff: [usize; 8] = std::array::from_fn(|c| {
         let o = corner_offset(c);
         o[0] + o[1] * nx + o[2] * plane
@@ -930,7 +931,7 @@ fn contour_rows<const VA: bool>(
                 if VA {
                     // The loop closed: (c, p0, p1), ..., (c, p_last, p0).
                     ids_buf[len] = ids_buf[0];
-                    fan_v6_a2_ids(cpos, &mesh.vertices, &ids_buf[..len + 1], &mut v6, &mut a2);
+                    fan_v6_a2_ids_any(avx2, cpos, &mesh.vertices, &ids_buf[..len + 1], &mut v6, &mut a2);
                 }
             } else {
                 for j in 1..len - 1 {
@@ -938,7 +939,7 @@ fn contour_rows<const VA: bool>(
                 }
                 if VA {
                     let v = &mesh.vertices;
-                    fan_v6_a2_ids(v[ids_buf[0] as usize], v, &ids_buf[1..len], &mut v6, &mut a2);
+                    fan_v6_a2_ids_any(avx2, v[ids_buf[0] as usize], v, &ids_buf[1..len], &mut v6, &mut a2);
                 }
             }
         }
@@ -952,6 +953,83 @@ fn contour_rows<const VA: bool>(
     wb.parent = parent;
     WALK.with(|c| c.set(wb));
     (mesh, (v6 / 6.0, 0.5 * a2), components)
+}
+
+/// [`fan_v6_a2_ids`], by its AVX2 build [`fan_v6_a2_ids_avx2`] (the same bits) where `avx2`
+/// ([`has_avx2`]: the CPU has AVX2). Inlined in callers built for AVX2.
+#[inline(always)]
+fn fan_v6_a2_ids_any(avx2: bool, a: [f64; 3], v: &[[f64; 3]], ids: &[u32], v6: &mut f64, a2: &mut f64) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: `avx2` says the CPU has AVX2.
+        return unsafe { fan_v6_a2_ids_avx2(a, v, ids, v6, a2) };
+    }
+    let _ = avx2;
+    fan_v6_a2_ids(a, v, ids, v6, a2)
+}
+
+/// Whether the CPU has AVX2.
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// [`fan_v6_a2_ids`] with each point and edge vector in one 4-lane register (x, y, z, 0).
+/// The cross product comes out rotated, n' = b (c.y, c.z, c.x) - (b.y, b.z, b.x) c =
+/// (n.z, n.x, n.y): one lane rotation per triangle. The dot product with `a` (rotated alike)
+/// and the squared norm are summed side by side in the scalar code's order, `(x + y) + z`,
+/// and both totals move in one register. The same IEEE operations in the same order (no
+/// fused multiply-add), so the same bits (`avx2_fan_sums_give_the_scalar_fans_bits`).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn fan_v6_a2_ids_avx2(a: [f64; 3], v: &[[f64; 3]], ids: &[u32], v6: &mut f64, a2: &mut f64) {
+    use std::arch::x86_64::*;
+    #[inline(always)]
+    fn load(p: &[f64; 3]) -> __m256d {
+        // SAFETY: `p` is three readable f64 (two unaligned, one scalar load); AVX2 is
+        // enabled in every caller.
+        unsafe {
+            let xy = _mm_loadu_pd(p.as_ptr());
+            let z = _mm_load_sd(p.as_ptr().add(2));
+            _mm256_insertf128_pd(_mm256_castpd128_pd256(xy), z, 1)
+        }
+    }
+    /// (y, z, x, 0).
+    #[inline(always)]
+    fn yzx(u: __m256d) -> __m256d {
+        // SAFETY: AVX2 is enabled in every caller.
+        unsafe { _mm256_permute4x64_pd(u, 0b11_00_10_01) }
+    }
+    let av = load(&a);
+    // `a` as (z, x, y, 0), to meet n'.
+    let ar = _mm256_permute4x64_pd(av, 0b11_01_00_10);
+    let mut acc = _mm_set_pd(*a2, *v6);
+    let mut b = _mm256_sub_pd(load(&v[ids[0] as usize]), av);
+    let mut by = yzx(b);
+    for &i in &ids[1..] {
+        let c = _mm256_sub_pd(load(&v[i as usize]), av);
+        let cy = yzx(c);
+        let n = _mm256_sub_pd(_mm256_mul_pd(b, cy), _mm256_mul_pd(by, c));
+        // Lanes (z, x, y) of a·n and of n·n, interleaved: lo = (dz, qz, dy, qy), hi = (dx, qx, ..).
+        let (d, q) = (_mm256_mul_pd(ar, n), _mm256_mul_pd(n, n));
+        let (lo, hi) = (_mm256_unpacklo_pd(d, q), _mm256_unpackhi_pd(d, q));
+        // ((x + y) + z) for both: (hi.lo + lo.hi) + lo.lo.
+        let s = _mm_add_pd(
+            _mm_add_pd(_mm256_castpd256_pd128(hi), _mm256_extractf128_pd(lo, 1)),
+            _mm256_castpd256_pd128(lo),
+        );
+        // (v6 term, sqrt of the squared norm).
+        acc = _mm_add_pd(acc, _mm_move_sd(_mm_sqrt_pd(s), s));
+        (b, by) = (c, cy);
+    }
+    *v6 = _mm_cvtsd_f64(acc);
+    *a2 = _mm_cvtsd_f64(_mm_unpackhi_pd(acc, acc));
 }
 
 /// [`fan_v6_a2`] with the fan's points given by their ids in `v`: the same operations, so
@@ -1247,6 +1325,36 @@ mod tests {
                     assert_eq!(u, usize::from(crossing.contains(&e)), "case {case} join {join} edge {e}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn avx2_fan_sums_give_the_scalar_fans_bits() {
+        // Random fans of 2 to 12 points over a wide range of magnitudes and signs (and one
+        // point repeated: a zero-area triangle): the same volume and area sums, bit for bit,
+        // accumulated onto the same running totals.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        // (On a CPU without AVX2 both sides are the scalar code.)
+        for case in 0..400 {
+            let scale = [1e-3, 1.0, 37.5, 4.2e3][case % 4];
+            let v: Vec<[f64; 3]> = (0..13).map(|_| [next() * scale, next() * scale + 100.0, next() * scale]).collect();
+            let n = 2 + case % 11;
+            let mut ids: Vec<u32> = (0..n as u32).map(|k| (k * 5 + case as u32) % 13).collect();
+            if case % 7 == 0 {
+                ids[1] = ids[0];
+            }
+            let a = [next() * scale, next() * scale, next() * scale - 50.0];
+            let (mut v6, mut a2) = (next(), next().abs());
+            let (mut w6, mut w2) = (v6, a2);
+            fan_v6_a2_ids(a, &v, &ids, &mut v6, &mut a2);
+            fan_v6_a2_ids_any(has_avx2(), a, &v, &ids, &mut w6, &mut w2);
+            assert_eq!((v6.to_bits(), a2.to_bits()), (w6.to_bits(), w2.to_bits()), "case {case}");
         }
     }
 
