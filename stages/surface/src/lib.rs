@@ -614,7 +614,7 @@ fn surface_in_box_impl(
         // Contour once; the secant steps then only move the vertices along their grid edges
         // (mc::reposition), which is what contouring again would do, minus the cube walk.
         let within = |v: f64| (v - voxel_volume).abs() <= opts.volume_tolerance * voxel_volume;
-        let (mut mesh, (mut v, a0), comps) = mc::contour_active_volume_area(
+        let (mut mesh, (mut v, a0), comps) = mc::contour_volume_area_upper_outside(
             smooth,
             inside,
             dims,
@@ -623,6 +623,9 @@ fn surface_in_box_impl(
             SIGN_MARGIN,
             spacing_xyz,
             origin_xyz,
+            // Outside on the upper faces where the crop came from runs (the padding is never
+            // inside); replicated borders may not be.
+            runs.is_some() && !replicate,
         );
         // The vertices' sources are kept only where the first contour misses (rarely, with
         // the predicted iso-value): the same contour again, with them, for the secant steps.

@@ -421,7 +421,7 @@ pub fn contour_active(
     spacing_xyz: [f64; 3],
     origin_xyz: [f64; 3],
 ) -> TriMesh {
-    contour_impl::<false>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, None).0
+    contour_impl::<false>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, None, false).0
 }
 
 /// Where each vertex of a contour came from, so it can be moved to another iso-value
@@ -452,7 +452,9 @@ pub fn contour_active_with_sources(
     origin_xyz: [f64; 3],
 ) -> (TriMesh, VertexSources) {
     let mut src = VertexSources::default();
-    let m = contour_impl::<false>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src)).0;
+    let m =
+        contour_impl::<false>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src), false)
+            .0;
     (m, src)
 }
 
@@ -470,7 +472,26 @@ pub fn contour_active_volume_area(
     spacing_xyz: [f64; 3],
     origin_xyz: [f64; 3],
 ) -> (TriMesh, (f64, f64), usize) {
-    contour_impl::<true>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, None)
+    contour_impl::<true>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, None, false)
+}
+
+/// [`contour_active_volume_area`], told whether the grid is known to be outside on its upper
+/// faces (a grain's padded box): then the row walk is taken without checking those faces (a
+/// strided read of one flag per grid row).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn contour_volume_area_upper_outside(
+    field: &[f32],
+    inside: &[bool],
+    dims: [usize; 3],
+    cubes: &[(u32, u8)],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+    upper_outside_known: bool,
+) -> (TriMesh, (f64, f64), usize) {
+    contour_impl::<true>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, None, upper_outside_known)
 }
 
 /// [`contour_active_with_sources`], also returning the mesh's enclosed volume and area
@@ -491,7 +512,7 @@ pub fn contour_active_with_sources_volume_area(
 ) -> (TriMesh, VertexSources, (f64, f64), usize) {
     let mut src = VertexSources::default();
     let (m, va, components) =
-        contour_impl::<true>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src));
+        contour_impl::<true>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, Some(&mut src), false);
     (m, src, va, components)
 }
 
@@ -644,8 +665,10 @@ fn contour_impl<const VA: bool>(
     spacing_xyz: [f64; 3],
     origin_xyz: [f64; 3],
     sources: Option<&mut VertexSources>,
+    upper_outside_known: bool,
 ) -> (TriMesh, (f64, f64), usize) {
-    if upper_faces_outside(inside, dims) && !FORCE_CACHED.with(|f| f.get()) {
+    debug_assert!(!upper_outside_known || upper_faces_outside(inside, dims));
+    if (upper_outside_known || upper_faces_outside(inside, dims)) && !FORCE_CACHED.with(|f| f.get()) {
         contour_rows::<VA>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, sources)
     } else {
         contour_cached::<VA>(field, inside, dims, cubes, iso, margin, spacing_xyz, origin_xyz, sources)
