@@ -1581,9 +1581,20 @@ impl Model {
                         // SAFETY: AVX2 is available (`batch`); the lanes were built from `cs` for
                         // its intact bonds `sel` (valid body indices).
                         let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
-                        let broke = unsafe {
-                            crate::bond::simd::step_bonds(cs, lanes, &pass, out, direct, write_records, bond_off)
+                        // a chunk of intact bonds only (an intact fragment: the usual case before
+                        // fracture): every contact is live and batched in contact order, so the
+                        // kernel adds the energy sums itself (the same additions, same order)
+                        let all = sel.len() == cs.len() && SCATTER_PACKED;
+                        let mut fused = crate::bond::simd::Fused {
+                            acc: [sums.strain, sums.bond_strain, sums.slip, sums.residual],
+                            broke: &mut sums.broke,
+                            base: (k * CHUNK) as u32,
                         };
+                        let into = if all { Some(&mut fused) } else { None };
+                        let broke = unsafe {
+                            crate::bond::simd::step_bonds(cs, lanes, &pass, out, direct, write_records, bond_off, into)
+                        };
+                        let fused_acc = fused.acc;
                         if broke {
                             // the chunk's intact bonds change: its records take the lanes' state,
                             // the lanes are rebuilt next step
@@ -1594,19 +1605,13 @@ impl Model {
                             lanes.valid = false;
                         }
                         lanes.dirty = !write_records && !broke;
-                        // a chunk of intact bonds only (an intact fragment: the usual case before
-                        // fracture): every contact is live and batched, so the walk below reduces
-                        // to the energy sums in contact order (the same additions, same order)
-                        if sel.len() == cs.len() {
+                        // (the chunk of intact bonds only: nothing left of the walk below but its flags)
+                        if all {
                             let base = k * CHUNK;
+                            [sums.strain, sums.bond_strain, sums.slip, sums.residual] = fused_acc;
                             sums.evaluated += cs.len() as u64;
                             sums.hits.extend(base as u32..(base + cs.len()) as u32);
                             sts.fill(3);
-                            for (j, (r, sc)) in out[..cs.len()].iter().zip(scs.iter_mut()).enumerate() {
-                                if let Some(x) = batched_bond_sums(r, lob, &mut sums, base + j) {
-                                    *sc = x;
-                                }
-                            }
                             BATCH.with_borrow_mut(|b| *b = batched);
                             return sums;
                         }

@@ -98,6 +98,17 @@ impl BondOut {
     }
 }
 
+/// The energy sums of a chunk whose contacts are all intact bonds, added by the kernel itself in
+/// contact order (the additions the contact loop would make from [`BondOut`], in the same order:
+/// the same bits), and its breaks: no `BondOut` is written or read back.
+pub(crate) struct Fused<'a> {
+    /// Linear strain, bond strain, slip, residual, J.
+    pub acc: [f64; 4],
+    pub broke: &'a mut Vec<(u32, BreakEvent)>,
+    /// Index of the chunk's first contact.
+    pub base: u32,
+}
+
 /// The data every bond of one pass reads besides its contact record.
 pub(crate) struct Pass<'a> {
     pub bodies: &'a [Body],
@@ -411,11 +422,14 @@ unsafe fn store4(dst: [*mut u8; 4], valid: usize, off: usize, r: [D; 4]) {
 ///
 /// `scatter`: the model's scatter records of the chunk (`SCATTER_BYTES` each, the 18 f64 of
 /// [`BondOut`]'s first six fields in that order), written directly instead of `out`'s.
+/// `fused` (with `scatter` only; `lanes.sel` must then be every contact of the chunk in order):
+/// the energy sums and breaks go there instead of `out`.
 ///
 /// # Safety
 /// The CPU must have AVX2 ([`available`]); `lanes` must have been built from `cs` (its lanes
 /// index intact bonded contacts of `cs` and valid bodies of `p`); `scatter`, if given, must point
 /// to one such record per contact of `cs`.
+#[allow(clippy::too_many_arguments)]
 pub(crate) unsafe fn step_bonds(
     cs: &mut [Contact],
     lanes: &mut ChunkLanes,
@@ -424,11 +438,13 @@ pub(crate) unsafe fn step_bonds(
     scatter: Option<*mut u8>,
     write_records: bool,
     bond_off: usize,
+    fused: Option<&mut Fused>,
 ) -> bool {
+    debug_assert!(fused.is_none() || scatter.is_some(), "the fused sums need the direct scatter records");
     if evex() {
-        step_bonds_evex(cs, lanes, p, out, scatter, write_records, bond_off)
+        step_bonds_evex(cs, lanes, p, out, scatter, write_records, bond_off, fused)
     } else {
-        step_bonds_avx2(cs, lanes, p, out, scatter, write_records, bond_off)
+        step_bonds_avx2(cs, lanes, p, out, scatter, write_records, bond_off, fused)
     }
 }
 
@@ -591,6 +607,7 @@ unsafe fn put3(v: &mut [L; 3], x: V3) {
 macro_rules! kernel {
     ($step:ident, $group:ident, $feat:literal) => {
         #[target_feature(enable = $feat)]
+        #[allow(clippy::too_many_arguments)]
         unsafe fn $step(
             cs: &mut [Contact],
             lanes: &mut ChunkLanes,
@@ -599,6 +616,7 @@ macro_rules! kernel {
             scatter: Option<*mut u8>,
             write_records: bool,
             bond_off: usize,
+            mut fused: Option<&mut Fused>,
         ) -> bool {
             let n = lanes.sel.len();
             if out.len() < n {
@@ -607,13 +625,15 @@ macro_rules! kernel {
             let mut broke = false;
             let cp = cs.as_mut_ptr();
             for (gi, g) in lanes.groups.iter_mut().enumerate() {
-                broke |= $group(cp, bond_off, g, p, out.as_mut_ptr().add(4 * gi), scatter, write_records);
+                let o = out.as_mut_ptr().add(4 * gi);
+                broke |= $group(cp, bond_off, g, p, o, scatter, write_records, fused.as_deref_mut());
             }
             broke
         }
 
         #[inline]
         #[target_feature(enable = $feat)]
+        #[allow(clippy::too_many_arguments)]
         unsafe fn $group(
             cp: *mut Contact,
             bond_off: usize,
@@ -622,6 +642,7 @@ macro_rules! kernel {
             out: *mut BondOut,
             scatter: Option<*mut u8>,
             write_records: bool,
+            mut fused: Option<&mut Fused>,
         ) -> bool {
             let ju = [g.ju[0] as usize, g.ju[1] as usize, g.ju[2] as usize, g.ju[3] as usize];
             let valid = g.valid as usize;
@@ -875,12 +896,35 @@ macro_rules! kernel {
             store4(srec, valid, 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
             store4(srec, valid, 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
             let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
-            for l in 0..valid {
-                _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
-                _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
+            if let Some(fs) = fused.as_deref_mut() {
+                for l in 0..valid {
+                    _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
+                }
+                // the contact loop's additions, bond by bond in contact order
+                let (sl, rs, se, bs) = (lanes(slip_out), lanes(residual_out), lanes(strain_out), lanes(bond_strain));
+                if p.lob.is_some() {
+                    for l in 0..valid {
+                        fs.acc[2] += sl[l];
+                        fs.acc[3] += rs[l];
+                        fs.acc[0] += se[l];
+                        fs.acc[1] += bs[l];
+                    }
+                } else {
+                    // (a broken bond adds no strain; a closing linear part's residual: below)
+                    for l in 0..valid {
+                        if broke_bits & (1 << l) == 0 {
+                            fs.acc[1] += bs[l];
+                        }
+                    }
+                }
+            } else {
+                for l in 0..valid {
+                    _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
+                    _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
+                }
+                store4(orec, valid, 160, [strain_out, bond_strain, released, point.x]);
+                store4(orec, valid, 192, [point.y, point.z, mode, zero]);
             }
-            store4(orec, valid, 160, [strain_out, bond_strain, released, point.x]);
-            store4(orec, valid, 192, [point.y, point.z, mode, zero]);
             let rec = group_records(cp, g);
             if write_records || broke_bits != 0 {
                 // eager mode, or a break: the records take the new state now
@@ -891,16 +935,37 @@ macro_rules! kernel {
             // `residual_first` is read only without the linear part)
             let lanes_left = if p.lob.is_some() && broke_bits == 0 { 0 } else { valid };
             for l in 0..lanes_left {
-                let o = &mut *out.add(l);
-                o.residual_first = false;
                 let c = &mut *cp.add(ju[l]);
-                if p.lob.is_none() && c.linear.active {
-                    o.residual_first = true;
-                    o.residual_first_j = c.linear.deactivate();
+                match fused.as_deref_mut() {
+                    Some(fs) => {
+                        if p.lob.is_none() && c.linear.active {
+                            fs.acc[3] += c.linear.deactivate();
+                        }
+                    }
+                    None => {
+                        let o = &mut *out.add(l);
+                        o.residual_first = false;
+                        if p.lob.is_none() && c.linear.active {
+                            o.residual_first = true;
+                            o.residual_first_j = c.linear.deactivate();
+                        }
+                    }
                 }
                 if broke_bits & (1 << l) != 0 {
+                    let ev = BreakEvent {
+                        mode: if mask_bits(tension) & (1 << l) != 0 { BreakMode::Tension } else { BreakMode::Shear },
+                        released_energy_j: lanes(released)[l],
+                        point: Point3::new(lanes(point.x)[l], lanes(point.y)[l], lanes(point.z)[l]),
+                    };
                     let bond = c.bond.as_mut().expect("an intact bond");
-                    bond.broken = o.broke().map(|e| e.mode);
+                    bond.broken = Some(ev.mode);
+                    if let Some(fs) = fused.as_deref_mut() {
+                        fs.broke.push((fs.base + ju[l] as u32, ev));
+                        if p.lob.is_none() {
+                            // the scalar path's scatter record of a bond that broke alone
+                            std::ptr::write_bytes(srec[l], 0, SCATTER_BYTES);
+                        }
+                    }
                     if p.lob.is_some() {
                         c.fresh_break = was & (1 << l) == 0;
                     } else {
