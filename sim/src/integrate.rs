@@ -16,7 +16,7 @@
 //! kinetic energy is conserved with a bounded O(Δt²) error and no drift (symplectic).
 
 use crate::model::Body;
-use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Point3, Quaternion, UnitQuaternion, Vector3};
 
 /// Rotate (q, π) freely for time `h` about principal axis `K` (exact sub-flow). One half-angle
 /// sin/cos (a Taylor series for the tiny angles of a step) gives both the quaternion factor and
@@ -101,6 +101,7 @@ pub fn free4_available() -> bool {
 /// `h` is the kick's step (half the first), `dt` the drift's. The caller checks
 /// [`free4_available`] and that the four bodies are free.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 pub fn kick_drift_free4(
     bs: &mut [Body; 4],
     e: &mut [[f64; 5]; 4],
@@ -109,22 +110,42 @@ pub fn kick_drift_free4(
     h: f64,
     alpha: f64,
     g: &Vector3<f64>,
-) {
+    tests: &LaneTests,
+) -> LaneFlags {
     #[cfg(target_arch = "x86_64")]
     {
         assert!(free4_available(), "kick_drift_free4 needs AVX");
         // SAFETY: AVX is present (checked above).
-        unsafe { avx::kick_drift(bs, e, rm, dt, h, alpha, g) }
+        unsafe { avx::kick_drift(bs, e, rm, dt, h, alpha, g, tests) }
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (bs, e, rm, dt, h, alpha, g);
+        let _ = (bs, e, rm, dt, h, alpha, g, tests);
         unreachable!("kick_drift_free4 without AVX");
     }
 }
 
+/// What [`kick_drift_free4`] also tests at the four new poses, for the integration pass (the
+/// tests it would otherwise make body by body with the same arithmetic).
+pub struct LaneTests<'a> {
+    /// (wall index k < 8, a point of its plane, its unit normal) of each plate among the walls
+    /// of the reach masks: lane l gets bit k in `near[l]` unless `n·(x − p) > r` (`Wall::is_far`).
+    pub planes: &'a [(u8, Point3<f64>, Vector3<f64>)],
+    /// The four blocks' bounding radii r, m.
+    pub radius_m: [f64; 4],
+}
+
+/// The results of [`LaneTests`] per lane, and the watchdog's speed test: bit l of `fast` set
+/// when body l's new velocity moves it more than 0.2 r in one step (|v|²·Δt·Δt > (0.2 r)²).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LaneFlags {
+    pub near: [u8; 4],
+    pub fast: u8,
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx {
+    use super::{LaneFlags, LaneTests};
     use crate::model::Body;
     use nalgebra::{Matrix3, Vector3};
     use std::arch::x86_64::*;
@@ -286,6 +307,7 @@ mod avx {
     /// The lane kernel built for AVX (16 `ymm` registers) and, where the CPU has it, for
     /// AVX-512VL (the same 256-bit operations with 32 registers: fewer spills; the same source,
     /// hence the same bits). `BBM_NO_EVEX` set: the AVX build everywhere (for comparisons).
+    #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn kick_drift(
         bs: &mut [Body; 4],
         e: &mut [[f64; 5]; 4],
@@ -294,14 +316,16 @@ mod avx {
         h: f64,
         alpha: f64,
         g: &Vector3<f64>,
-    ) {
+        tests: &LaneTests,
+    ) -> LaneFlags {
         if crate::bond::simd::evex() {
-            kick_drift_evex(bs, e, rm, dt, h, alpha, g)
+            kick_drift_evex(bs, e, rm, dt, h, alpha, g, tests)
         } else {
-            kick_drift_avx(bs, e, rm, dt, h, alpha, g)
+            kick_drift_avx(bs, e, rm, dt, h, alpha, g, tests)
         }
     }
 
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx")]
     unsafe fn kick_drift_avx(
         bs: &mut [Body; 4],
@@ -311,10 +335,12 @@ mod avx {
         h: f64,
         alpha: f64,
         g: &Vector3<f64>,
-    ) {
-        kick_drift_body(bs, e, rm, dt, h, alpha, g)
+        tests: &LaneTests,
+    ) -> LaneFlags {
+        kick_drift_body(bs, e, rm, dt, h, alpha, g, tests)
     }
 
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx,avx2,avx512f,avx512vl")]
     unsafe fn kick_drift_evex(
         bs: &mut [Body; 4],
@@ -324,10 +350,12 @@ mod avx {
         h: f64,
         alpha: f64,
         g: &Vector3<f64>,
-    ) {
-        kick_drift_body(bs, e, rm, dt, h, alpha, g)
+        tests: &LaneTests,
+    ) -> LaneFlags {
+        kick_drift_body(bs, e, rm, dt, h, alpha, g, tests)
     }
 
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     unsafe fn kick_drift_body(
         bs: &mut [Body; 4],
@@ -337,7 +365,8 @@ mod avx {
         h: f64,
         alpha: f64,
         g: &Vector3<f64>,
-    ) {
+        tests: &LaneTests,
+    ) -> LaneFlags {
         let force = gather3(bs, |b| &b.force);
         let torque = gather3(bs, |b| &b.torque);
         let mass = gather(bs, |b| b.mass_kg);
@@ -365,6 +394,24 @@ mod avx {
         let mut e0 = mul(neg(dot3(sub3(fd, f), v_mid)), hv);
         let e1 = mul(dot3(fg, v_mid), hv);
         let pos = add3(x0, scale3(v_new, splat(dt)));
+        // the integration pass's tests at the new pose (see `LaneTests`, `LaneFlags`)
+        let flags = {
+            let r = _mm256_loadu_pd(tests.radius_m.as_ptr());
+            // lane l's mask in byte l: the four "not far" bits of a plane spread to bit 8l by a
+            // multiply (bit l lands at l + 7j for j = 0..3, distinct positions, no carries)
+            let mut near = 0u32;
+            for &(k, p, n) in tests.planes {
+                let d = [sub(pos[0], splat(p.x)), sub(pos[1], splat(p.y)), sub(pos[2], splat(p.z))];
+                let far =
+                    _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(dot3([splat(n.x), splat(n.y), splat(n.z)], d), r));
+                let close = (!far as u32) & 0xf;
+                near |= ((close * 0x0020_4081) & 0x0101_0101) << k;
+            }
+            let lim = mul(splat(0.2), r);
+            let dv = mul(mul(dot3(v_new, v_new), splat(dt)), splat(dt));
+            let fast = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(dv, mul(lim, lim))) as u8;
+            LaneFlags { near: near.to_le_bytes(), fast }
+        };
         // rotation
         let u = [q[0], q[1], q[2]];
         let td = if alpha == 0.0 { torque } else { damp(torque, omega, alpha) };
@@ -433,6 +480,7 @@ mod avx {
                 put(v, [&mut r0[(r, c)], &mut r1[(r, c)], &mut r2[(r, c)], &mut r3[(r, c)]]);
             }
         }
+        flags
     }
 
     /// Lane l of `v` into `d[l]`.

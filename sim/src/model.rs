@@ -1961,8 +1961,13 @@ impl Model {
                 crate::wall::WallShape::Cylinder { .. } => None,
             })
             .collect();
+        // the plates among them for the lane kernel's reach tests, and the other masked walls
+        let lane_planes: Vec<(u8, Point3<f64>, Vector3<f64>)> =
+            planes.iter().enumerate().filter_map(|(k, pl)| pl.map(|(p, n)| (k as u8, p, n))).collect();
+        let other_walls: Vec<usize> = (0..planes.len()).filter(|&k| planes[k].is_none()).collect();
         // groups of four bodies: four free ones go through the lane kernel (the same bits as
-        // `integrate_body`), any other group body by body
+        // `integrate_body`, and its reach masks and speed test those of the loop below), any
+        // other group body by body
         let any_out = self.pool.install(|| {
             self.bodies
                 .par_chunks_mut(4)
@@ -1978,6 +1983,7 @@ impl Model {
                 .map(|(gi, (((((((bs, es), ps), ts), rms), frs), brs), nears))| {
                     // per body: its new ω and rotation matrix are already set (by the lane kernel)
                     let mut pre = [false; 4];
+                    let mut flags = crate::integrate::LaneFlags { near: [0; 4], fast: 0 };
                     let lanes = simd && bs.len() == 4 && bs.iter().all(|b| b.fix == Fix::Free);
                     if let (true, Ok(b4), Ok(e4), Ok(r4)) = (
                         lanes,
@@ -1985,7 +1991,10 @@ impl Model {
                         <&mut [[f64; 5]; 4]>::try_from(&mut *es),
                         <&mut [Matrix3<f64>; 4]>::try_from(&mut *rms),
                     ) {
-                        crate::integrate::kick_drift_free4(b4, e4, r4, dt, h, alpha, &g);
+                        let r = |l: usize| ctx.shapes[4 * gi + l].bounding_radius_m;
+                        let tests =
+                            crate::integrate::LaneTests { planes: &lane_planes, radius_m: [r(0), r(1), r(2), r(3)] };
+                        flags = crate::integrate::kick_drift_free4(b4, e4, r4, dt, h, alpha, &g, &tests);
                         pre = [true; 4];
                     } else {
                         for (b, e) in bs.iter_mut().zip(es.iter_mut()) {
@@ -1999,21 +2008,33 @@ impl Model {
                         let i = 4 * gi + l;
                         // the walls this block's sphere reaches (for the next wall pass)
                         let (x, r) = (b.position(), ctx.shapes[i].bounding_radius_m);
-                        let mut m = 0u8;
-                        for (k, (w, pl)) in ctx.walls.iter().zip(&planes).enumerate() {
-                            // a plate's `is_far` with its plane at hand (the same arithmetic)
-                            let far = match pl {
-                                Some((p, n)) => n.dot(&(x - p)) > r,
-                                None => w.is_far(&x, r),
-                            };
-                            if !far {
-                                m |= 1 << k;
+                        let fast = if pre[l] {
+                            // the lane kernel tested the plates and the speed
+                            let mut m = flags.near[l];
+                            for &k in &other_walls {
+                                if !ctx.walls[k].is_far(&x, r) {
+                                    m |= 1 << k;
+                                }
                             }
-                        }
-                        *near = m;
-                        // the watchdog's velocity test, here where the new velocity is at hand
-                        let lim = 0.2 * ctx.shapes[i].bounding_radius_m;
-                        let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
+                            *near = m;
+                            flags.fast & (1 << l) != 0
+                        } else {
+                            let mut m = 0u8;
+                            for (k, (w, pl)) in ctx.walls.iter().zip(&planes).enumerate() {
+                                // a plate's `is_far` with its plane at hand (the same arithmetic)
+                                let far = match pl {
+                                    Some((p, n)) => n.dot(&(x - p)) > r,
+                                    None => w.is_far(&x, r),
+                                };
+                                if !far {
+                                    m |= 1 << k;
+                                }
+                            }
+                            *near = m;
+                            // the watchdog's velocity test, here where the new velocity is at hand
+                            let lim = 0.2 * r;
+                            b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim
+                        };
                         out.0 |= ctx.body(i, b, p, t, rm, fr, br, pre[l]);
                         if fast && out.1 == usize::MAX {
                             out.1 = i;
@@ -2285,6 +2306,8 @@ mod body_step_tests {
             dt in prop_oneof![1e-8f64..1e-6, 1e-4f64..1e-2],
             first in any::<bool>(),
             damped in any::<bool>(),
+            radii in proptest::collection::vec(prop_oneof![1e-5f64..1e-2, 0.1f64..1.0], 4),
+            tilt in -1.0f64..1.0,
         ) {
             prop_assume!(crate::integrate::free4_available());
             let h = if first { 0.5 * dt } else { dt };
@@ -2294,7 +2317,14 @@ mod body_step_tests {
             let mut scalar = lanes.clone();
             let mut es = [[0.0; 5]; 4];
             let mut rms = [Matrix3::zeros(); 4];
-            crate::integrate::kick_drift_free4(&mut lanes, &mut es, &mut rms, dt, h, alpha, &g);
+            // two plates (walls 0 and 2 of the masks) for the reach tests
+            let planes = [
+                (0u8, Point3::new(0.0, 0.0, -0.2), Vector3::z()),
+                (2u8, Point3::new(0.1, 0.3, 0.5), Vector3::new(1.0, -2.0, tilt).normalize()),
+            ];
+            let radius_m = [radii[0], radii[1], radii[2], radii[3]];
+            let tests = crate::integrate::LaneTests { planes: &planes, radius_m };
+            let flags = crate::integrate::kick_drift_free4(&mut lanes, &mut es, &mut rms, dt, h, alpha, &g, &tests);
             for l in 0..4 {
                 let mut e = [0.0; 5];
                 let b = &mut scalar[l];
@@ -2306,6 +2336,18 @@ mod body_step_tests {
                 prop_assert_eq!(e.map(f64::to_bits), es[l].map(f64::to_bits), "energies of lane {}", l);
                 prop_assert_eq!(w.map(f64::to_bits), lanes[l].omega.map(f64::to_bits), "omega of lane {}", l);
                 prop_assert_eq!(rm.map(f64::to_bits), rms[l].map(f64::to_bits), "rotation matrix of lane {}", l);
+                // the integration pass's scalar reach masks and speed test
+                let (x, r) = (b.position(), radius_m[l]);
+                let mut near = 0u8;
+                for &(k, p, n) in &planes {
+                    if n.dot(&(x - p)) <= r || n.dot(&(x - p)).is_nan() {
+                        near |= 1 << k;
+                    }
+                }
+                prop_assert_eq!(near, flags.near[l], "reach mask of lane {}", l);
+                let lim = 0.2 * r;
+                let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
+                prop_assert_eq!(fast, flags.fast & (1 << l) != 0, "speed test of lane {}", l);
             }
         }
     }
