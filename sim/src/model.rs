@@ -299,7 +299,7 @@ impl Model {
                     let idx = |l: usize| -> usize {
                         let l = l.min(last);
                         match &at {
-                            Some(map) => map[&g.keys[l]],
+                            Some(map) => map[&(g.ia[l], g.ib[l])],
                             None => k * CHUNK + g.ju[l] as usize,
                         }
                     };

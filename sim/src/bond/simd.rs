@@ -477,7 +477,16 @@ unsafe fn sync_group_avx2(g: &Group, recs: [*mut u8; 4], lob: bool, bond_off: us
         None
     };
     let st = BondState { n: ld3(&g.n), fnorm: ld(&g.fnorm), sf: ld3(&g.sf), mt: ld(&g.mt), bm: ld3(&g.bm) };
-    put_records(recs, bond_off, valid, &st, ld(&g.tensile), lin.as_ref(), ld3(&g.f));
+    // the force on B as the kernel formed it: the bond's, plus the linear part's where it is active
+    // (compressed this step: its force and shear are this step's)
+    let mut f = vadd(vscale(st.n, st.fnorm), st.sf);
+    if let Some(l) = &lin {
+        let w = _mm256_castpd_si256(l.word);
+        let one = _mm256_set1_epi64x(1);
+        let active = _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(w, one), one));
+        f = vsel(active, vadd(f, vadd(vscale(st.n, l.fnorm), l.s)), f);
+    }
+    put_records(recs, bond_off, valid, &st, ld(&g.tensile), lin.as_ref(), f);
 }
 
 /// Contact record pointers of a group's lanes within the chunk at `cp`.
@@ -582,10 +591,17 @@ unsafe fn ld(v: &L) -> D {
 unsafe fn ld3(v: &[L; 3]) -> V3 {
     V3 { x: ld(&v[0]), y: ld(&v[1]), z: ld(&v[2]) }
 }
+/// Four u32 (body indices) as four i64 lanes.
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn ldi(v: &[i64; 4]) -> __m256i {
-    _mm256_load_si256(v.as_ptr() as *const __m256i)
+unsafe fn ld_u32(v: &[u32; 4]) -> __m256i {
+    _mm256_cvtepu32_epi64(_mm_loadu_si128(v.as_ptr() as *const __m128i))
+}
+/// Index lanes times a record size: byte offsets for the gathers (32 × 32 → 64-bit products).
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn times(idx: __m256i, size: usize) -> __m256i {
+    _mm256_mul_epu32(idx, _mm256_set1_epi64x(size as i64))
 }
 #[inline]
 #[target_feature(enable = "avx2")]
@@ -647,9 +663,11 @@ macro_rules! kernel {
             let ju = [g.ju[0] as usize, g.ju[1] as usize, g.ju[2] as usize, g.ju[3] as usize];
             let valid = g.valid as usize;
             let body = p.bodies.as_ptr() as *const u8;
-            let (xa_i, xb_i) = (ldi(&g.xa), ldi(&g.xb));
+            let (ia, ib) = (ld_u32(&g.ia), ld_u32(&g.ib));
+            let (xa_i, xb_i) = (times(ia, std::mem::size_of::<Body>()), times(ib, std::mem::size_of::<Body>()));
             let rbase = p.rotm.as_ptr() as *const u8;
-            let (ra_i, rb_i) = (ldi(&g.ra), ldi(&g.rb));
+            let m3 = std::mem::size_of::<Matrix3<f64>>();
+            let (ra_i, rb_i) = (times(ia, m3), times(ib, m3));
             let last = valid - 1;
             let orec = [
                 out as *mut u8,
@@ -872,7 +890,6 @@ macro_rules! kernel {
                 put(&mut g.l_word, word);
                 lin = Some(LinOut { n, point, area, depth, kn: lkn, ks: lks, fnorm: lfn, s: lsf, energy: len, word });
             }
-            put3(&mut g.f, f);
             let kmax = fmax(kn_all, ks_all);
             let k_tr = gersh(n, kn_all, ks_all);
             let k_rot_a = rot_k(ra_arm, kmax, ld(&g.rmax_a), k_rot);

@@ -6,8 +6,9 @@
 //! Per group of four bonds ([`Group`]): the bond's constants (stiffnesses, reciprocals,
 //! strengths), its body-frame geometry, its state (normal, forces, moments), the linear part's
 //! state, the face's constant linear stiffnesses and the blocks' bounding radii (computed once,
-//! with the kernel's arithmetic), the force on B of the last step, and the body byte offsets of the
-//! gathers. The last group of a chunk is padded with copies of its last bond (the kernel's
+//! with the kernel's arithmetic), and the pair. (The force on B, which the record also holds, is
+//! not kept: [`super::simd::sync_group`] recomputes it from the state with the kernel's
+//! operations.) The last group of a chunk is padded with copies of its last bond (the kernel's
 //! padding), whose results are never stored.
 //!
 //! **Who holds the truth.** The lanes are authoritative for the state of the bonds they hold. In
@@ -25,7 +26,6 @@
 use super::Bond;
 use crate::body::Shape;
 use crate::contact::{Contact, LinearParams};
-use crate::model::Body;
 
 /// Four lanes of f64.
 pub(crate) type L = [f64; 4];
@@ -76,17 +76,12 @@ pub(crate) struct Group {
     pub l_e: L,
     /// The record's flags word: `active` in byte 0, `slipping` in byte 1 (as f64 bits).
     pub l_word: L,
-    /// Force on B of the last step (the record's `out.force_on_b`), N.
-    pub f: [L; 3],
-    /// Byte offsets of A's and B's `Body` records and rotation matrices.
-    pub xa: [i64; 4],
-    pub xb: [i64; 4],
-    pub ra: [i64; 4],
-    pub rb: [i64; 4],
+    /// Bodies A and B per lane (the pair: it also finds the record after a sweep re-sorted the
+    /// list).
+    pub ia: [u32; 4],
+    pub ib: [u32; 4],
     /// Contact index within the chunk, per lane (padding lanes repeat the last bond).
     pub ju: [u32; 4],
-    /// Pair (a, b) per lane: finds the record after a sweep re-sorted the list.
-    pub keys: [(u32, u32); 4],
     /// Lanes that are real bonds (1..=4).
     pub valid: u32,
 }
@@ -234,11 +229,7 @@ fn fill_lane(
     put3(&mut g.l_s, &s.shear_force_n);
     g.l_e[l] = s.energy_j;
     g.l_word[l] = f64::from_bits(s.active as u64 | (s.slipping as u64) << 8);
-    put3(&mut g.f, &c.out.force_on_b);
-    g.xa[l] = (ia * std::mem::size_of::<Body>()) as i64;
-    g.xb[l] = (ib * std::mem::size_of::<Body>()) as i64;
-    g.ra[l] = (ia * std::mem::size_of::<nalgebra::Matrix3<f64>>()) as i64;
-    g.rb[l] = (ib * std::mem::size_of::<nalgebra::Matrix3<f64>>()) as i64;
+    g.ia[l] = key.0;
+    g.ib[l] = key.1;
     g.ju[l] = j as u32;
-    g.keys[l] = key;
 }
