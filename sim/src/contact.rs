@@ -537,25 +537,49 @@ pub unsafe fn scan_near_avx2(live: &[bool], keys: &[(u32, u32)], tight: &[Aabb],
 
 /// Candidate pairs (i < j) whose boxes overlap, by sort-and-sweep along x; parallel over the
 /// sweep, output sorted (deterministic whatever the thread count). `skip(i, j)` drops pairs.
+///
+/// The boxes are copied in sweep order into rows of six coordinates, so the inner loop reads
+/// contiguous memory and tests [`Aabb::overlaps`]' six comparisons without branches (`&` of
+/// the booleans, the same ordered comparisons, hence the same pairs): in a bonded cube most
+/// visits are x-overlaps that miss in y or z (≈ 4.5 visits per reported pair).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(min.x ≤ max.x)`: the sweep's end, NaN included
 pub fn candidate_pairs(boxes: &[Aabb], skip: impl Fn(u32, u32) -> bool + Sync) -> Vec<(u32, u32)> {
     let mut order: Vec<u32> = (0..boxes.len() as u32).collect();
     order.sort_unstable_by(|&i, &j| boxes[i as usize].min.x.total_cmp(&boxes[j as usize].min.x).then(i.cmp(&j)));
-    let mut pairs: Vec<(u32, u32)> = order
-        .par_iter()
-        .enumerate()
-        .with_min_len(256)
-        .flat_map_iter(|(k, &i)| {
-            let bi = boxes[i as usize];
-            let order = &order;
-            let skip = &skip;
-            order[k + 1..]
-                .iter()
-                .take_while(move |&&j| boxes[j as usize].min.x <= bi.max.x)
-                .filter(move |&&j| bi.overlaps(&boxes[j as usize]))
-                .map(move |&j| (i.min(j), i.max(j)))
-                .filter(move |&(x, y)| !skip(x, y))
+    // rows[k]: the k-th box in sweep order as (min x, y, z, max x, y, z)
+    let rows: Vec<[f64; 6]> = order
+        .iter()
+        .map(|&i| {
+            let b = &boxes[i as usize];
+            [b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z]
         })
         .collect();
+    let mut pairs: Vec<(u32, u32)> = (0..rows.len())
+        .into_par_iter()
+        .with_min_len(256)
+        .fold(Vec::new, |mut out, k| {
+            let i = order[k];
+            let [ax, ay, az, bx, by, bz] = rows[k];
+            for (r, &oj) in rows[k + 1..].iter().zip(&order[k + 1..]) {
+                if !(r[0] <= bx) {
+                    break; // the sweep's end: boxes[j].min.x > bi.max.x
+                }
+                // bi.overlaps(&boxes[j]): o.min ≤ self.max and o.max ≥ self.min on each axis
+                // (x's first half holds here)
+                let hit = (r[3] >= ax) & (r[1] <= by) & (r[4] >= ay) & (r[2] <= bz) & (r[5] >= az);
+                if hit {
+                    let (x, y) = (i.min(oj), i.max(oj));
+                    if !skip(x, y) {
+                        out.push((x, y));
+                    }
+                }
+            }
+            out
+        })
+        .reduce(Vec::new, |mut a, mut b| {
+            a.append(&mut b);
+            a
+        });
     sort_pairs(&mut pairs, boxes.len());
     pairs
 }
