@@ -269,6 +269,61 @@ fn batched_bond_sums(r: &crate::bond::simd::BondOut, lob: bool, sums: &mut Chunk
     })
 }
 
+impl Model {
+    /// Writes into `contacts` the state of intact bonds that only the bond lanes hold
+    /// ([`Model::lazy_contacts`]); nothing to do in the default mode. After a sweep re-sorted the
+    /// list, each lane finds its record by pair.
+    pub fn sync_contacts(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let lanes = &mut self.bond_lanes;
+            if !lanes.dirty() {
+                return;
+            }
+            let lob = lanes.generation.lob.is_some();
+            let bond_off = crate::bond::soa::bond_offset();
+            // the indices the lanes were built for hold unless a sweep re-sorted the list since
+            // (appended pairs go at its end)
+            let moved = lanes.generation.sweeps != self.broadphase_rebuilds;
+            let at: Option<std::collections::HashMap<(u32, u32), usize>> =
+                moved.then(|| self.contacts.iter().enumerate().map(|(i, c)| ((c.a, c.b), i)).collect());
+            let cp = self.contacts.as_mut_ptr();
+            let nc = self.contacts.len();
+            for (k, ch) in lanes.chunks.iter_mut().enumerate() {
+                if !ch.dirty || !ch.valid {
+                    ch.dirty = false;
+                    continue;
+                }
+                for g in &ch.groups {
+                    let last = g.valid as usize - 1;
+                    let idx = |l: usize| -> usize {
+                        let l = l.min(last);
+                        match &at {
+                            Some(map) => map[&g.keys[l]],
+                            None => k * CHUNK + g.ju[l] as usize,
+                        }
+                    };
+                    let recs = [idx(0), idx(1), idx(2), idx(3)];
+                    assert!(recs.iter().all(|&i| i < nc), "bond lanes out of step with the contact list");
+                    // SAFETY: the lanes exist only where AVX2 is (`batch`); each index is a contact
+                    // with the lane's pair, an intact bond (bonded pairs are never dropped, and a
+                    // break syncs its chunk at once)
+                    unsafe {
+                        let recs = [
+                            cp.add(recs[0]) as *mut u8,
+                            cp.add(recs[1]) as *mut u8,
+                            cp.add(recs[2]) as *mut u8,
+                            cp.add(recs[3]) as *mut u8,
+                        ];
+                        crate::bond::simd::sync_group(g, recs, lob, bond_off);
+                    }
+                }
+                ch.dirty = false;
+            }
+        }
+    }
+}
+
 /// Kick, damp and drift one body (see [`Model::integrate`]); `e` receives its energy terms
 /// (damping, body work, boundary work of a prescribed body, kinetic, half-step contact work).
 #[inline]
@@ -862,6 +917,15 @@ pub struct Model {
     /// live pairs say a wall may touch them. Default true; false visits every block with the
     /// `is_far` test (the reference the fast path is tested against: the same bits).
     pub wall_reach_masks: bool,
+    /// The intact bonds' hot data in lanes of four, kept between steps (`crate::bond::soa`):
+    /// what the batched bonded step reads and writes instead of the contact records.
+    bond_lanes: crate::bond::soa::BondLanes,
+    /// Lazy contact records (default false): the batched bonded step leaves the state of intact
+    /// bonds in its lanes only, and `contacts` shows it after [`Model::sync_contacts`] (call it
+    /// before reading `contacts`, or anything derived from them: [`Model::counts`],
+    /// [`Model::unbalanced_force_ratio`], output). Saves writing ≈ 6 cache lines per bond and
+    /// step; the `bbm-simulate` run loop sets it. False: the records are current after every step.
+    pub lazy_contacts: bool,
 }
 
 /// Counts of contacts by kind at the current step.
@@ -1017,6 +1081,8 @@ impl Model {
             pair_adj: Vec::new(),
             pair_adj_of: u64::MAX,
             wall_reach_masks: true,
+            bond_lanes: Default::default(),
+            lazy_contacts: false,
         };
         m.update_caches();
         m.compute_forces();
@@ -1418,6 +1484,26 @@ impl Model {
             // the contact list was edited (split pairs appended, or from outside)
             self.index_contacts();
         }
+        // the bond lanes: rebuilt (after the records took what they held) when the list, its order
+        // or the linear part changed, or the scalar path runs
+        #[cfg(target_arch = "x86_64")]
+        let batch = self.batch_bonds && crate::bond::simd::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let batch = false;
+        {
+            let lin = if self.linear_on_bonded_faces { Some(&self.params.linear) } else { None };
+            let generation = crate::bond::soa::Generation::of(nc, self.broadphase_rebuilds, lin);
+            if !batch || generation != self.bond_lanes.generation {
+                self.sync_contacts();
+                for ch in &mut self.bond_lanes.chunks {
+                    ch.valid = false;
+                }
+                self.bond_lanes.generation = generation;
+            }
+            self.bond_lanes.chunks.resize_with(nc.div_ceil(CHUNK), Default::default);
+        }
+        #[cfg(target_arch = "x86_64")]
+        let (write_records, bond_off) = (!self.lazy_contacts, crate::bond::soa::bond_offset());
         let bodies = &self.bodies;
         let posed = &self.posed;
         let shapes = &self.shapes;
@@ -1426,8 +1512,6 @@ impl Model {
         let lp = self.params.linear;
         let lob = self.linear_on_bonded_faces;
         let fresh = &self.fresh;
-        #[cfg(target_arch = "x86_64")]
-        let batch = self.batch_bonds && crate::bond::simd::available();
         let view = |i: usize| BodyView {
             pose: &bodies[i].pose,
             rot: &rotm[i],
@@ -1447,11 +1531,12 @@ impl Model {
                 .zip(self.scatter.par_chunks_mut(CHUNK))
                 .zip(self.keys.par_chunks(CHUNK))
                 .zip(self.intact.par_chunks(CHUNK))
+                .zip(self.bond_lanes.chunks.par_iter_mut())
                 .enumerate()
-                .map(|(k, (((((cs, sts), lives), scs), kys), ints))| {
+                .map(|(k, ((((((cs, sts), lives), scs), kys), ints), lanes))| {
                     let mut sums = ChunkSums::default();
                     #[cfg(not(target_arch = "x86_64"))]
-                    let _ = ints;
+                    let _ = (ints, lanes, batch);
                     // intact bonds (always live): their whole bonded step first, four at a time
                     // (each reads only the poses and its own record, so the order is free); their
                     // energies and scatter records below, in contact order
@@ -1484,11 +1569,31 @@ impl Model {
                             }
                         }
                         let lin = if lob { Some(&lp) } else { None };
-                        let pass = crate::bond::simd::Pass { bodies, rotm, shapes, dt_s: dt, lob: lin };
-                        // SAFETY: AVX2 is available (`batch`); `sel` lists intact bonded contacts of
-                        // `cs`, and `kys` holds their pairs (valid body indices).
+                        if !lanes.valid || lanes.sel != *sel {
+                            if lanes.valid && lanes.dirty {
+                                // SAFETY: AVX2 (`batch`); the lanes were built from this chunk
+                                unsafe { crate::bond::simd::sync_chunk(cs, lanes, lob, bond_off) };
+                            }
+                            // the records are current here: the lanes start from them
+                            lanes.build(cs, kys, sel, shapes, lin);
+                        }
+                        let pass = crate::bond::simd::Pass { bodies, rotm, dt_s: dt, lob: lin };
+                        // SAFETY: AVX2 is available (`batch`); the lanes were built from `cs` for
+                        // its intact bonds `sel` (valid body indices).
                         let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
-                        unsafe { crate::bond::simd::step_bonds(cs, kys, sel, &pass, out, direct) };
+                        let broke = unsafe {
+                            crate::bond::simd::step_bonds(cs, lanes, &pass, out, direct, write_records, bond_off)
+                        };
+                        if broke {
+                            // the chunk's intact bonds change: its records take the lanes' state,
+                            // the lanes are rebuilt next step
+                            if !write_records {
+                                // SAFETY: as above
+                                unsafe { crate::bond::simd::sync_chunk(cs, lanes, lob, bond_off) };
+                            }
+                            lanes.valid = false;
+                        }
+                        lanes.dirty = !write_records && !broke;
                         // a chunk of intact bonds only (an intact fragment: the usual case before
                         // fracture): every contact is live and batched, so the walk below reduces
                         // to the energy sums in contact order (the same additions, same order)
@@ -1961,8 +2066,13 @@ impl Model {
                 crate::wall::WallShape::Cylinder { .. } => None,
             })
             .collect();
+        // the plates among them for the lane kernel's reach tests, and the other masked walls
+        let lane_planes: Vec<(u8, Point3<f64>, Vector3<f64>)> =
+            planes.iter().enumerate().filter_map(|(k, pl)| pl.map(|(p, n)| (k as u8, p, n))).collect();
+        let other_walls: Vec<usize> = (0..planes.len()).filter(|&k| planes[k].is_none()).collect();
         // groups of four bodies: four free ones go through the lane kernel (the same bits as
-        // `integrate_body`), any other group body by body
+        // `integrate_body`, and its reach masks and speed test those of the loop below), any
+        // other group body by body
         let any_out = self.pool.install(|| {
             self.bodies
                 .par_chunks_mut(4)
@@ -1978,6 +2088,7 @@ impl Model {
                 .map(|(gi, (((((((bs, es), ps), ts), rms), frs), brs), nears))| {
                     // per body: its new ω and rotation matrix are already set (by the lane kernel)
                     let mut pre = [false; 4];
+                    let mut flags = crate::integrate::LaneFlags { near: [0; 4], fast: 0 };
                     let lanes = simd && bs.len() == 4 && bs.iter().all(|b| b.fix == Fix::Free);
                     if let (true, Ok(b4), Ok(e4), Ok(r4)) = (
                         lanes,
@@ -1985,7 +2096,10 @@ impl Model {
                         <&mut [[f64; 5]; 4]>::try_from(&mut *es),
                         <&mut [Matrix3<f64>; 4]>::try_from(&mut *rms),
                     ) {
-                        crate::integrate::kick_drift_free4(b4, e4, r4, dt, h, alpha, &g);
+                        let r = |l: usize| ctx.shapes[4 * gi + l].bounding_radius_m;
+                        let tests =
+                            crate::integrate::LaneTests { planes: &lane_planes, radius_m: [r(0), r(1), r(2), r(3)] };
+                        flags = crate::integrate::kick_drift_free4(b4, e4, r4, dt, h, alpha, &g, &tests);
                         pre = [true; 4];
                     } else {
                         for (b, e) in bs.iter_mut().zip(es.iter_mut()) {
@@ -1999,21 +2113,33 @@ impl Model {
                         let i = 4 * gi + l;
                         // the walls this block's sphere reaches (for the next wall pass)
                         let (x, r) = (b.position(), ctx.shapes[i].bounding_radius_m);
-                        let mut m = 0u8;
-                        for (k, (w, pl)) in ctx.walls.iter().zip(&planes).enumerate() {
-                            // a plate's `is_far` with its plane at hand (the same arithmetic)
-                            let far = match pl {
-                                Some((p, n)) => n.dot(&(x - p)) > r,
-                                None => w.is_far(&x, r),
-                            };
-                            if !far {
-                                m |= 1 << k;
+                        let fast = if pre[l] {
+                            // the lane kernel tested the plates and the speed
+                            let mut m = flags.near[l];
+                            for &k in &other_walls {
+                                if !ctx.walls[k].is_far(&x, r) {
+                                    m |= 1 << k;
+                                }
                             }
-                        }
-                        *near = m;
-                        // the watchdog's velocity test, here where the new velocity is at hand
-                        let lim = 0.2 * ctx.shapes[i].bounding_radius_m;
-                        let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
+                            *near = m;
+                            flags.fast & (1 << l) != 0
+                        } else {
+                            let mut m = 0u8;
+                            for (k, (w, pl)) in ctx.walls.iter().zip(&planes).enumerate() {
+                                // a plate's `is_far` with its plane at hand (the same arithmetic)
+                                let far = match pl {
+                                    Some((p, n)) => n.dot(&(x - p)) > r,
+                                    None => w.is_far(&x, r),
+                                };
+                                if !far {
+                                    m |= 1 << k;
+                                }
+                            }
+                            *near = m;
+                            // the watchdog's velocity test, here where the new velocity is at hand
+                            let lim = 0.2 * r;
+                            b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim
+                        };
                         out.0 |= ctx.body(i, b, p, t, rm, fr, br, pre[l]);
                         if fast && out.1 == usize::MAX {
                             out.1 = i;
@@ -2285,6 +2411,8 @@ mod body_step_tests {
             dt in prop_oneof![1e-8f64..1e-6, 1e-4f64..1e-2],
             first in any::<bool>(),
             damped in any::<bool>(),
+            radii in proptest::collection::vec(prop_oneof![1e-5f64..1e-2, 0.1f64..1.0], 4),
+            tilt in -1.0f64..1.0,
         ) {
             prop_assume!(crate::integrate::free4_available());
             let h = if first { 0.5 * dt } else { dt };
@@ -2294,7 +2422,14 @@ mod body_step_tests {
             let mut scalar = lanes.clone();
             let mut es = [[0.0; 5]; 4];
             let mut rms = [Matrix3::zeros(); 4];
-            crate::integrate::kick_drift_free4(&mut lanes, &mut es, &mut rms, dt, h, alpha, &g);
+            // two plates (walls 0 and 2 of the masks) for the reach tests
+            let planes = [
+                (0u8, Point3::new(0.0, 0.0, -0.2), Vector3::z()),
+                (2u8, Point3::new(0.1, 0.3, 0.5), Vector3::new(1.0, -2.0, tilt).normalize()),
+            ];
+            let radius_m = [radii[0], radii[1], radii[2], radii[3]];
+            let tests = crate::integrate::LaneTests { planes: &planes, radius_m };
+            let flags = crate::integrate::kick_drift_free4(&mut lanes, &mut es, &mut rms, dt, h, alpha, &g, &tests);
             for l in 0..4 {
                 let mut e = [0.0; 5];
                 let b = &mut scalar[l];
@@ -2306,6 +2441,18 @@ mod body_step_tests {
                 prop_assert_eq!(e.map(f64::to_bits), es[l].map(f64::to_bits), "energies of lane {}", l);
                 prop_assert_eq!(w.map(f64::to_bits), lanes[l].omega.map(f64::to_bits), "omega of lane {}", l);
                 prop_assert_eq!(rm.map(f64::to_bits), rms[l].map(f64::to_bits), "rotation matrix of lane {}", l);
+                // the integration pass's scalar reach masks and speed test
+                let (x, r) = (b.position(), radius_m[l]);
+                let mut near = 0u8;
+                for &(k, p, n) in &planes {
+                    if n.dot(&(x - p)) <= r || n.dot(&(x - p)).is_nan() {
+                        near |= 1 << k;
+                    }
+                }
+                prop_assert_eq!(near, flags.near[l], "reach mask of lane {}", l);
+                let lim = 0.2 * r;
+                let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
+                prop_assert_eq!(fast, flags.fast & (1 << l) != 0, "speed test of lane {}", l);
             }
         }
     }
