@@ -576,12 +576,16 @@ impl GatherCtx<'_> {
         self.finish(i, b, dc, sums);
     }
 
-    /// [`GatherCtx::body`] compiled for AVX, its contact sums in vector registers (same bits).
+    /// [`GatherCtx::body`] for the bodies `i0..` of `bs` (and their candidates `dcs`), compiled
+    /// for AVX, the contact sums in vector registers (same bits); one call per run of bodies, so
+    /// the call and the loop's constants are paid once per run, not per body.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn body_avx(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool)) {
-        let sums = self.contacts_avx(i);
-        self.finish(i, b, dc, sums);
+    unsafe fn bodies_avx(&self, i0: usize, bs: &mut [Body], dcs: &mut [(f64, u8, bool)]) {
+        for (j, (b, dc)) in bs.iter_mut().zip(dcs.iter_mut()).enumerate() {
+            let sums = self.contacts_avx(i0 + j);
+            self.finish(i0 + j, b, dc, sums);
+        }
     }
 }
 
@@ -1869,17 +1873,25 @@ impl Model {
         #[cfg(target_arch = "x86_64")]
         let avx = crate::integrate::free4_available();
         self.pool.install(|| {
-            self.bodies.par_iter_mut().zip(dt_cand.par_iter_mut()).enumerate().with_min_len(256).for_each(
-                |(i, (b, dc))| {
+            // runs of GATHER_RUN bodies (each body's gather is independent of the others')
+            const GATHER_RUN: usize = 64;
+            self.bodies
+                .par_chunks_mut(GATHER_RUN)
+                .zip(dt_cand.par_chunks_mut(GATHER_RUN))
+                .enumerate()
+                .with_min_len(4)
+                .for_each(|(c, (bs, dcs))| {
+                    let i0 = c * GATHER_RUN;
                     #[cfg(target_arch = "x86_64")]
                     if avx {
                         // SAFETY: AVX is present (`avx`)
-                        unsafe { ctx.body_avx(i, b, dc) };
+                        unsafe { ctx.bodies_avx(i0, bs, dcs) };
                         return;
                     }
-                    ctx.body(i, b, dc);
-                },
-            );
+                    for (j, (b, dc)) in bs.iter_mut().zip(dcs.iter_mut()).enumerate() {
+                        ctx.body(i0 + j, b, dc);
+                    }
+                });
         });
         self.dt_cand = dt_cand;
     }
