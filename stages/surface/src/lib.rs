@@ -913,6 +913,28 @@ mod tests {
     }
 
     #[test]
+    fn a_slab_stuck_in_a_descheduled_thread_is_scanned_again_with_the_same_surfaces() {
+        // One slab's first scan sleeps (a thread descheduled on a loaded machine): the other
+        // thread, out of slabs, scans it again instead of waiting; the surfaces are the same.
+        use std::sync::atomic::Ordering;
+        let v = small_pack(37, 7, 11);
+        let opts = SurfaceOptions { min_voxels: 20, ..SurfaceOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let plain = pool.install(|| grain_surfaces(&v, None, &opts)).unwrap();
+        overlap::test_hooks::SLOW_SLAB.store(37 * 1000 + 30, Ordering::SeqCst);
+        let before = overlap::test_hooks::RESCANS.load(Ordering::SeqCst);
+        let stuck = pool.install(|| grain_surfaces(&v, None, &opts));
+        overlap::test_hooks::SLOW_SLAB.store(usize::MAX, Ordering::SeqCst);
+        assert!(overlap::test_hooks::RESCANS.load(Ordering::SeqCst) > before, "slab 30 scanned again");
+        let stuck = stuck.unwrap();
+        assert_eq!(stuck.len(), plain.len());
+        for ((la, ra), (lb, rb)) in plain.iter().zip(&stuck) {
+            assert_eq!(la, lb);
+            assert_eq!(ra.as_ref().ok(), rb.as_ref().ok(), "label {la}");
+        }
+    }
+
+    #[test]
     fn a_grain_surface_does_not_depend_on_the_grains_made_before_it_on_the_thread() {
         // The per-thread buffers keep the last grain's values outside the ranges a grain
         // writes; a big grain first, then a small one, must give the small one's fresh result.

@@ -37,6 +37,8 @@ struct Label<'a> {
 struct State<'a> {
     /// The next slab to scan.
     next_slab: usize,
+    /// A slab being scanned a second time (see the task loop), or `usize::MAX`.
+    rescan: usize,
     /// Slabs scanned, and how many from z = 0 are scanned and gathered into `labels`.
     done: Vec<bool>,
     prefix: usize,
@@ -49,7 +51,8 @@ struct State<'a> {
 }
 
 enum Task<'a> {
-    Slab(usize),
+    /// A slab to scan, and whether it is a second scan.
+    Slab(usize, bool),
     Grain(u32, LabelBox, LabelRuns<'a>),
     Done,
 }
@@ -113,6 +116,7 @@ pub(crate) fn grain_surfaces_overlapped(
     let slots: Vec<OnceLock<SlabRuns>> = (0..nz).map(|_| OnceLock::new()).collect();
     let state = Mutex::new(State {
         next_slab: 0,
+        rescan: usize::MAX,
         done: vec![false; nz],
         prefix: 0,
         labels: BTreeMap::new(),
@@ -133,19 +137,31 @@ pub(crate) fn grain_surfaces_overlapped(
                 }
                 if s.next_slab < nz {
                     s.next_slab += 1;
-                    break Task::Slab(s.next_slab - 1);
+                    break Task::Slab(s.next_slab - 1, false);
                 }
                 if s.prefix == nz {
                     break Task::Done;
+                }
+                // Every slab is handed out and the first one not gathered is still being
+                // scanned by another thread, which may be descheduled (on a loaded machine)
+                // while all the remaining work waits on it: scan it again here rather than
+                // wait (the same runs; whichever scan ends first is kept). One such scan at
+                // a time; the other threads wait.
+                if s.rescan != s.prefix {
+                    s.rescan = s.prefix;
+                    break Task::Slab(s.prefix, true);
                 }
                 // Slabs are being scanned by other threads: their end may queue grains.
                 s = wake.wait(s).expect("no task panics holding the lock");
             }
         };
         match task {
-            Task::Slab(z) => {
+            Task::Slab(z, again) => {
+                #[cfg(test)]
+                test_hooks::slab_scan(z, nz, again);
+                let _ = again;
                 let runs = scan_slab(flat, shape, z);
-                // Each slab is scanned once (handed out once above).
+                // A slab scanned twice (above) keeps the first scan's runs (the same).
                 let _ = slots[z].set(runs);
                 let mut s = lock();
                 s.done[z] = true;
@@ -190,6 +206,28 @@ pub(crate) fn grain_surfaces_overlapped(
         None => done.into_iter().collect(),
         Some(w) => {
             w.iter().map(|&l| (l, done.remove(&l).unwrap_or(Err(SurfaceError::LabelAbsent { label: l })))).collect()
+        }
+    }
+}
+
+/// Tests: make one slab's first scan slow (a descheduled thread) and count second scans.
+#[cfg(test)]
+pub(crate) mod test_hooks {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    /// `nz * 1000 + z`: slab z of volumes of nz slabs (a size no other test uses) has its
+    /// first scan held until a second scan of some slab has run (at most 20 s).
+    pub(crate) static SLOW_SLAB: AtomicUsize = AtomicUsize::new(usize::MAX);
+    pub(crate) static RESCANS: AtomicUsize = AtomicUsize::new(0);
+
+    pub(super) fn slab_scan(z: usize, nz: usize, again: bool) {
+        if again {
+            RESCANS.fetch_add(1, Ordering::SeqCst);
+        } else if nz * 1000 + z == SLOW_SLAB.load(Ordering::SeqCst) {
+            let before = RESCANS.load(Ordering::SeqCst);
+            let t = std::time::Instant::now();
+            while RESCANS.load(Ordering::SeqCst) == before && t.elapsed().as_secs() < 20 {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+            }
         }
     }
 }
