@@ -13,6 +13,7 @@
 //! runs, by the same code as [`grain_surface`](crate::grain_surface).
 use super::{grow, scan_slab, surface_in_box, GrainResult, GrainSurface, LabelBox, LabelRuns, SlabRuns, SurfaceError};
 use super::{SurfaceOptions, Volume};
+use rayon::prelude::*;
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 use std::sync::{Condvar, Mutex, OnceLock};
@@ -198,10 +199,15 @@ pub(crate) fn grain_surfaces_overlapped(
             again.push(l);
         }
     }
-    for l in again {
-        let g = &s.labels[&l];
-        done.insert(l, surface_in_box(labels, l, &g.b, Some(&g.runs), opts));
-    }
+    let labels_all = &s.labels;
+    let redone: Vec<_> = again
+        .par_iter()
+        .map(|&l| {
+            let g = &labels_all[&l];
+            (l, surface_in_box(labels, l, &g.b, Some(&g.runs), opts))
+        })
+        .collect();
+    done.extend(redone);
     match wanted {
         None => done.into_iter().collect(),
         Some(w) => {
