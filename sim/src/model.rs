@@ -631,12 +631,16 @@ impl GatherCtx<'_> {
         self.finish(i, b, dc, sums);
     }
 
-    /// [`GatherCtx::body`] compiled for AVX, its contact sums in vector registers (same bits).
+    /// [`GatherCtx::body`] for the bodies `i0..` of `bs` (and their candidates `dcs`), compiled
+    /// for AVX, the contact sums in vector registers (same bits); one call per run of bodies, so
+    /// the call and the loop's constants are paid once per run, not per body.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn body_avx(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool)) {
-        let sums = self.contacts_avx(i);
-        self.finish(i, b, dc, sums);
+    unsafe fn bodies_avx(&self, i0: usize, bs: &mut [Body], dcs: &mut [(f64, u8, bool)]) {
+        for (j, (b, dc)) in bs.iter_mut().zip(dcs.iter_mut()).enumerate() {
+            let sums = self.contacts_avx(i0 + j);
+            self.finish(i0 + j, b, dc, sums);
+        }
     }
 }
 
@@ -1581,9 +1585,20 @@ impl Model {
                         // SAFETY: AVX2 is available (`batch`); the lanes were built from `cs` for
                         // its intact bonds `sel` (valid body indices).
                         let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
-                        let broke = unsafe {
-                            crate::bond::simd::step_bonds(cs, lanes, &pass, out, direct, write_records, bond_off)
+                        // a chunk of intact bonds only (an intact fragment: the usual case before
+                        // fracture): every contact is live and batched in contact order, so the
+                        // kernel adds the energy sums itself (the same additions, same order)
+                        let all = sel.len() == cs.len() && SCATTER_PACKED;
+                        let mut fused = crate::bond::simd::Fused {
+                            acc: [sums.strain, sums.bond_strain, sums.slip, sums.residual],
+                            broke: &mut sums.broke,
+                            base: (k * CHUNK) as u32,
                         };
+                        let into = if all { Some(&mut fused) } else { None };
+                        let broke = unsafe {
+                            crate::bond::simd::step_bonds(cs, lanes, &pass, out, direct, write_records, bond_off, into)
+                        };
+                        let fused_acc = fused.acc;
                         if broke {
                             // the chunk's intact bonds change: its records take the lanes' state,
                             // the lanes are rebuilt next step
@@ -1594,19 +1609,13 @@ impl Model {
                             lanes.valid = false;
                         }
                         lanes.dirty = !write_records && !broke;
-                        // a chunk of intact bonds only (an intact fragment: the usual case before
-                        // fracture): every contact is live and batched, so the walk below reduces
-                        // to the energy sums in contact order (the same additions, same order)
-                        if sel.len() == cs.len() {
+                        // (the chunk of intact bonds only: nothing left of the walk below but its flags)
+                        if all {
                             let base = k * CHUNK;
+                            [sums.strain, sums.bond_strain, sums.slip, sums.residual] = fused_acc;
                             sums.evaluated += cs.len() as u64;
                             sums.hits.extend(base as u32..(base + cs.len()) as u32);
                             sts.fill(3);
-                            for (j, (r, sc)) in out[..cs.len()].iter().zip(scs.iter_mut()).enumerate() {
-                                if let Some(x) = batched_bond_sums(r, lob, &mut sums, base + j) {
-                                    *sc = x;
-                                }
-                            }
                             BATCH.with_borrow_mut(|b| *b = batched);
                             return sums;
                         }
@@ -1974,17 +1983,25 @@ impl Model {
         #[cfg(target_arch = "x86_64")]
         let avx = crate::integrate::free4_available();
         self.pool.install(|| {
-            self.bodies.par_iter_mut().zip(dt_cand.par_iter_mut()).enumerate().with_min_len(256).for_each(
-                |(i, (b, dc))| {
+            // runs of GATHER_RUN bodies (each body's gather is independent of the others')
+            const GATHER_RUN: usize = 64;
+            self.bodies
+                .par_chunks_mut(GATHER_RUN)
+                .zip(dt_cand.par_chunks_mut(GATHER_RUN))
+                .enumerate()
+                .with_min_len(4)
+                .for_each(|(c, (bs, dcs))| {
+                    let i0 = c * GATHER_RUN;
                     #[cfg(target_arch = "x86_64")]
                     if avx {
                         // SAFETY: AVX is present (`avx`)
-                        unsafe { ctx.body_avx(i, b, dc) };
+                        unsafe { ctx.bodies_avx(i0, bs, dcs) };
                         return;
                     }
-                    ctx.body(i, b, dc);
-                },
-            );
+                    for (j, (b, dc)) in bs.iter_mut().zip(dcs.iter_mut()).enumerate() {
+                        ctx.body(i0 + j, b, dc);
+                    }
+                });
         });
         self.dt_cand = dt_cand;
     }
