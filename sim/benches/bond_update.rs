@@ -4,7 +4,8 @@
 //!
 //! Second group: whole `Model::step` calls on a bonded 10³ cube (bond-steps/s through the engine),
 //! with the intact bonds stepped four at a time (`batched`, AVX2 where the CPU has it) and one at
-//! a time (`scalar`, `Model::batch_bonds = false`).
+//! a time (`scalar`, `Model::batch_bonds = false`), with lazy contact records
+//! (`Model::lazy_contacts`, as the run loop).
 //!
 //! Run: `cargo bench -p bbm-sim --bench bond_update`. Throughput is reported in bond-steps/s.
 
@@ -174,6 +175,8 @@ fn bench_engine(c: &mut Criterion) {
             let mut m = bonded_cube_model(10, threads, gap);
             // the intact bonds four at a time (AVX2) or one at a time (the scalar path): same bits
             m.batch_bonds = batch;
+            // as the `bbm-simulate` run loop: intact bonds' records synced only when read
+            m.lazy_contacts = true;
             let name = if batch { format!("{name}/batched") } else { format!("{name}/scalar") };
             let bonds = m.counts().intact_bonds as u64;
             let before = m.contact_steps;
