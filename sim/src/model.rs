@@ -1324,6 +1324,14 @@ impl Model {
         if indexed {
             self.append_index(from);
         }
+        // the appended pairs are not intact bonds and leave every earlier index where it was, so
+        // the bond lanes built for the list up to `from` still hold: only the length they were
+        // built for moves on (rebuilding them all at every split cost ≈ 4 M instructions per
+        // fracturing step of the bonded cube, docs/bench/sim-narrow3.md)
+        let lanes = &mut self.bond_lanes.generation;
+        if lanes.contacts == from && lanes.sweeps == self.broadphase_rebuilds {
+            lanes.contacts = self.contacts.len();
+        }
     }
 
     /// [`Model::index_contacts`] after contacts `from..` were appended (with their keys, flags
