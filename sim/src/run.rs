@@ -8,6 +8,8 @@ use crate::wall::{WallRole, WallShape};
 use bbm_contracts::scene::{SceneFile, Stage};
 use bbm_contracts::summary::{StageSummary, SummaryFile, SUMMARY_FORMAT_VERSION};
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Command-line level options.
@@ -17,7 +19,14 @@ pub struct RunOptions {
     pub dt_factor: Option<f64>,
     /// Overrides `threads`.
     pub threads: Option<usize>,
+    /// Set from elsewhere (a Ctrl-C handler, another thread) to end the run early: the current stage ends
+    /// after its step with `end_reason` "interrupted", later stages are skipped, and the outputs are written
+    /// as for any other end, so an hour-long run stopped by hand keeps its history, peak and summary.
+    pub stop: Option<Arc<AtomicBool>>,
 }
+
+/// A stage's `end_reason` when [`RunOptions::stop`] ended it (the stages after it are not run).
+pub const INTERRUPTED: &str = "interrupted";
 
 /// What a progress callback sees.
 #[derive(Debug, Clone, Copy)]
@@ -192,6 +201,9 @@ pub fn run_scene(
                     }
                 }
             }
+            if opts.stop.as_ref().is_some_and(|f| f.load(Ordering::Relaxed)) {
+                end_reason = INTERRUPTED.into();
+            }
             let done = end_reason != "max_steps";
             if model.step.is_multiple_of(every) || done {
                 model.sync_contacts();
@@ -231,7 +243,11 @@ pub fn run_scene(
                 fracture_log.sync(&model);
             }
         }
+        let interrupted = end_reason == INTERRUPTED;
         stages.push(StageSummary { kind: kind.into(), steps: s, end_time_s: model.time_s, end_reason });
+        if interrupted {
+            break;
+        }
     }
     model.sync_contacts();
     if frames.last().map(|f| f.0) != Some(model.time_s) {

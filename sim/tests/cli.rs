@@ -234,3 +234,63 @@ fn bonded_cube_run_reports_bonds_and_fracture() {
     let vtu = std::fs::read_to_string(out.join("frames/00000.vtu")).unwrap();
     assert!(vtu.contains("Name=\"fragment\"") && vtu.contains("Name=\"intact_bonds\""));
 }
+
+/// Ctrl-C (SIGINT) on a long run: the step in progress finishes, the outputs of the run so far are
+/// written (the stage ends "interrupted", the load stage never starts), and the exit code is 130.
+#[cfg(unix)]
+#[test]
+fn interrupt_writes_the_run_so_far_and_exits_130() {
+    let dir = tempfile::tempdir().unwrap();
+    let (bf, mut scene) = pack_case();
+    // a settle stage that would run for hours
+    scene["stages"][0] = json!({"kind": "settle", "max_steps": 1_000_000_000u64, "min_steps": 1_000_000_000u64});
+    let p = write_case(dir.path(), &bf, scene);
+    let out = dir.path().join("out");
+    let mut child = bin().arg(&p).arg("--out").arg(&out).arg("--quiet").arg("--threads").arg("1").spawn().unwrap();
+    // the staging folder appears once the handler is installed and the run is built
+    let staging = out.join(format!(".bbm-simulate.partial-{}", child.id()));
+    let t0 = std::time::Instant::now();
+    while !staging.exists() {
+        assert!(t0.elapsed().as_secs() < 60, "the run never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let pid = i32::try_from(child.id()).unwrap();
+    // SAFETY: kill(2) on our own child's pid
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGINT) }, 0);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{status:?}");
+    let s: bbm_contracts::summary::SummaryFile =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s.stages.len(), 1, "stages after the interrupted one must not run");
+    assert_eq!(s.stages[0].end_reason, bbm_sim::run::INTERRUPTED);
+    assert!(s.steps > 0 && s.steps < 1_000_000_000);
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let last_step: u64 = history.lines().last().unwrap().split(',').next().unwrap().parse().unwrap();
+    assert_eq!(last_step, s.steps, "the last history row is the step the run stopped at");
+    for f in ["run.pvd", "frames/00000.vtu"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    assert!(!staging.exists(), "staging folder left behind");
+}
+
+/// The library side of the stop flag: set before the run, the first stage ends after its first step
+/// and the later stages are skipped, with every output written.
+#[test]
+fn a_stop_flag_set_before_the_run_ends_it_after_one_step() {
+    use std::sync::{atomic::AtomicBool, Arc};
+    let dir = tempfile::tempdir().unwrap();
+    let (bf, scene) = pack_case();
+    let p = write_case(dir.path(), &bf, scene);
+    let out = dir.path().join("out");
+    let opts = bbm_sim::run::RunOptions {
+        threads: Some(1),
+        stop: Some(Arc::new(AtomicBool::new(true))),
+        ..Default::default()
+    };
+    let res = bbm_sim::run::run_file(&p, &out, &opts, &mut |_| {}).unwrap();
+    assert_eq!(res.summary.steps, 1);
+    assert_eq!(res.summary.stages.len(), 1);
+    assert_eq!(res.summary.stages[0].end_reason, bbm_sim::run::INTERRUPTED);
+    assert!(out.join("summary.json").exists() && out.join("history.csv").exists());
+}

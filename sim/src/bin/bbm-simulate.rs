@@ -4,12 +4,17 @@ use anyhow::Context;
 use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// Run a DEM scene of rigid convex blocks (bbm-mesh's blocks.json) between loading plates.
 ///
 /// Writes to DIR: history.csv, summary.json, frames/NNNNN.vtu + run.pvd (ParaView) and
-/// force_displacement.svg. Outputs appear only when the run succeeds. Exit codes: 0 ok,
-/// 1 failed (bad input, unstable run, I/O), 2 bad usage.
+/// force_displacement.svg. Outputs appear only when the run succeeds. Ctrl-C (or SIGTERM)
+/// ends a run early: the step in progress finishes and the outputs of the run so far are
+/// written (its stage's `end_reason` is "interrupted"); a second Ctrl-C aborts with no
+/// outputs. Exit codes: 0 ok, 1 failed (bad input, unstable run, I/O), 2 bad usage,
+/// 130 interrupted (outputs written).
 #[derive(Parser, Debug)]
 #[command(name = "bbm-simulate", version)]
 struct Args {
@@ -43,7 +48,8 @@ fn main() -> ExitCode {
         }
     };
     match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::SUCCESS,
+        Ok(true) => ExitCode::from(130),
         Err(e) => {
             eprintln!("bbm-simulate: error: {e:#}");
             ExitCode::from(1)
@@ -51,8 +57,10 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(args: &Args) -> anyhow::Result<()> {
-    let opts = bbm_sim::run::RunOptions { dt_factor: args.dt_factor, threads: args.threads };
+/// Runs the scene; `Ok(true)` when Ctrl-C ended it early (its outputs are written).
+fn run(args: &Args) -> anyhow::Result<bool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let opts = bbm_sim::run::RunOptions { dt_factor: args.dt_factor, threads: args.threads, stop: Some(stop.clone()) };
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -63,6 +71,18 @@ fn run(args: &Args) -> anyhow::Result<()> {
         );
         b
     };
+    let handler_bar = bar.clone();
+    ctrlc::set_handler(move || {
+        if stop.swap(true, Ordering::Relaxed) {
+            // second request: give up at once, leaving no outputs (they are staged until the end)
+            std::process::exit(130);
+        }
+        handler_bar.println(
+            "bbm-simulate: interrupted: finishing this step and writing the outputs of the run so far \
+             (Ctrl-C again to abort without outputs)",
+        );
+    })
+    .context("installing the Ctrl-C handler")?;
     let mut cb = |p: &bbm_sim::run::Progress| {
         bar.set_length(p.stage_max_steps);
         bar.set_position(p.stage_step);
@@ -74,6 +94,15 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let res = bbm_sim::run::run_file(&args.scene, &args.out, &opts, &mut cb)
         .with_context(|| format!("running scene {}", args.scene.display()))?;
     bar.finish_and_clear();
+    let interrupted = res.summary.stages.last().is_some_and(|s| s.end_reason == bbm_sim::run::INTERRUPTED);
+    if interrupted {
+        eprintln!(
+            "bbm-simulate: interrupted at step {} (t = {:.4e} s): the outputs in {} hold the run up to there",
+            res.summary.steps,
+            res.summary.simulated_time_s,
+            args.out.display()
+        );
+    }
     // a result that is not what its name says is reported even with --quiet
     if let Some(w) = res.summary.fracture.as_ref().and_then(|f| f["breakage_energy_warning"].as_str()) {
         eprintln!("bbm-simulate: warning: {w}");
@@ -108,5 +137,5 @@ fn run(args: &Args) -> anyhow::Result<()> {
             );
         }
     }
-    Ok(())
+    Ok(interrupted)
 }
