@@ -458,7 +458,7 @@ fn fan(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>
 /// to rounding).
 pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64, s: &mut Scratch) -> OverlapVolume {
     if let Some(p) = tet::TetPair::new(a, b) {
-        return tet::overlap(&p, tol_m);
+        return tet::overlap::<false>(&p, tol_m);
     }
     overlap_general(a, b, reference, tol_m, s)
 }

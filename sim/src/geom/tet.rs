@@ -115,6 +115,64 @@ fn min_max(p: &L4) -> (f64, f64) {
     (lo(lo(p[0], p[1]), lo(p[2], p[3])), hi(hi(p[0], p[1]), hi(p[2], p[3])))
 }
 
+/// The bounding box of the clipped polygons' points ([`BoxAcc`]) as four lanes (x, y, z and a
+/// lane left unused), so that the AVX2 build adds a point by one masked load, one `vminpd` and one
+/// `vmaxpd` (LLVM keeps [`BoxAcc`]'s six selects scalar: ≈ 18 instructions per point). `vminpd
+/// a, b` is a < b ? a : b and `vmaxpd a, b` is a > b ? a : b, the comparisons of
+/// [`BoxAcc::add`] ([`lo`]/[`hi`] of the point and the box); min and max are exact, hence the
+/// same box.
+struct Box4 {
+    min: L4,
+    max: L4,
+}
+
+impl Box4 {
+    #[inline(always)]
+    fn new() -> Box4 {
+        Box4 { min: [f64::INFINITY; 4], max: [f64::NEG_INFINITY; 4] }
+    }
+
+    #[inline(always)]
+    fn add<const WIDE: bool>(&mut self, pts: &[Point3<f64>]) {
+        #[cfg(target_arch = "x86_64")]
+        if WIDE {
+            // SAFETY: `WIDE` is set only by `contact_avx2`, which runs where the CPU has AVX2.
+            unsafe { self.add_avx2(pts) };
+            return;
+        }
+        for q in pts {
+            for (l, &x) in q.coords.iter().enumerate() {
+                self.min[l] = lo(x, self.min[l]);
+                self.max[l] = hi(x, self.max[l]);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn add_avx2(&mut self, pts: &[Point3<f64>]) {
+        use std::arch::x86_64::*;
+        let mask = _mm256_set_epi64x(0, -1, -1, -1);
+        let (mut min, mut max) = (_mm256_loadu_pd(self.min.as_ptr()), _mm256_loadu_pd(self.max.as_ptr()));
+        for q in pts {
+            // x, y, z of the point (the fourth lane 0: never read back)
+            let v = _mm256_maskload_pd(q.coords.as_ptr(), mask);
+            min = _mm256_min_pd(v, min);
+            max = _mm256_max_pd(v, max);
+        }
+        _mm256_storeu_pd(self.min.as_mut_ptr(), min);
+        _mm256_storeu_pd(self.max.as_mut_ptr(), max);
+    }
+
+    #[inline(always)]
+    fn acc(&self) -> BoxAcc {
+        let [x0, y0, z0, _] = self.min;
+        let [x1, y1, z1, _] = self.max;
+        BoxAcc { min: Vector3::new(x0, y0, z0), max: Vector3::new(x1, y1, z1) }
+    }
+}
+
 /// A pair of tetrahedra with their vertex–plane distance tables.
 pub(super) struct TetPair<'a> {
     a: TetRef<'a>,
@@ -359,21 +417,31 @@ const CAP: usize = 8;
 /// [`super::clip_into`] on fixed-size polygons: clip `src[..len]` (signed distances `dist`) by
 /// dist ≤ 0 into `dst`; returns the new length (the same cyclic polygon, point for point).
 #[inline(always)]
-fn clip8(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
+fn clip8<const WIDE: bool>(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
     // the common lengths unrolled (the same loop with a constant bound)
     match len {
-        3 => clip_len(src, dist, 3, dst),
-        4 => clip_len(src, dist, 4, dst),
-        5 => clip_len(src, dist, 5, dst),
-        _ => clip_len(src, dist, len, dst),
+        3 => clip_len::<WIDE>(src, dist, 3, dst),
+        4 => clip_len::<WIDE>(src, dist, 4, dst),
+        5 => clip_len::<WIDE>(src, dist, 5, dst),
+        _ => clip_len::<WIDE>(src, dist, len, dst),
     }
 }
 
 #[inline(always)]
-fn clip_len(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
+fn clip_len<const WIDE: bool>(
+    src: &[Point3<f64>; CAP],
+    dist: &[f64; CAP],
+    len: usize,
+    dst: &mut [Point3<f64>; CAP],
+) -> usize {
     let len = len.min(CAP);
     if len == 0 {
         return 0;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        // SAFETY: `WIDE` is set only by `contact_avx2`, which runs where the CPU has AVX2.
+        return unsafe { clip_len_avx2(src, dist, len, dst) };
     }
     let (mut pp, mut pd) = (src[len - 1], dist[len - 1]);
     let mut m = 0usize;
@@ -393,11 +461,48 @@ fn clip_len(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [
     m.min(CAP)
 }
 
+/// [`clip_len`] (for 1 ≤ `len` ≤ [`CAP`]) with each point as the x, y, z lanes of one register:
+/// a point is read by one masked load and written by one masked store (three lanes, never past
+/// the point), and the crossing point pp + (p − pp)·t is three four-lane operations, lane by
+/// lane the scalar ones (same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn clip_len_avx2(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
+    use std::arch::x86_64::*;
+    let mask = _mm256_set_epi64x(0, -1, -1, -1);
+    let (mut pp, mut pd) = (_mm256_maskload_pd(src[len - 1].coords.as_ptr(), mask), dist[len - 1]);
+    let mut m = 0usize;
+    for (p, &d) in src[..len].iter().zip(&dist[..len]) {
+        let pv = _mm256_maskload_pd(p.coords.as_ptr(), mask);
+        if (pd < 0.0 && d > 0.0) || (pd > 0.0 && d < 0.0) {
+            let t = pd / (pd - d);
+            let x = _mm256_add_pd(pp, _mm256_mul_pd(_mm256_sub_pd(pv, pp), _mm256_set1_pd(t)));
+            _mm256_maskstore_pd(dst[m & (CAP - 1)].coords.as_mut_ptr(), mask, x);
+            m += 1;
+        }
+        if d <= 0.0 {
+            _mm256_maskstore_pd(dst[m & (CAP - 1)].coords.as_mut_ptr(), mask, pv);
+            m += 1;
+        }
+        pp = pv;
+        pd = d;
+    }
+    m.min(CAP)
+}
+
 /// [`super::fan`] with each point's offset from `r` computed once (it is the `c` of one
-/// triangle and the `b` of the next): the same values, so the same bits.
+/// triangle and the `b` of the next): the same values, so the same bits. The AVX2 build does the
+/// vector arithmetic in lanes ([`fan_avx2`]).
 #[inline(always)]
-fn fan_tet(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
+fn fan_tet<const WIDE: bool>(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
     if p.len() < 3 {
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        // SAFETY: `WIDE` is set only by `contact_avx2`, which runs where the CPU has AVX2.
+        unsafe { fan_avx2(p, r, vol, mom) };
         return;
     }
     let a = p[0] - r;
@@ -411,13 +516,51 @@ fn fan_tet(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<
     }
 }
 
+/// [`fan_tet`] with the points as x, y, z lanes of one register (the fourth lane 0): the
+/// offsets, the cross product b × c (nalgebra's terms, b_y·c_z − b_z·c_y and so on, with the
+/// lanes rotated by permutes), the products of the triple product and (a + b) + c and its
+/// weighting are one operation each; the triple product's sum is nalgebra's (a_x·k_x + a_y·k_y) +
+/// a_z·k_z on the extracted lanes, and `vol` and `mom` are accumulated in the same order. Each
+/// lane is the scalar operation, so the bits are [`fan_tet`]'s.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn fan_avx2(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
+    use std::arch::x86_64::*;
+    let mask = _mm256_set_epi64x(0, -1, -1, -1);
+    let load = |q: &Point3<f64>| _mm256_maskload_pd(q.coords.as_ptr(), mask);
+    // lanes (y, z, x) and (z, x, y)
+    let yzx = |v: __m256d| _mm256_permute4x64_pd::<0b11_00_10_01>(v);
+    let zxy = |v: __m256d| _mm256_permute4x64_pd::<0b11_01_00_10>(v);
+    let rr = load(r);
+    let a = _mm256_sub_pd(load(&p[0]), rr);
+    let mut b = _mm256_sub_pd(load(&p[1]), rr);
+    let mut m = _mm256_maskload_pd(mom.as_ptr(), mask);
+    let mut vs = *vol;
+    for q in &p[2..] {
+        let c = _mm256_sub_pd(load(q), rr);
+        let k = _mm256_sub_pd(_mm256_mul_pd(yzx(b), zxy(c)), _mm256_mul_pd(zxy(b), yzx(c)));
+        let ak = _mm256_mul_pd(a, k);
+        let xy = _mm256_castpd256_pd128(ak);
+        let z = _mm256_extractf128_pd::<1>(ak);
+        let t = _mm_add_sd(_mm_add_sd(xy, _mm_unpackhi_pd(xy, xy)), z);
+        let v = _mm_cvtsd_f64(t) / 6.0;
+        vs += v;
+        let w = _mm256_add_pd(_mm256_add_pd(a, b), c);
+        m = _mm256_add_pd(m, _mm256_mul_pd(w, _mm256_set1_pd(v / 4.0)));
+        b = c;
+    }
+    *vol = vs;
+    _mm256_maskstore_pd(mom.as_mut_ptr(), mask, m);
+}
+
 /// Clip every face of `x` by the planes of `y` (`t` = x's vertices against y's planes) and add
 /// the fans of the pieces; the general loop of [`super::overlap_volume`] for tetrahedra. Faces in
 /// `skip_faces` are left out; `ignore[f]` are the planes of y that do not cut face f (coplanar
 /// with it and oriented like it).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn clip_faces(
+fn clip_faces<const WIDE: bool>(
     x: &TetRef,
     y: &TetRef,
     t: &[L4; 4],
@@ -426,7 +569,7 @@ fn clip_faces(
     r: &Point3<f64>,
     vol: &mut f64,
     mom: &mut Vector3<f64>,
-    bb: &mut BoxAcc,
+    bb: &mut Box4,
     poly: &mut [[Point3<f64>; CAP]; 2],
 ) {
     // planes each vertex lies outside of
@@ -458,7 +601,7 @@ fn clip_faces(
             dist[0] = t[k][i0];
             dist[1] = t[k][i1];
             dist[2] = t[k][i2];
-            len = clip_len(src, &dist, 3, dst);
+            len = clip_len::<WIDE>(src, &dist, 3, dst);
             std::mem::swap(&mut src, &mut dst);
             if len < 3 {
                 continue 'faces;
@@ -480,15 +623,15 @@ fn clip_faces(
                 5 => dists(5),
                 _ => dists(len),
             }
-            len = clip8(src, &dist, len, dst);
+            len = clip8::<WIDE>(src, &dist, len, dst);
             std::mem::swap(&mut src, &mut dst);
             if len < 3 {
                 continue 'faces;
             }
         }
         let pts = &src[..len];
-        bb.add(pts);
-        fan_tet(pts, r, vol, mom);
+        bb.add::<WIDE>(pts);
+        fan_tet::<WIDE>(pts, r, vol, mom);
     }
 }
 
@@ -503,7 +646,7 @@ fn clip_faces(
 /// path's reference (the midpoint of the centroids, ~R away) and the cancellation no worse.
 /// Agrees with the general path to rounding (test `tet_path_matches_general`).
 #[inline(always)]
-pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
+pub(super) fn overlap<const WIDE: bool>(p: &TetPair, tol_m: f64) -> OverlapVolume {
     // each vertex's largest distance to a plane of the other block (four lanes at a time)
     let outside = |t: &[L4; 4]| {
         let mut o = [0.0; 4];
@@ -530,10 +673,10 @@ pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
     let (skip_a, skip_b) = if of_b { (0, through) } else { (through, 0) };
     let mut vol = 0.0;
     let mut mom = Vector3::zeros();
-    let mut bb = BoxAcc::new();
+    let mut bb = Box4::new();
     if w <= 0.0 {
         // the apex is a vertex of the overlap that only the skipped polygons hold
-        bb.add(&[r]);
+        bb.add::<WIDE>(&[r]);
     }
     // coplanar[f] = the faces of B in the plane of A's face f and oriented like it: B's copy
     // is left out, and A's copy is not clipped by that plane (as in the general path)
@@ -548,9 +691,9 @@ pub(super) fn overlap(p: &TetPair, tol_m: f64) -> OverlapVolume {
         b_covered |= *c;
     }
     let mut poly = [[Point3::origin(); CAP]; 2];
-    clip_faces(&p.a, &p.b, &p.ab, &coplanar, skip_a, &r, &mut vol, &mut mom, &mut bb, &mut poly);
-    clip_faces(&p.b, &p.a, &p.ba, &[0; 4], skip_b | b_covered, &r, &mut vol, &mut mom, &mut bb, &mut poly);
-    let centroid = if vol > 0.0 { bb.clamp(r + mom / vol) } else { r };
+    clip_faces::<WIDE>(&p.a, &p.b, &p.ab, &coplanar, skip_a, &r, &mut vol, &mut mom, &mut bb, &mut poly);
+    clip_faces::<WIDE>(&p.b, &p.a, &p.ba, &[0; 4], skip_b | b_covered, &r, &mut vol, &mut mom, &mut bb, &mut poly);
+    let centroid = if vol > 0.0 { bb.acc().clamp(r + mom / vol) } else { r };
     OverlapVolume { volume: vol.max(0.0), centroid }
 }
 
@@ -595,7 +738,7 @@ pub(super) fn contact_impl<const WIDE: bool>(
     tol_m: f64,
 ) -> Option<Option<(Penetration, OverlapVolume)>> {
     let p = TetPair::new(a, b)?;
-    Some(sat::<WIDE>(&p, eps_m, hint).map(|pen| (pen, overlap(&p, tol_m))))
+    Some(sat::<WIDE>(&p, eps_m, hint).map(|pen| (pen, overlap::<WIDE>(&p, tol_m))))
 }
 
 /// The SAT of [`super::penetration_cached`] after its hint test, for two tetrahedra (`None` for
