@@ -417,7 +417,12 @@ const CAP: usize = 8;
 /// [`super::clip_into`] on fixed-size polygons: clip `src[..len]` (signed distances `dist`) by
 /// dist ≤ 0 into `dst`; returns the new length (the same cyclic polygon, point for point).
 #[inline(always)]
-fn clip8<const WIDE: bool>(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
+fn clip8<const WIDE: bool>(
+    src: &[Point3<f64>; CAP],
+    dist: &[f64; CAP],
+    len: usize,
+    dst: &mut [Point3<f64>; CAP],
+) -> usize {
     // the common lengths unrolled (the same loop with a constant bound)
     match len {
         3 => clip_len::<WIDE>(src, dist, 3, dst),
@@ -468,7 +473,12 @@ fn clip_len<const WIDE: bool>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn clip_len_avx2(src: &[Point3<f64>; CAP], dist: &[f64; CAP], len: usize, dst: &mut [Point3<f64>; CAP]) -> usize {
+unsafe fn clip_len_avx2(
+    src: &[Point3<f64>; CAP],
+    dist: &[f64; CAP],
+    len: usize,
+    dst: &mut [Point3<f64>; CAP],
+) -> usize {
     use std::arch::x86_64::*;
     let mask = _mm256_set_epi64x(0, -1, -1, -1);
     let (mut pp, mut pd) = (_mm256_maskload_pd(src[len - 1].coords.as_ptr(), mask), dist[len - 1]);
