@@ -289,16 +289,27 @@ unsafe fn lanes(a: D) -> [f64; 4] {
     _mm256_storeu_pd(out.as_mut_ptr(), a);
     out
 }
-/// One f64 field at byte offset `off` from `base` plus each lane's byte index.
+/// The four lanes' records: `base` plus each lane's index times the record size in bytes.
+type Rows = [*const u8; 4];
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn gather(base: *const u8, off: usize, idx: __m256i) -> D {
-    _mm256_i64gather_pd::<1>(base.add(off) as *const f64, idx)
+unsafe fn rows(base: *const u8, idx: &[u32; 4], size: usize) -> Rows {
+    [0, 1, 2, 3].map(|l| base.add(idx[l] as usize * size))
+}
+/// One f64 field at byte offset `off` of each lane's record, by four scalar loads: the same
+/// values as `vgatherqpd`, which AMD's Zen cores run as microcode; on this project's AMD EPYC VM
+/// the kernel (36 such loads per group of four bonds) took ≈ 8% less of the step this way, for
+/// 2% more instructions (docs/bench/sim-nogather.md).
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn gather(r: &Rows, off: usize) -> D {
+    let f = |l: usize| *(r[l].add(off) as *const f64);
+    _mm256_set_pd(f(3), f(2), f(1), f(0))
 }
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn gather3(base: *const u8, off: usize, idx: __m256i) -> V3 {
-    V3 { x: gather(base, off, idx), y: gather(base, off + 8, idx), z: gather(base, off + 16, idx) }
+unsafe fn gather3(r: &Rows, off: usize) -> V3 {
+    V3 { x: gather(r, off), y: gather(r, off + 8), z: gather(r, off + 16) }
 }
 
 #[inline]
@@ -591,18 +602,6 @@ unsafe fn ld(v: &L) -> D {
 unsafe fn ld3(v: &[L; 3]) -> V3 {
     V3 { x: ld(&v[0]), y: ld(&v[1]), z: ld(&v[2]) }
 }
-/// Four u32 (body indices) as four i64 lanes.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn ld_u32(v: &[u32; 4]) -> __m256i {
-    _mm256_cvtepu32_epi64(_mm_loadu_si128(v.as_ptr() as *const __m128i))
-}
-/// Index lanes times a record size: byte offsets for the gathers (32 × 32 → 64-bit products).
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn times(idx: __m256i, size: usize) -> __m256i {
-    _mm256_mul_epu32(idx, _mm256_set1_epi64x(size as i64))
-}
 #[inline]
 #[target_feature(enable = "avx2")]
 unsafe fn put(v: &mut L, x: D) {
@@ -663,11 +662,11 @@ macro_rules! kernel {
             let ju = [g.ju[0] as usize, g.ju[1] as usize, g.ju[2] as usize, g.ju[3] as usize];
             let valid = g.valid as usize;
             let body = p.bodies.as_ptr() as *const u8;
-            let (ia, ib) = (ld_u32(&g.ia), ld_u32(&g.ib));
-            let (xa_i, xb_i) = (times(ia, std::mem::size_of::<Body>()), times(ib, std::mem::size_of::<Body>()));
+            let size = std::mem::size_of::<Body>();
+            let (xa_i, xb_i) = (rows(body, &g.ia, size), rows(body, &g.ib, size));
             let rbase = p.rotm.as_ptr() as *const u8;
             let m3 = std::mem::size_of::<Matrix3<f64>>();
-            let (ra_i, rb_i) = (times(ia, m3), times(ib, m3));
+            let (ra_i, rb_i) = (rows(rbase, &g.ia, m3), rows(rbase, &g.ib, m3));
             let last = valid - 1;
             let orec = [
                 out as *mut u8,
@@ -676,8 +675,8 @@ macro_rules! kernel {
                 out.add(3.min(last)) as *mut u8,
             ];
             // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes
-            let mat = |idx: __m256i| {
-                let e = |i: usize, j: usize| gather(rbase, (3 * j + i) * 8, idx);
+            let mat = |r: &Rows| {
+                let e = |i: usize, j: usize| gather(r, (3 * j + i) * 8);
                 [[e(0, 0), e(0, 1), e(0, 2)], [e(1, 0), e(1, 1), e(1, 2)], [e(2, 0), e(2, 1), e(2, 2)]]
             };
             let zero = _mm256_setzero_pd();
@@ -685,11 +684,11 @@ macro_rules! kernel {
             let half = splat(0.5);
 
             // ---- geometry (Bond::current_geometry_rm) ----
-            let xa = gather3(body, BODY_X, xa_i);
-            let xb = gather3(body, BODY_X, xb_i);
+            let xa = gather3(&xa_i, BODY_X);
+            let xb = gather3(&xb_i, BODY_X);
             let (n, point) = {
-                let ra = mat(ra_i);
-                let rb = mat(rb_i);
+                let ra = mat(&ra_i);
+                let rb = mat(&rb_i);
                 let pa = vadd(matvec(&ra, ld3(&g.pia)), xa);
                 let pb = vadd(matvec(&rb, ld3(&g.pib)), xb);
                 let s = vadd(matvec(&ra, ld3(&g.nia)), matvec(&rb, ld3(&g.nib)));
@@ -701,10 +700,10 @@ macro_rules! kernel {
             let rb_arm = vsub(point, xb);
             let dt = splat(p.dt_s);
             let (du, dth, phi) = {
-                let va = gather3(body, BODY_V, xa_i);
-                let vb = gather3(body, BODY_V, xb_i);
-                let wa = gather3(body, BODY_W, xa_i);
-                let wb = gather3(body, BODY_W, xb_i);
+                let va = gather3(&xa_i, BODY_V);
+                let vb = gather3(&xb_i, BODY_V);
+                let wa = gather3(&xa_i, BODY_W);
+                let wb = gather3(&xb_i, BODY_W);
                 let ua = vadd(va, cross(wa, ra_arm));
                 let ub = vadd(vb, cross(wb, rb_arm));
                 (vscale(vsub(ub, ua), dt), vscale(vsub(wb, wa), dt), mul(mul(half, dot(vadd(wa, wb), n)), dt))
