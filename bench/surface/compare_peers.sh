@@ -4,6 +4,8 @@
 # trimesh check of our STL. Peers go into a throwaway venv (bench/.venv, gitignored).
 #
 # Usage: bench/surface/compare_peers.sh [N=256] [GRAINS=60]   (run from the repository root)
+# Env: REPS (repetitions of every tool, ours included, default 5): each is timed by its fastest
+# and its median run.
 # Output: bench/out/surface/peers.json (and the table printed); numbers go to docs/bench/surface.md.
 set -euo pipefail
 N=${1:-256}
@@ -15,18 +17,23 @@ VENV="$ROOT/bench/.venv"
 if [ ! -x "$VENV/bin/python" ]; then python3 -m venv "$VENV"; fi
 "$VENV/bin/python" -c "import vtk, skimage, trimesh, scipy" 2>/dev/null || "$VENV/bin/pip" install -q vtk scikit-image trimesh numpy scipy
 cd "$ROOT"
-# Ours: median and fastest of 5 runs; each peer: fastest of 3 (the fastest runs are the least
-# disturbed by other load; the ratios below compare fastest with fastest).
-BBM_REPS=5 cargo run --release -q -p bbm-surface --example pack -- "$N" "$GRAINS" "$OUT/labels.raw" "$OUT/grain.stl" > "$OUT/ours.jsonl"
+REPS=${REPS:-5}
+# Every tool the same REPS runs; the fastest runs are the least disturbed by other load, so the
+# ratios compare fastest with fastest, and medians with medians beside them.
+BBM_REPS=$REPS cargo run --release -q -p bbm-surface --example pack -- "$N" "$GRAINS" "$OUT/labels.raw" "$OUT/grain.stl" > "$OUT/ours.jsonl"
 cat "$OUT/ours.jsonl"
-"$VENV/bin/python" "$ROOT/bench/surface/peers.py" "$OUT/labels.raw" "$N" "$OUT/grain.stl" "$OUT/ours.jsonl" | tee "$OUT/peers.json"
+"$VENV/bin/python" "$ROOT/bench/surface/peers.py" "$OUT/labels.raw" "$N" "$OUT/grain.stl" "$OUT/ours.jsonl" "$REPS" | tee "$OUT/peers.json"
 "$VENV/bin/python" - "$OUT/peers.json" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
 b = d["bbm_surface"]
 ours = b["fastest_triangles_per_s"]
+med = b["triangles"] / b["seconds"]
 print(f"bbm-surface: {ours:.3g} tri/s, fastest {b['fastest_seconds']:.3f} s (median {b['seconds']:.3f} s) of {b['repetitions']}")
 for k in ("vtk_discrete_flying_edges_3d", "vtk_surface_nets_3d", "skimage_marching_cubes"):
-    print(f"{k}: {d[k]['triangles_per_s']:.3g} tri/s, fastest {d[k]['seconds']:.2f} s; bbm-surface is {ours / d[k]['triangles_per_s']:.1f}x")
+    p = d[k]
+    print(f"{k}: {p['triangles_per_s']:.3g} tri/s, fastest {p['seconds']:.2f} s (median {p['median_seconds']:.2f} s); "
+          f"bbm-surface is {ours / p['triangles_per_s']:.1f}x fastest to fastest, "
+          f"{med / (p['triangles'] / p['median_seconds']):.1f}x median to median")
 PY
 git -C "$ROOT" rev-parse HEAD > "$OUT/commit.txt"

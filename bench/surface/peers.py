@@ -1,27 +1,31 @@
 """Peer surface extractors on the same label volume as bbm-surface (see compare_peers.sh).
 
-Usage: peers.py LABELS.raw N STL_OUT OURS_JSON [REPS=3]
+Usage: peers.py LABELS.raw N STL_OUT OURS_JSON [REPS=5]
 Prints one JSON object: per tool, seconds (fastest of REPS runs: the least disturbed by other
-load on a shared machine), triangles, triangles/s, open grains.
+load on a shared machine), median_seconds, triangles, triangles/s, open grains. compare_peers.sh
+gives every tool, ours included, the same REPS.
 """
 import json, sys, time
 import numpy as np
 
 raw, n, stl, ours_json = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
-REPS = int(sys.argv[5]) if len(sys.argv) > 5 else 3
+REPS = int(sys.argv[5]) if len(sys.argv) > 5 else 5
 labels = np.fromfile(raw, dtype="<u4").reshape(n, n, n)  # (z, y, x)
 ids = np.unique(labels)
 ids = ids[ids != 0]
 out = {"n": n, "grains": int(len(ids))}
 
+MEDIANS = {}
+
 def timed(f, reps=REPS):
-    best = None
+    """(result, fastest seconds) of `reps` runs; the median goes to MEDIANS[f.__name__]."""
+    times = []
     for _ in range(reps):
         t = time.perf_counter()
         r = f()
-        dt = time.perf_counter() - t
-        best = dt if best is None else min(best, dt)
-    return r, best
+        times.append(time.perf_counter() - t)
+    MEDIANS[f.__name__] = float(np.median(times))
+    return r, min(times)
 
 # scikit-image: marching_cubes per label on its padded crop (the fair way to use it per label).
 import skimage
@@ -46,7 +50,8 @@ for f in faces:  # untimed: grains with an edge not in exactly two triangles
     e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
     _, c = np.unique(e, axis=0, return_counts=True)
     open_ += int(np.any(c != 2))
-out["skimage_marching_cubes"] = {"version": skimage.__version__, "seconds": dt, "triangles": tris,
+out["skimage_marching_cubes"] = {"version": skimage.__version__, "seconds": dt,
+                                 "median_seconds": MEDIANS["skimage_all"], "repetitions": REPS, "triangles": tris,
                                  "triangles_per_s": tris / dt, "non_manifold_or_open_grains": open_}
 
 import vtk
@@ -71,7 +76,8 @@ def dfe():
     return vtk_run(a)
 
 t, dt = timed(dfe)
-out["vtk_discrete_flying_edges_3d"] = {"version": vtk.vtkVersion.GetVTKVersion(), "seconds": dt, "triangles": t,
+out["vtk_discrete_flying_edges_3d"] = {"version": vtk.vtkVersion.GetVTKVersion(), "seconds": dt,
+                                       "median_seconds": MEDIANS["dfe"], "triangles": t,
                                        "triangles_per_s": t / dt,
                                        "threads": vtk.vtkMultiThreader.GetGlobalDefaultNumberOfThreads()}
 
@@ -82,7 +88,7 @@ def sn():
     return vtk_run(a)
 
 t, dt = timed(sn)
-out["vtk_surface_nets_3d"] = {"seconds": dt, "triangles": t, "triangles_per_s": t / dt}
+out["vtk_surface_nets_3d"] = {"seconds": dt, "median_seconds": MEDIANS["sn"], "triangles": t, "triangles_per_s": t / dt}
 
 # Our STL opens in trimesh, closed, with the volume we reported.
 import trimesh
