@@ -277,6 +277,31 @@ fn surface_target_um(args: &Args, grain_volume_um3: f64) -> f64 {
     }
 }
 
+/// `--edge-um` against each grain's size (equivalent diameter from its surface's volume) and voxel.
+fn check_edge_fits(args: &Args, grains: &[Grain]) -> Result<()> {
+    for g in grains {
+        let v = g.mesh.signed_volume();
+        let d = (6.0 * v / std::f64::consts::PI).cbrt();
+        if args.blocks.is_none() && args.edge_um > d {
+            bail!(
+                "grain {}: --edge-um {} is larger than the grain (equivalent diameter {d:.1} µm); use a smaller edge",
+                g.label,
+                args.edge_um
+            );
+        }
+        if let Some(vx) = g.voxel_um {
+            if args.blocks.is_none() && args.edge_um < 2.0 * vx {
+                bail!(
+                    "--edge-um {} is smaller than two voxels ({:.2} µm): the surface cannot carry blocks that small",
+                    args.edge_um,
+                    2.0 * vx
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 fn run(args: Args) -> Result<()> {
     let t0 = Instant::now();
     if !(args.edge_um > 0.0 && args.edge_um.is_finite()) {
@@ -295,6 +320,9 @@ fn run(args: Args) -> Result<()> {
         bail!("--blocks must be at least 1");
     }
     let mut grains = read_grains(&args)?;
+    // before the remeshing (seconds on a real CT volume): its volume is held within 0.5%, and
+    // an equal-volume sphere keeps it
+    check_edge_fits(&args, &grains)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build().context("thread pool")?;
     // Surfaces from voxels are far finer than the blocks: remesh them isotropically to the block
     // scale first (issue 4), or the mesher fills every staircase triangle with its own sliver-prone
@@ -319,26 +347,6 @@ fn run(args: Args) -> Result<()> {
         for g in grains.iter_mut() {
             let target = surface_target_um(&args, g.mesh.signed_volume());
             g.mesh = equal_volume_sphere(&g.mesh, target).with_context(|| format!("grain {}", g.label))?;
-        }
-    }
-    for g in &grains {
-        let v = g.mesh.signed_volume();
-        let d = (6.0 * v / std::f64::consts::PI).cbrt();
-        if args.blocks.is_none() && args.edge_um > d {
-            bail!(
-                "grain {}: --edge-um {} is larger than the grain (equivalent diameter {d:.1} µm); use a smaller edge",
-                g.label,
-                args.edge_um
-            );
-        }
-        if let Some(vx) = g.voxel_um {
-            if args.blocks.is_none() && args.edge_um < 2.0 * vx {
-                bail!(
-                    "--edge-um {} is smaller than two voxels ({:.2} µm): the surface cannot carry blocks that small",
-                    args.edge_um,
-                    2.0 * vx
-                );
-            }
         }
     }
     let sizing = match args.blocks {
