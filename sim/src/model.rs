@@ -2101,6 +2101,78 @@ impl Model {
         // one rayon item per run of INTEGRATE_RUN bodies (16 groups), not per group: the
         // producer's split and the zipped iterator's step are paid once per run (the gather's runs,
         // docs/bench/sim-bodysoa.md); the OR and the minimum index are order-free
+        // one group of four bodies (index gi): whether a box left its inflated box, and the first
+        // body too fast for the watchdog (usize::MAX: none)
+        let group = |gi: usize,
+                     bs: &mut [Body],
+                     es: &mut [[f64; 5]],
+                     ps: &mut [PosedBuf],
+                     ts: &mut [Aabb],
+                     rms: &mut [Matrix3<f64>],
+                     frs: &mut [bool],
+                     brs: &mut [BoxRef],
+                     nears: &mut [u8]|
+         -> (bool, usize) {
+            // per body: its new ω and rotation matrix are already set (by the lane kernel)
+            let mut pre = [false; 4];
+            let mut flags = crate::integrate::LaneFlags { near: [0; 4], fast: 0 };
+            let lanes = simd && bs.len() == 4 && bs.iter().all(|b| b.fix == Fix::Free);
+            if let (true, Ok(b4), Ok(e4), Ok(r4)) = (
+                lanes,
+                <&mut [Body; 4]>::try_from(&mut *bs),
+                <&mut [[f64; 5]; 4]>::try_from(&mut *es),
+                <&mut [Matrix3<f64>; 4]>::try_from(&mut *rms),
+            ) {
+                let r = |l: usize| ctx.shapes[4 * gi + l].bounding_radius_m;
+                let tests = crate::integrate::LaneTests { planes: &lane_planes, radius_m: [r(0), r(1), r(2), r(3)] };
+                flags = crate::integrate::kick_drift_free4(b4, e4, r4, dt, h, alpha, &g, &tests);
+                pre = [true; 4];
+            } else {
+                for (b, e) in bs.iter_mut().zip(es.iter_mut()) {
+                    integrate_body(b, e, dt, h, alpha, g);
+                }
+            }
+            let mut out = (false, usize::MAX);
+            for (l, ((((((b, p), t), rm), fr), br), near)) in
+                bs.iter_mut().zip(ps).zip(ts).zip(rms).zip(frs).zip(brs).zip(nears).enumerate()
+            {
+                let i = 4 * gi + l;
+                // the walls this block's sphere reaches (for the next wall pass)
+                let (x, r) = (b.position(), ctx.shapes[i].bounding_radius_m);
+                let fast = if pre[l] {
+                    // the lane kernel tested the plates and the speed
+                    let mut m = flags.near[l];
+                    for &k in &other_walls {
+                        if !ctx.walls[k].is_far(&x, r) {
+                            m |= 1 << k;
+                        }
+                    }
+                    *near = m;
+                    flags.fast & (1 << l) != 0
+                } else {
+                    let mut m = 0u8;
+                    for (k, (w, pl)) in ctx.walls.iter().zip(&planes).enumerate() {
+                        // a plate's `is_far` with its plane at hand (the same arithmetic)
+                        let far = match pl {
+                            Some((p, n)) => n.dot(&(x - p)) > r,
+                            None => w.is_far(&x, r),
+                        };
+                        if !far {
+                            m |= 1 << k;
+                        }
+                    }
+                    *near = m;
+                    // the watchdog's velocity test, here where the new velocity is at hand
+                    let lim = 0.2 * r;
+                    b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim
+                };
+                out.0 |= ctx.body(i, b, p, t, rm, fr, br, pre[l]);
+                if fast && out.1 == usize::MAX {
+                    out.1 = i;
+                }
+            }
+            out
+        };
         const INTEGRATE_RUN: usize = 64;
         let any_out = self.pool.install(|| {
             self.bodies
@@ -2114,9 +2186,7 @@ impl Model {
                 .zip(self.wall_near.par_chunks_mut(INTEGRATE_RUN))
                 .enumerate()
                 .map(|(ri, (((((((bs, es), ps), ts), rms), frs), brs), nears))| {
-                    let mut run_out = (false, usize::MAX);
-                    for (gr, (((((((bs, es), ps), ts), rms), frs), brs), nears)) in bs
-                        .chunks_mut(4)
+                    bs.chunks_mut(4)
                         .zip(es.chunks_mut(4))
                         .zip(ps.chunks_mut(4))
                         .zip(ts.chunks_mut(4))
@@ -2125,72 +2195,10 @@ impl Model {
                         .zip(brs.chunks_mut(4))
                         .zip(nears.chunks_mut(4))
                         .enumerate()
-                    {
-                        let gi = ri * (INTEGRATE_RUN / 4) + gr;
-                        // per body: its new ω and rotation matrix are already set (by the lane kernel)
-                        let mut pre = [false; 4];
-                        let mut flags = crate::integrate::LaneFlags { near: [0; 4], fast: 0 };
-                        let lanes = simd && bs.len() == 4 && bs.iter().all(|b| b.fix == Fix::Free);
-                        if let (true, Ok(b4), Ok(e4), Ok(r4)) = (
-                            lanes,
-                            <&mut [Body; 4]>::try_from(&mut *bs),
-                            <&mut [[f64; 5]; 4]>::try_from(&mut *es),
-                            <&mut [Matrix3<f64>; 4]>::try_from(&mut *rms),
-                        ) {
-                            let r = |l: usize| ctx.shapes[4 * gi + l].bounding_radius_m;
-                            let tests = crate::integrate::LaneTests {
-                                planes: &lane_planes,
-                                radius_m: [r(0), r(1), r(2), r(3)],
-                            };
-                            flags = crate::integrate::kick_drift_free4(b4, e4, r4, dt, h, alpha, &g, &tests);
-                            pre = [true; 4];
-                        } else {
-                            for (b, e) in bs.iter_mut().zip(es.iter_mut()) {
-                                integrate_body(b, e, dt, h, alpha, g);
-                            }
-                        }
-                        let mut out = (false, usize::MAX);
-                        for (l, ((((((b, p), t), rm), fr), br), near)) in
-                            bs.iter_mut().zip(ps).zip(ts).zip(rms).zip(frs).zip(brs).zip(nears).enumerate()
-                        {
-                            let i = 4 * gi + l;
-                            // the walls this block's sphere reaches (for the next wall pass)
-                            let (x, r) = (b.position(), ctx.shapes[i].bounding_radius_m);
-                            let fast = if pre[l] {
-                                // the lane kernel tested the plates and the speed
-                                let mut m = flags.near[l];
-                                for &k in &other_walls {
-                                    if !ctx.walls[k].is_far(&x, r) {
-                                        m |= 1 << k;
-                                    }
-                                }
-                                *near = m;
-                                flags.fast & (1 << l) != 0
-                            } else {
-                                let mut m = 0u8;
-                                for (k, (w, pl)) in ctx.walls.iter().zip(&planes).enumerate() {
-                                    // a plate's `is_far` with its plane at hand (the same arithmetic)
-                                    let far = match pl {
-                                        Some((p, n)) => n.dot(&(x - p)) > r,
-                                        None => w.is_far(&x, r),
-                                    };
-                                    if !far {
-                                        m |= 1 << k;
-                                    }
-                                }
-                                *near = m;
-                                // the watchdog's velocity test, here where the new velocity is at hand
-                                let lim = 0.2 * r;
-                                b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim
-                            };
-                            out.0 |= ctx.body(i, b, p, t, rm, fr, br, pre[l]);
-                            if fast && out.1 == usize::MAX {
-                                out.1 = i;
-                            }
-                        }
-                        run_out = (run_out.0 || out.0, run_out.1.min(out.1));
-                    }
-                    run_out
+                        .map(|(gr, (((((((bs, es), ps), ts), rms), frs), brs), nears))| {
+                            group(ri * (INTEGRATE_RUN / 4) + gr, bs, es, ps, ts, rms, frs, brs, nears)
+                        })
+                        .fold((false, usize::MAX), |x, y| (x.0 || y.0, x.1.min(y.1)))
                 })
                 .reduce(|| (false, usize::MAX), |x, y| (x.0 || y.0, x.1.min(y.1)))
         });
