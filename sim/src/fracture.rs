@@ -345,8 +345,19 @@ pub fn least_squares_line(xs: &[f64], ys: &[f64]) -> Option<LineFit> {
 /// mostly slides, so net work stops following new area.
 pub const MIN_BREAKAGE_FIT_R_SQUARED: f64 = 0.5;
 
-/// Why a breakage-energy fit does not stand for a breakage energy, if it does not.
+/// Why a breakage-energy fit does not stand for a breakage energy, if it does not: a slope that
+/// is not positive (net work falling while new surface grows: slip outpacing the plates' work,
+/// seen on the unscaled cube stopped just after its peak, −3,257 N/m with R² 0.95), or one that
+/// explains too little of the samples.
 pub fn breakage_fit_warning(fit: &LineFit) -> Option<String> {
+    if fit.slope.is_nan() || fit.slope <= 0.0 {
+        return Some(format!(
+            "breakage energy {:.4} N/m is not meaningful: net work does not grow with new surface (slope ≤ 0, R² = {:.4}, \
+             {} samples); after fracture starts this run's slip dissipation outpaces the boundary work (see slip_fraction), \
+             so load on until more bonds break, or read the net work against new area in history.csv",
+            fit.slope, fit.r_squared, fit.samples
+        ));
+    }
     (fit.r_squared < MIN_BREAKAGE_FIT_R_SQUARED).then(|| {
         format!(
             "breakage energy {:.4} N/m is not meaningful: net work follows new surface with R² = {:.4} (< {}) over {} samples; \
@@ -946,5 +957,20 @@ mod tests {
         assert!(w.contains("not meaningful") && w.contains("R²"), "{w}");
         let line: Vec<f64> = xs.iter().map(|x| 300.0 * x + 1e-3).collect();
         assert_eq!(breakage_fit_warning(&least_squares_line(&xs, &line).unwrap()), None);
+    }
+
+    #[test]
+    fn negative_breakage_energy_with_a_good_fit_is_flagged() {
+        // net work falling along a clean line while new surface grows (the unscaled cube stopped
+        // just after its peak: −3,257 N/m at R² 0.95 went out unflagged)
+        let xs: Vec<f64> = (1..=20).map(|i| i as f64 * 1e-7).collect();
+        let falling: Vec<f64> = xs.iter().map(|x| 1e-3 - 3000.0 * x).collect();
+        let fit = least_squares_line(&xs, &falling).unwrap();
+        assert!(fit.r_squared > 0.99 && fit.slope < 0.0, "{fit:?}");
+        let w = breakage_fit_warning(&fit).expect("flagged");
+        assert!(w.contains("not meaningful") && w.contains("slope ≤ 0"), "{w}");
+        // flat: zero slope is no breakage energy either
+        let flat = vec![1e-3; xs.len()];
+        assert!(breakage_fit_warning(&least_squares_line(&xs, &flat).unwrap()).is_some());
     }
 }
