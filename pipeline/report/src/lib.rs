@@ -128,13 +128,16 @@ fn num(v: &Option<Value>, keys: &[&str]) -> Option<f64> {
 }
 
 /// The breakage energy, marked when bbm-simulate flagged its fit (`breakage_energy_warning`:
-/// R² too low for the slope to mean a breakage energy).
+/// a slope ≤ 0, or R² too low for the slope to mean a breakage energy), with the reason.
 fn breakage_energy(summary: &Option<Value>) -> Option<String> {
-    let be = fmt(num(summary, &["breakage_energy_n_per_m"]), 2)?;
+    let value = num(summary, &["breakage_energy_n_per_m"]);
+    let be = fmt(value, 2)?;
     let flagged = summary.as_ref().and_then(|v| find_key(v, "breakage_energy_warning")).is_some_and(Value::is_string);
-    Some(match (flagged, num(summary, &["breakage_energy_fit_r_squared"])) {
-        (true, Some(r2)) => format!("{be} (NOT MEANINGFUL: fit R² {r2:.4})"),
-        (true, None) => format!("{be} (NOT MEANINGFUL)"),
+    let falling = value.is_some_and(|v| v <= 0.0);
+    Some(match (flagged, falling, num(summary, &["breakage_energy_fit_r_squared"])) {
+        (true, true, _) => format!("{be} (NOT MEANINGFUL: net work falls as new surface grows)"),
+        (true, false, Some(r2)) => format!("{be} (NOT MEANINGFUL: fit R² {r2:.4})"),
+        (true, false, None) => format!("{be} (NOT MEANINGFUL)"),
         _ => be,
     })
 }
@@ -308,6 +311,13 @@ mod tests {
         let bad = Some(serde_json::json!({"fracture": {"breakage_energy_n_per_m": 24.69,
             "breakage_energy_fit_r_squared": 0.00086, "breakage_energy_warning": "not meaningful"}}));
         assert_eq!(breakage_energy(&bad).as_deref(), Some("24.69 (NOT MEANINGFUL: fit R² 0.0009)"));
+        // a good fit of a falling line: the reason is the sign, not the R²
+        let falling = Some(serde_json::json!({"fracture": {"breakage_energy_n_per_m": -3256.59,
+            "breakage_energy_fit_r_squared": 0.947, "breakage_energy_warning": "not meaningful: slope ≤ 0"}}));
+        assert_eq!(
+            breakage_energy(&falling).as_deref(),
+            Some("-3256.59 (NOT MEANINGFUL: net work falls as new surface grows)")
+        );
     }
 
     #[test]
