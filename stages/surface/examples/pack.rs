@@ -2,7 +2,8 @@
 //! surfaces of all of it, timed; optionally the labels as raw u32 for the peer script.
 //!
 //! `cargo run --release -p bbm-surface --example pack -- [n=256] [grains=60] [raw_out] [stl_out]`
-//! prints one JSON line: grains, triangles, seconds, triangles per second, closed grains.
+//! prints one JSON line: grains, triangles, seconds, triangles per second, closed grains
+//! (`BBM_LABELS_TIF=labels.tif`: that volume instead of the generated pack).
 use bbm_surface::{grain_surfaces, io, SurfaceOptions};
 use bbm_volume::{Spacing, Volume};
 use ndarray::Array3;
@@ -51,7 +52,15 @@ fn main() {
     let grains: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(60);
     // BBM_LABELS_RAW: read the labels (n³ little-endian u32, as written below) instead of
     // generating them, so that an instruction count of this run is mostly `grain_surfaces`.
+    // BBM_LABELS_TIF: a label volume from the pipeline (bbm-phantom's truth.tif, bbm-segment's
+    // labels.tif) instead of the generated pack: any shape; `n` and `grains` are then ignored.
+    let tif = std::env::var("BBM_LABELS_TIF").ok().filter(|p| !p.is_empty());
     let v = match std::env::var("BBM_LABELS_RAW") {
+        _ if tif.is_some() => {
+            let p = tif.as_deref().expect("checked");
+            let vol = bbm_volume::read_volume(std::path::Path::new(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
+            vol.to_labels_u32().unwrap_or_else(|e| panic!("{p}: not a label volume: {e}"))
+        }
         Ok(p) => {
             let bytes = std::fs::read(&p).expect("raw labels");
             assert_eq!(bytes.len(), 4 * n * n * n, "{p} is not {n}³ u32 labels");
@@ -81,6 +90,9 @@ fn main() {
     // least disturbed by other load on a shared machine).
     let reps: usize = std::env::var("BBM_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
     for _ in 0..reps.max(1) {
+        // The last repetition's surfaces are freed before the clock starts (peers.py does the
+        // same for the peers): only the making of the surfaces is timed.
+        drop(std::mem::take(&mut out));
         let t = Instant::now();
         out = grain_surfaces(&v, None, &opts).unwrap();
         times.push(t.elapsed().as_secs_f64());
@@ -154,8 +166,9 @@ fn main() {
             g.label, g.enclosed_volume_um3, g.triangles
         );
     }
+    let [sz, sy, sx] = v.shape_zyx();
     println!(
-        "{{\"tool\": \"bbm-surface\", \"n\": {n}, \"grains\": {}, \"triangles\": {tris}, \"seconds\": {secs:.4}, \
+        "{{\"tool\": \"bbm-surface\", \"n\": {n}, \"shape_zyx\": [{sz}, {sy}, {sx}], \"grains\": {}, \"triangles\": {tris}, \"seconds\": {secs:.4}, \
          \"triangles_per_s\": {:.0}, \"fastest_seconds\": {:.4}, \"fastest_triangles_per_s\": {:.0}, \
          \"repetitions\": {}, \"closed_manifold\": {closed}, \"threads\": {}}}",
         ok.len(),

@@ -502,26 +502,13 @@ fn surface_in_box_impl(
     // Per-thread buffers, reused across grains (fresh arrays cost page faults per grain).
     let mut sc = SCRATCH.with(|c| c.take());
     let replicate = !opts.close_border && touches_border;
-    if runs.is_some() && !replicate && kernel.len() > 1 {
-        // The crop from runs below writes each row's grain range, and the smoothing reads
-        // only those ranges: the rest of the buffer may keep the last grain's values. The
-        // buffer never shrinks, so it is zeroed only where it grows past the largest grain
-        // the thread has made (not once per call, nor whenever a grain is larger than the last).
-        if sc.a.len() < n {
-            sc.a.resize(n, 0.0);
-        }
-    } else {
-        sc.a.clear();
-        sc.a.resize(n, 0.0);
-    }
     // Each row's x-range holding grain voxels, shared by the cube search and the smoothing.
     let ext = match runs {
         Some(slabs) if !replicate => {
-            // The indicator and the inside flags from the label's runs: each row's range
-            // from its first run's start to its last run's end (zeros between runs), the
-            // rest of the indicator left as it was (never read) and of the flags false.
+            // The inside flags (the indicator the smoothing reads) from the label's runs.
             // The flags are all false on entry (a grain made from runs clears the ones it set
-            // before it returns the buffers; other grains clear them all).
+            // before it returns the buffers; other grains clear them all), so only the runs
+            // are written: no f32 indicator, and nothing between runs.
             if sc.inside.len() < n {
                 sc.inside.resize(n, false);
             }
@@ -546,13 +533,8 @@ fn surface_in_box_impl(
                     let row = (z - b.lo[0] + pad) * dims[1] + (y as usize - b.lo[1] + pad);
                     let d0 = row * dims[2];
                     let (first, end) = (bx(row_runs[0].x0), bx(row_runs[row_runs.len() - 1].x1));
-                    if row_runs.len() > 1 {
-                        sc.a[d0 + first..d0 + end].fill(0.0);
-                    }
                     for r in row_runs {
-                        let (a0, a1) = (d0 + bx(r.x0), d0 + bx(r.x1));
-                        sc.a[a0..a1].fill(1.0);
-                        sc.inside[a0..a1].fill(true);
+                        sc.inside[d0 + bx(r.x0)..d0 + bx(r.x1)].fill(true);
                     }
                     ext[row] = (first, end);
                     sc.single[row] = row_runs.len() == 1;
@@ -561,6 +543,8 @@ fn surface_in_box_impl(
             ext
         }
         _ => {
+            sc.a.clear();
+            sc.a.resize(n, 0.0);
             let mut ind = ndarray::ArrayViewMut3::from_shape((dims[0], dims[1], dims[2]), &mut sc.a[..]).expect("box");
             let src = labels.data.slice(s![b.lo[0]..=b.hi[0], b.lo[1]..=b.hi[1], b.lo[2]..=b.hi[2]]);
             let mut dst = ind.slice_mut(s![pad..dims[0] - pad, pad..dims[1] - pad, pad..dims[2] - pad]);
@@ -579,7 +563,7 @@ fn surface_in_box_impl(
     let mut cubes = std::mem::take(&mut sc.cubes);
     mc::active_cubes_into(&sc.inside[..n], dims, &ext, Some(&sc.single), &mut cubes);
     // The smoothed field in `b`, valid wherever the contour reads it (next to a grain voxel).
-    field::smooth_planes_with_extents(&sc.a[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext);
+    field::smooth_planes_with_extents(&sc.inside[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext);
     let (smooth, inside) = (&sc.b[..n], &sc.inside[..n]);
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
     let o = labels.origin;
