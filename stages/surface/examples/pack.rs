@@ -3,7 +3,8 @@
 //!
 //! `cargo run --release -p bbm-surface --example pack -- [n=256] [grains=60] [raw_out] [stl_out]`
 //! prints one JSON line: grains, triangles, seconds, triangles per second, closed grains
-//! (`BBM_LABELS_TIF=labels.tif`: that volume instead of the generated pack).
+//! (`BBM_LABELS_TIF=labels.tif`: that volume instead of the generated pack; `BBM_AB_SHARE=1`:
+//! repetitions alternate without and with `SurfaceOptions::share_grains`, an A/B in one process).
 use bbm_surface::{grain_surfaces, io, SurfaceOptions};
 use bbm_volume::{Spacing, Volume};
 use ndarray::Array3;
@@ -89,13 +90,23 @@ fn main() {
     // BBM_REPS repetitions (default 3): the median is reported, the fastest on stderr (the
     // least disturbed by other load on a shared machine).
     let reps: usize = std::env::var("BBM_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
-    for _ in 0..reps.max(1) {
+    // BBM_AB_SHARE: repetitions alternate without and with grains shared by idle threads
+    // (SurfaceOptions::share_grains), and the fastest of each is printed.
+    let ab = std::env::var("BBM_AB_SHARE").is_ok();
+    let mut ab_times = [f64::INFINITY; 2];
+    for rep in 0..reps.max(1) {
         // The last repetition's surfaces are freed before the clock starts (peers.py does the
         // same for the peers): only the making of the surfaces is timed.
         drop(std::mem::take(&mut out));
+        let o = if ab { SurfaceOptions { share_grains: rep % 2 == 1, ..opts } } else { opts };
         let t = Instant::now();
-        out = grain_surfaces(&v, None, &opts).unwrap();
-        times.push(t.elapsed().as_secs_f64());
+        out = grain_surfaces(&v, None, &o).unwrap();
+        let dt = t.elapsed().as_secs_f64();
+        times.push(dt);
+        ab_times[rep % 2] = ab_times[rep % 2].min(dt);
+    }
+    if ab {
+        eprintln!("fastest without / with shared grains: {:.4} / {:.4} s", ab_times[0], ab_times[1]);
     }
     times.sort_by(f64::total_cmp);
     let secs = times[times.len() / 2];

@@ -383,6 +383,7 @@ pub fn smooth_planes_with_extents(
     dims: [usize; 3],
     k: &[f32],
     ext: &[(usize, usize)],
+    chunk_planes: Option<usize>,
 ) {
     let [nz, ny, nx] = dims;
     let (plane, taps) = (ny * nx, k.len());
@@ -394,7 +395,6 @@ pub fn smooth_planes_with_extents(
         out.iter_mut().zip(a).for_each(|(o, &v)| *o = indicator(v));
         return;
     }
-    let k5: Option<&[f32; 5]> = k.try_into().ok();
     let PlaneScratch { planes, ext_x, ext_xy, write_x, write_y, out_range, row_buf } = scratch;
     // Supports: after the x pass (each row widened by r), after the y pass (the hull of the
     // y-neighbours'), after the z pass (`out_range`, the z-neighbours'); and the ranges
@@ -409,8 +409,104 @@ pub fn smooth_planes_with_extents(
     hull_window(ext_xy, write_x, rows, r, false);
     hull_window(ext_xy, out_range, rows, r, true);
     hull_window(out_range, write_y, rows, r, true);
-    let (ext_x, ext_xy, write_x, write_y, out_range) =
-        (&ext_x[..], &ext_xy[..], &write_x[..], &write_y[..], &out_range[..]);
+    let spans = Spans {
+        ext_x: &ext_x[..],
+        ext_xy: &ext_xy[..],
+        write_x: &write_x[..],
+        write_y: &write_y[..],
+        out_range: &out_range[..],
+    };
+    let out = &mut out[..nz * plane];
+    match chunk_planes {
+        Some(chunk) if chunk < nz => {
+            use rayon::prelude::*;
+            out.par_chunks_mut(chunk * plane).enumerate().for_each(|(c, o)| {
+                let (z0, z1) = (c * chunk, ((c + 1) * chunk).min(nz));
+                CHUNK_PLANES.with(|cell| {
+                    let mut bufs = cell.take();
+                    let (planes, row_buf) = (&mut bufs.0, &mut bufs.1);
+                    smooth_z_range_any(a, o, [z0, z1], planes, row_buf, &spans, dims, k, ext);
+                    cell.set(bufs);
+                })
+            });
+        }
+        _ => smooth_z_range(a, out, [0, nz], planes, row_buf, &spans, dims, k, ext),
+    }
+}
+
+/// The row ranges of [`smooth_planes_with_extents`]'s passes, as spans ([`spans_of`]).
+struct Spans<'a> {
+    ext_x: &'a [u32],
+    ext_xy: &'a [u32],
+    write_x: &'a [u32],
+    write_y: &'a [u32],
+    out_range: &'a [u32],
+}
+
+thread_local! {
+    /// A thread's plane and row buffers for the chunks of a split smoothing (its own grain's
+    /// are in use by that grain).
+    static CHUNK_PLANES: std::cell::Cell<(Vec<f32>, Vec<f32>)> = const { std::cell::Cell::new((Vec::new(), Vec::new())) };
+}
+
+/// [`smooth_z_range`], built for AVX2 where the CPU has it (a chunk runs outside the
+/// grain's AVX2 build; the same bits either way: no fused multiply-add).
+#[allow(clippy::too_many_arguments)]
+fn smooth_z_range_any(
+    a: &[bool],
+    out: &mut [f32],
+    zr: [usize; 2],
+    planes: &mut Vec<f32>,
+    row_buf: &mut Vec<f32>,
+    spans: &Spans,
+    dims: [usize; 3],
+    k: &[f32],
+    ext: &[(usize, usize)],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn avx2(
+            a: &[bool],
+            out: &mut [f32],
+            zr: [usize; 2],
+            planes: &mut Vec<f32>,
+            row_buf: &mut Vec<f32>,
+            spans: &Spans,
+            dims: [usize; 3],
+            k: &[f32],
+            ext: &[(usize, usize)],
+        ) {
+            smooth_z_range(a, out, zr, planes, row_buf, spans, dims, k, ext)
+        }
+        // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
+        return unsafe { avx2(a, out, zr, planes, row_buf, spans, dims, k, ext) };
+    }
+    smooth_z_range(a, out, zr, planes, row_buf, spans, dims, k, ext)
+}
+
+/// [`smooth_planes_with_extents`]'s passes for the output planes z0..z1 (into `out`, plane
+/// z0 first): the x and y passes run from plane z0 - r on, so the ring holds every source
+/// plane of each output plane, and each output point is computed as in the whole run.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn smooth_z_range(
+    a: &[bool],
+    out: &mut [f32],
+    [z0, z1]: [usize; 2],
+    planes: &mut Vec<f32>,
+    row_buf: &mut Vec<f32>,
+    spans: &Spans,
+    dims: [usize; 3],
+    k: &[f32],
+    ext: &[(usize, usize)],
+) {
+    let [nz, ny, nx] = dims;
+    let (plane, taps) = (ny * nx, k.len());
+    let r = taps / 2;
+    let k5: Option<&[f32; 5]> = k.try_into().ok();
+    let Spans { ext_x, ext_xy, write_x, write_y, out_range } = *spans;
     // One x-pass plane, then the ring of y-pass planes (plane z in slot z % taps).
     if planes.len() < (taps + 1) * plane {
         planes.resize((taps + 1) * plane, 0.0);
@@ -421,7 +517,7 @@ pub fn smooth_planes_with_extents(
         row_buf.resize(nx + 4 * r, 0.0);
     }
     row_buf[..2 * r].iter_mut().for_each(|v| *v = 0.0);
-    for z in 0..nz + r {
+    for z in z0.saturating_sub(r)..z1 + r {
         if z < nz
             && (z * ny..(z + 1) * ny).any(|i| {
                 let (lo, hi) = range_of(write_y, i);
@@ -491,7 +587,7 @@ pub fn smooth_planes_with_extents(
             }
         }
         // Output plane zo = z - r: its source planes zo - r ..= zo + r = z are all in the ring.
-        let Some(zo) = z.checked_sub(r) else {
+        let Some(zo) = z.checked_sub(r).filter(|&zo| zo >= z0) else {
             continue;
         };
         for y in 0..ny {
@@ -499,7 +595,7 @@ pub fn smooth_planes_with_extents(
             if lo >= hi {
                 continue;
             }
-            let d0 = zo * plane + y * nx;
+            let d0 = (zo - z0) * plane + y * nx;
             let d = &mut out[d0 + lo..d0 + hi];
             let row = |p: usize| &ring[(p % taps) * plane + y * nx + lo..(p % taps) * plane + y * nx + hi];
             match k5 {
@@ -660,7 +756,7 @@ mod tests {
             let (mut out, mut scratch) = (vec![stale; n], PlaneScratch::default());
             scratch.planes = vec![stale; 3];
             let flags: Vec<bool> = a.iter().map(|&v| v != 0.0).collect();
-            smooth_planes_with_extents(&flags, &mut out, &mut scratch, dims, &k, &ext);
+            smooth_planes_with_extents(&flags, &mut out, &mut scratch, dims, &k, &ext, None);
             let at = |z: usize, y: usize, x: usize| (z * ny + y) * nx + x;
             for z in 0..nz {
                 for y in 0..ny {
@@ -682,7 +778,7 @@ mod tests {
     }
 
     #[test]
-    fn fused_tap_passes_read_no_value_outside_the_rows_ranges() {
+    fn fused_and_split_tap_passes_read_no_value_outside_the_rows_ranges() {
         // The crop leaves the flags stale outside each row's range and the ring planes hold
         // the last grain's values: here `true` (a stale grain voxel) everywhere the x pass
         // must not read and NaN in the ring (a read of either would reach the result).
@@ -690,6 +786,7 @@ mod tests {
         // plane-by-plane result equals the whole-box passes bit for bit wherever it writes,
         // and writes every point next to a grain voxel.
         let mut rnd = lcg(11);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         for case in 0..60 {
             let sigma = [0.7, 0.7, 0.7, 1.2, 0.4, 1.6][case % 6];
             let k = gaussian_kernel(sigma);
@@ -734,7 +831,7 @@ mod tests {
             let stale = -7.25f32;
             let (mut out, mut scratch) = (vec![stale; nz * ny * nx], PlaneScratch::default());
             scratch.planes = vec![f32::NAN; (k.len() + 1) * ny * nx];
-            smooth_planes_with_extents(&a, &mut out, &mut scratch, dims, &k, &ext);
+            smooth_planes_with_extents(&a, &mut out, &mut scratch, dims, &k, &ext, None);
             for z in 0..nz {
                 for y in 0..ny {
                     for x in 0..nx {
@@ -747,6 +844,27 @@ mod tests {
                         }
                     }
                 }
+            }
+            // Split into chunks of planes run by two threads (their buffers hold earlier
+            // cases' planes): the same bits, written at the same points.
+            for chunk in [1, 2, 3, nz / 2 + 1, nz - 1] {
+                if chunk == 0 || chunk >= nz {
+                    continue;
+                }
+                let mut split = vec![stale; nz * ny * nx];
+                pool.install(|| {
+                    smooth_planes_with_extents(
+                        &a,
+                        &mut split,
+                        &mut PlaneScratch::default(),
+                        dims,
+                        &k,
+                        &ext,
+                        Some(chunk),
+                    )
+                });
+                let same = split.iter().zip(&out).all(|(s, o)| s.to_bits() == o.to_bits());
+                assert!(same, "case {case}: chunks of {chunk} planes");
             }
         }
     }

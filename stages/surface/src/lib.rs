@@ -78,6 +78,16 @@ pub struct SurfaceOptions {
     pub min_voxels: usize,
     /// Warn (in [`GrainSurface::warnings`]) below this equivalent diameter, voxels.
     pub warn_diameter_vox: f64,
+    /// Let threads that have run out of grains share the smoothing and contour of a grain
+    /// still being made (the last grains of a volume: three grains on two threads leave one
+    /// idle for a third of the run otherwise). Scheduling only: the surfaces have the same bits
+    /// either way (false times one thread per grain).
+    #[serde(default = "share_grains_default")]
+    pub share_grains: bool,
+}
+
+fn share_grains_default() -> bool {
+    true
 }
 
 impl Default for SurfaceOptions {
@@ -90,6 +100,7 @@ impl Default for SurfaceOptions {
             close_border: true,
             min_voxels: 34,
             warn_diameter_vox: 12.0,
+            share_grains: share_grains_default(),
         }
     }
 }
@@ -328,12 +339,12 @@ pub fn grain_surface(labels: &Volume<u32>, label: u32, opts: &SurfaceOptions) ->
             let parts = slab_runs_all(flat, labels.shape_zyx());
             let b = boxes_of(&parts).get(&label).copied().ok_or(SurfaceError::LabelAbsent { label })?;
             let runs = runs_of(&parts).remove(&label);
-            surface_in_box(labels, label, &b, runs.as_deref(), opts)
+            surface_in_box(labels, label, &b, runs.as_deref(), opts, &|| true)
         }
         None => {
             let boxes = label_boxes(labels);
             let b = boxes.get(&label).ok_or(SurfaceError::LabelAbsent { label })?;
-            surface_in_box(labels, label, b, None, opts)
+            surface_in_box(labels, label, b, None, opts, &|| true)
         }
     }
 }
@@ -372,7 +383,7 @@ pub fn grain_surfaces(
         .map(|&i| {
             let l = wanted[i];
             let r = match boxes.get(&l) {
-                Some(b) if l != 0 => surface_in_box(labels, l, b, None, opts),
+                Some(b) if l != 0 => surface_in_box(labels, l, b, None, opts, &|| false),
                 _ => Err(SurfaceError::LabelAbsent { label: l }),
             };
             (i, (l, r))
@@ -414,19 +425,20 @@ fn surface_in_box(
     b: &LabelBox,
     runs: Option<&[(usize, &[Run])]>,
     opts: &SurfaceOptions,
+    split: &dyn Fn() -> bool,
 ) -> Result<GrainSurface, SurfaceError> {
     #[cfg(target_arch = "x86_64")]
     if use_avx512() {
         // SAFETY: the CPU has these AVX-512 subsets (checked by `use_avx512`), the only
         // requirement of the call.
-        return unsafe { surface_in_box_avx512(labels, label, b, runs, opts) };
+        return unsafe { surface_in_box_avx512(labels, label, b, runs, opts, split) };
     }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
-        return unsafe { surface_in_box_avx2(labels, label, b, runs, opts) };
+        return unsafe { surface_in_box_avx2(labels, label, b, runs, opts, split) };
     }
-    surface_in_box_impl(labels, label, b, runs, opts)
+    surface_in_box_impl(labels, label, b, runs, opts, split)
 }
 
 /// Whether to run the AVX-512 build [`surface_in_box_avx512`]: only where
@@ -458,8 +470,9 @@ unsafe fn surface_in_box_avx512(
     b: &LabelBox,
     runs: Option<&[(usize, &[Run])]>,
     opts: &SurfaceOptions,
+    split: &dyn Fn() -> bool,
 ) -> Result<GrainSurface, SurfaceError> {
-    surface_in_box_impl(labels, label, b, runs, opts)
+    surface_in_box_impl(labels, label, b, runs, opts, split)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -470,12 +483,16 @@ unsafe fn surface_in_box_avx2(
     b: &LabelBox,
     runs: Option<&[(usize, &[Run])]>,
     opts: &SurfaceOptions,
+    split: &dyn Fn() -> bool,
 ) -> Result<GrainSurface, SurfaceError> {
-    surface_in_box_impl(labels, label, b, runs, opts)
+    surface_in_box_impl(labels, label, b, runs, opts, split)
 }
 
 /// One grain's surface in its label box `b`; `runs`, where given, are the label's runs
-/// ([`slab_runs`]) and the crop is made from them (else from `labels`).
+/// ([`slab_runs`]) and the crop is made from them (else from `labels`). Where `split` says
+/// so when the smoothing and when the contour starts, that phase runs in one chunk per
+/// thread, which idle threads take over (for a grain that they would otherwise idle beside):
+/// the same bits either way.
 #[inline(always)]
 fn surface_in_box_impl(
     labels: &Volume<u32>,
@@ -483,6 +500,7 @@ fn surface_in_box_impl(
     b: &LabelBox,
     runs: Option<&[(usize, &[Run])]>,
     opts: &SurfaceOptions,
+    split: &dyn Fn() -> bool,
 ) -> Result<GrainSurface, SurfaceError> {
     let sp = labels.spacing;
     let h = sp.voxel_volume_um3().cbrt();
@@ -563,7 +581,12 @@ fn surface_in_box_impl(
     let mut cubes = std::mem::take(&mut sc.cubes);
     mc::active_cubes_into(&sc.inside[..n], dims, &ext, Some(&sc.single), &mut cubes);
     // The smoothed field in `b`, valid wherever the contour reads it (next to a grain voxel).
-    field::smooth_planes_with_extents(&sc.inside[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext);
+    // A grain that `split` allows is smoothed in one chunk of planes per thread, which idle
+    // threads take over (the same bits).
+    let threads = rayon::current_num_threads();
+    let chunk_planes =
+        (threads > 1 && opts.share_grains && dims[0] >= 16 && split()).then(|| dims[0].div_ceil(threads));
+    field::smooth_planes_with_extents(&sc.inside[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext, chunk_planes);
     let (smooth, inside) = (&sc.b[..n], &sc.inside[..n]);
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
     let o = labels.origin;
@@ -598,19 +621,34 @@ fn surface_in_box_impl(
         // Contour once; the secant steps then only move the vertices along their grid edges
         // (mc::reposition), which is what contouring again would do, minus the cube walk.
         let within = |v: f64| (v - voxel_volume).abs() <= opts.volume_tolerance * voxel_volume;
-        let (mut mesh, (mut v, a0), comps) = mc::contour_volume_area_upper_outside(
-            smooth,
-            inside,
-            dims,
-            &cubes,
-            iso as f32,
-            SIGN_MARGIN,
-            spacing_xyz,
-            origin_xyz,
-            // Outside on the upper faces where the crop came from runs (the padding is never
-            // inside); replicated borders may not be.
-            runs.is_some() && !replicate,
-        );
+        // Outside on the upper faces where the crop came from runs (the padding is never
+        // inside); replicated borders may not be.
+        let upper_outside = runs.is_some() && !replicate;
+        let (mut mesh, (mut v, a0), comps) = if upper_outside && threads > 1 && opts.share_grains && split() {
+            // The same bits as the serial walk, in chunks run in parallel.
+            mc::contour_volume_area_split(
+                smooth,
+                dims,
+                &cubes,
+                iso as f32,
+                SIGN_MARGIN,
+                spacing_xyz,
+                origin_xyz,
+                threads,
+            )
+        } else {
+            mc::contour_volume_area_upper_outside(
+                smooth,
+                inside,
+                dims,
+                &cubes,
+                iso as f32,
+                SIGN_MARGIN,
+                spacing_xyz,
+                origin_xyz,
+                upper_outside,
+            )
+        };
         // The vertices' sources are kept only where the first contour misses (rarely, with
         // the predicted iso-value): the same contour again, with them, for the secant steps.
         let src = if within(v) {
@@ -759,7 +797,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     #[test]
-    fn avx2_and_avx512_builds_give_the_same_bits_as_the_portable_one() {
+    fn avx2_avx512_and_split_builds_give_the_same_bits_as_the_portable_one() {
         // Two rough touching blobs and a thin plate: ambiguous faces, several cube cases.
         let data = ndarray::Array3::from_shape_fn((18, 20, 22), |(z, y, x)| {
             let (fz, fy, fx) = (z as f64, y as f64, x as f64);
@@ -778,19 +816,23 @@ mod tests {
         let parts = slab_runs_all(v.data.as_slice().unwrap(), v.shape_zyx());
         let runs = runs_of(&parts);
         for (l, b) in label_boxes(&v) {
-            let portable = surface_in_box_impl(&v, l, &b, Some(&runs[&l]), &opts).unwrap();
+            let portable = surface_in_box_impl(&v, l, &b, Some(&runs[&l]), &opts, &|| false).unwrap();
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU has AVX2 (checked just above).
-                let wide = unsafe { surface_in_box_avx2(&v, l, &b, Some(&runs[&l]), &opts) }.unwrap();
+                let wide = unsafe { surface_in_box_avx2(&v, l, &b, Some(&runs[&l]), &opts, &|| false) }.unwrap();
                 assert_eq!(wide, portable, "label {l}");
             }
             #[cfg(target_arch = "x86_64")]
             if avx512() {
                 // SAFETY: the CPU has these AVX-512 subsets (checked just above).
-                let wider = unsafe { surface_in_box_avx512(&v, l, &b, Some(&runs[&l]), &opts) }.unwrap();
+                let wider = unsafe { surface_in_box_avx512(&v, l, &b, Some(&runs[&l]), &opts, &|| false) }.unwrap();
                 assert_eq!(wider, portable, "label {l}, AVX-512");
             }
+            // Smoothing and contour split into chunks for two threads.
+            let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+            let split = two.install(|| surface_in_box_impl(&v, l, &b, Some(&runs[&l]), &opts, &|| true)).unwrap();
+            assert_eq!(split, portable, "label {l}, smoothing and contour split into chunks");
             assert!(portable.watertight && portable.manifold, "label {l}");
         }
     }

@@ -586,6 +586,18 @@ struct WalkBuffers {
     /// The row walk's first vertex id of each (grid row, axis); never cleared (a stale
     /// entry belongs to a row with no crossed edge of that axis and is never used for one).
     rows: Vec<u32>,
+    /// [`contour_volume_area_split`]'s per-chunk outputs and shared union–find, kept by the
+    /// thread that splits a grain (fresh ones cost page faults per grain).
+    chunks: Vec<ChunkBuffers>,
+    shared_parent: Vec<std::sync::atomic::AtomicU32>,
+}
+
+/// One chunk's triangles, centre points and volume and area terms ([`ChunkSums`]).
+#[derive(Default)]
+struct ChunkBuffers {
+    triangles: Vec<[u32; 3]>,
+    centres: Vec<[f64; 3]>,
+    terms: Vec<(f64, f64)>,
 }
 
 thread_local! {
@@ -726,9 +738,7 @@ fn contour_rows<const VA: bool>(
     origin_xyz: [f64; 3],
     mut sources: Option<&mut VertexSources>,
 ) -> (TriMesh, (f64, f64), usize) {
-    let tab = table();
-    let [nz, ny, nx] = dims;
-    let plane = nx * ny;
+    let [nz, ny, _] = dims;
     let mut mesh = TriMesh::default();
     // About 1.4 vertices and 2.1 triangles per active cube on grain surfaces.
     mesh.vertices.reserve(cubes.len() * 3 / 2 + 8);
@@ -737,7 +747,7 @@ fn contour_rows<const VA: bool>(
         src.edge.reserve(cubes.len() * 3 / 2 + 8);
         src.grid.reserve(cubes.len() * 3 / 2 + 8);
     }
-    let (hi, lo) = (iso + margin, iso - margin);
+    let levels = [iso, iso + margin, iso - margin];
     let _ = inside;
     let mut wb = WALK.with(|c| c.take());
     let mut rows = std::mem::take(&mut wb.rows);
@@ -750,6 +760,58 @@ fn contour_rows<const VA: bool>(
         parent.reserve(cubes.len() * 3 / 2 + 8);
     }
     // Pass 1: the vertices.
+    let vertices = &mut mesh.vertices;
+    edge_vertices(cubes, field, dims, levels, spacing_xyz, origin_xyz, &mut rows, 0, 0, |p, lin, off, g, axis| {
+        vertices.push(p);
+        if let Some(src) = sources.as_deref_mut() {
+            src.edge.push((lin as u32, (lin + off) as u32));
+            src.grid.push((g, axis as u8));
+        }
+    });
+    let nv1 = mesh.vertices.len() as u32;
+    if VA {
+        parent.extend(0..nv1);
+    }
+    // Pass 2: the triangles (the loops' centre points after the edge vertices).
+    let mut centres = Vec::new();
+    let (v6, a2) = if VA {
+        let mut sink = SerialSums { parent: &mut parent, v6: 0.0, a2: 0.0, avx2: has_avx2() };
+        let (v, t) = (&mesh.vertices, &mut mesh.triangles);
+        loop_triangles(cubes, field, dims, levels, &rows, v, &mut centres, t, &mut sink, &mut sources);
+        (sink.v6, sink.a2)
+    } else {
+        let (v, t) = (&mesh.vertices, &mut mesh.triangles);
+        loop_triangles(cubes, field, dims, levels, &rows, v, &mut centres, t, &mut NoSums, &mut sources);
+        (0.0, 0.0)
+    };
+    mesh.vertices.extend_from_slice(&centres);
+    let components = if VA { (0..parent.len() as u32).filter(|&v| parent[v as usize] == v).count() } else { 0 };
+    wb.rows = rows;
+    wb.parent = parent;
+    WALK.with(|c| c.set(wb));
+    (mesh, (v6 / 6.0, 0.5 * a2), components)
+}
+
+/// The row walk's pass 1 over `cubes` (whole cube rows): every crossed corner-0 edge's vertex,
+/// handed to `emit` (position, the edge's first grid point, its offset to the second, the
+/// grid point (x, y, z) and the axis) in id order from `first_id`, and each cube row's first
+/// id per axis into `rows[3 * (row - row_base) + axis]`. Returns the next id.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn edge_vertices(
+    cubes: &[(u32, u8)],
+    field: &[f32],
+    [_, ny, nx]: [usize; 3],
+    [iso, hi, lo]: [f32; 3],
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+    rows: &mut [u32],
+    row_base: usize,
+    first_id: u32,
+    mut emit: impl FnMut([f64; 3], usize, usize, [u32; 3], usize),
+) -> u32 {
+    let plane = nx * ny;
+    let mut next = first_id;
     let mut i = 0;
     while i < cubes.len() {
         let lin0 = cubes[i].0 as usize;
@@ -762,9 +824,9 @@ fn contour_rows<const VA: bool>(
         }
         let seg = &cubes[i..j];
         i = j;
-        let row = z * ny + y;
+        let row = z * ny + y - row_base;
         // The crossed `axis`-edges at corner 0 of the segment's cubes (corner 0 against
-        // corner `bit`, `off` grid points along).
+        // corner `bit`, `off` grid points along), each axis with its constants inlined.
         #[inline(always)]
         #[allow(clippy::too_many_arguments)]
         fn edges_of_axis(
@@ -773,14 +835,13 @@ fn contour_rows<const VA: bool>(
             bit: u32,
             off: usize,
             field: &[f32],
-            gyz: [usize; 3],
+            [row0, y, z]: [usize; 3],
             [iso, hi, lo]: [f32; 3],
             spacing_xyz: [f64; 3],
             origin_xyz: [f64; 3],
-            vertices: &mut Vec<[f64; 3]>,
-            sources: &mut Option<&mut VertexSources>,
+            next: &mut u32,
+            emit: &mut impl FnMut([f64; 3], usize, usize, [u32; 3], usize),
         ) {
-            let [row0, y, z] = gyz;
             for &(lin, case) in seg {
                 if (case ^ case >> bit) & 1 == 0 {
                     continue;
@@ -797,71 +858,53 @@ fn contour_rows<const VA: bool>(
                 // `g + t·m` (m ∈ {0, 1}).
                 let mut p = [g[0] as f64, g[1] as f64, g[2] as f64];
                 p[axis] += t as f64;
-                vertices.push([
+                let pos = [
                     origin_xyz[0] + p[0] * spacing_xyz[0],
                     origin_xyz[1] + p[1] * spacing_xyz[1],
                     origin_xyz[2] + p[2] * spacing_xyz[2],
-                ]);
-                if let Some(src) = sources.as_deref_mut() {
-                    src.edge.push((lin as u32, (lin + off) as u32));
-                    src.grid.push((g, axis as u8));
-                }
+                ];
+                emit(pos, lin, off, g, axis);
+                *next += 1;
             }
         }
         let gyz = [row0, y, z];
-        rows[3 * row] = mesh.vertices.len() as u32;
-        edges_of_axis(
-            seg,
-            0,
-            1,
-            1,
-            field,
-            gyz,
-            [iso, hi, lo],
-            spacing_xyz,
-            origin_xyz,
-            &mut mesh.vertices,
-            &mut sources,
-        );
-        rows[3 * row + 1] = mesh.vertices.len() as u32;
-        edges_of_axis(
-            seg,
-            1,
-            2,
-            nx,
-            field,
-            gyz,
-            [iso, hi, lo],
-            spacing_xyz,
-            origin_xyz,
-            &mut mesh.vertices,
-            &mut sources,
-        );
-        rows[3 * row + 2] = mesh.vertices.len() as u32;
-        edges_of_axis(
-            seg,
-            2,
-            4,
-            plane,
-            field,
-            gyz,
-            [iso, hi, lo],
-            spacing_xyz,
-            origin_xyz,
-            &mut mesh.vertices,
-            &mut sources,
-        );
+        let levels = [iso, hi, lo];
+        let (sp, or) = (spacing_xyz, origin_xyz);
+        rows[3 * row] = next;
+        edges_of_axis(seg, 0, 1, 1, field, gyz, levels, sp, or, &mut next, &mut emit);
+        rows[3 * row + 1] = next;
+        edges_of_axis(seg, 1, 2, nx, field, gyz, levels, sp, or, &mut next, &mut emit);
+        rows[3 * row + 2] = next;
+        edges_of_axis(seg, 2, 4, plane, field, gyz, levels, sp, or, &mut next, &mut emit);
     }
-    if VA {
-        parent.extend(0..mesh.vertices.len() as u32);
-    }
-    // Pass 2: the triangles.
-    let avx2 = has_avx2();
+    next
+}
+
+/// The row walk's pass 2 over `cubes` (whole cube rows; `rows` and `vertices` from pass 1
+/// over the whole grid): the loops' triangles into `triangles`, and the centre points of
+/// the loops that have one into `centres`, numbered from `vertices.len()` on. `sink` gets
+/// each loop's vertices and each fan (the volume and area terms, the components).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn loop_triangles(
+    cubes: &[(u32, u8)],
+    field: &[f32],
+    [_, ny, nx]: [usize; 3],
+    [iso, hi, lo]: [f32; 3],
+    rows: &[u32],
+    vertices: &[[f64; 3]],
+    centres: &mut Vec<[f64; 3]>,
+    triangles: &mut Vec<[u32; 3]>,
+    sink: &mut impl LoopSink,
+    sources: &mut Option<&mut VertexSources>,
+) {
+    let tab = table();
+    let plane = nx * ny;
+    let nv1 = vertices.len() as u32;
     let coff: [usize; 8] = std::array::from_fn(|c| {
         let o = corner_offset(c);
         o[0] + o[1] * nx + o[2] * plane
     });
-    let (mut v6, mut a2) = (0.0f64, 0.0f64);
     let mut row0 = usize::MAX;
     let mut ctr = [0u32; 8];
     let mut ids_buf = [0u32; 13];
@@ -913,35 +956,20 @@ fn contour_rows<const VA: bool>(
             for (&code, slot) in codes.iter().zip(ids_buf.iter_mut()) {
                 let id = ctr[(code & 7) as usize].wrapping_add(u32::from(code >> 3));
                 *slot = id;
-                if VA {
-                    // A vertex hung straight under `r` (a root) is in its set already.
-                    if parent[id as usize] != r {
-                        let ri = find(&mut parent, id);
-                        if r == NO_ROOT {
-                            r = ri;
-                        } else if ri != r {
-                            let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
-                            parent[hi as usize] = lo;
-                            r = lo;
-                        }
-                    }
-                }
+                r = sink.join(r, id);
             }
             let ids = &ids_buf[..len];
             if fc.centre >> li & 1 == 1 {
                 let mut cpos = [0.0; 3];
                 for &i in ids {
-                    let p = mesh.vertices[i as usize];
+                    let p = vertices[i as usize];
                     for k in 0..3 {
                         cpos[k] += p[k] / ids.len() as f64;
                     }
                 }
-                let ci = mesh.vertices.len() as u32;
-                mesh.vertices.push(cpos);
-                if VA {
-                    // The centre joins its loop's component.
-                    parent.push(r);
-                }
+                let ci = nv1 + centres.len() as u32;
+                centres.push(cpos);
+                sink.centre(r);
                 if let Some(src) = sources.as_deref_mut() {
                     src.edge.push((u32::MAX, src.loops.len() as u32));
                     src.grid.push(([0; 3], 0));
@@ -949,21 +977,16 @@ fn contour_rows<const VA: bool>(
                     src.ids.extend_from_slice(ids);
                 }
                 for j in 0..len {
-                    mesh.triangles.push([ci, ids[j], ids[(j + 1) % len]]);
+                    triangles.push([ci, ids[j], ids[(j + 1) % len]]);
                 }
-                if VA {
-                    // The loop closed: (c, p0, p1), ..., (c, p_last, p0).
-                    ids_buf[len] = ids_buf[0];
-                    fan_v6_a2_ids_any(avx2, cpos, &mesh.vertices, &ids_buf[..len + 1], &mut v6, &mut a2);
-                }
+                // The loop closed: (c, p0, p1), ..., (c, p_last, p0).
+                ids_buf[len] = ids_buf[0];
+                sink.fan(cpos, vertices, &ids_buf[..len + 1]);
             } else {
                 for j in 1..len - 1 {
-                    mesh.triangles.push([ids[0], ids[j], ids[j + 1]]);
+                    triangles.push([ids[0], ids[j], ids[j + 1]]);
                 }
-                if VA {
-                    let v = &mesh.vertices;
-                    fan_v6_a2_ids_any(avx2, v[ids_buf[0] as usize], v, &ids_buf[1..len], &mut v6, &mut a2);
-                }
+                sink.fan(vertices[ids_buf[0] as usize], vertices, &ids_buf[1..len]);
             }
         }
         let adv = &tab.advance[case];
@@ -971,11 +994,308 @@ fn contour_rows<const VA: bool>(
             ctr[k] = ctr[k].wrapping_add(adv[k]);
         }
     }
-    let components = if VA { (0..parent.len() as u32).filter(|&v| parent[v as usize] == v).count() } else { 0 };
-    wb.rows = rows;
-    wb.parent = parent;
+}
+
+/// What pass 2 of the row walk does besides making the triangles: nothing ([`NoSums`]), the
+/// serial walk's running volume and area sums and union–find ([`SerialSums`]), or a chunk's
+/// per-triangle terms and a shared union–find ([`ChunkSums`]).
+trait LoopSink {
+    /// Joins vertex `id` into the set of the loop so far (root `r`, or [`NO_ROOT`] for the
+    /// loop's first vertex); returns the root of the loop's set so far.
+    fn join(&mut self, r: u32, id: u32) -> u32;
+    /// A centre point was made for the loop whose set has root `r`.
+    fn centre(&mut self, r: u32);
+    /// The fan (a, v[ids[0]], v[ids[1]]), (a, v[ids[1]], v[ids[2]]), ...
+    fn fan(&mut self, a: [f64; 3], v: &[[f64; 3]], ids: &[u32]);
+}
+
+/// [`LoopSink`] of a contour without volume, area or components.
+struct NoSums;
+impl LoopSink for NoSums {
+    #[inline(always)]
+    fn join(&mut self, r: u32, _: u32) -> u32 {
+        r
+    }
+    #[inline(always)]
+    fn centre(&mut self, _: u32) {}
+    #[inline(always)]
+    fn fan(&mut self, _: [f64; 3], _: &[[f64; 3]], _: &[u32]) {}
+}
+
+/// [`LoopSink`] of the serial walk: six times the volume and twice the area summed in
+/// triangle order, and every vertex (centres too) in a union–find.
+struct SerialSums<'a> {
+    parent: &'a mut Vec<u32>,
+    v6: f64,
+    a2: f64,
+    avx2: bool,
+}
+impl LoopSink for SerialSums<'_> {
+    #[inline(always)]
+    fn join(&mut self, r: u32, id: u32) -> u32 {
+        let parent = &mut *self.parent;
+        // A vertex hung straight under `r` (a root) is in its set already.
+        if parent[id as usize] == r {
+            return r;
+        }
+        let ri = find(parent, id);
+        if r == NO_ROOT || ri == r {
+            return ri;
+        }
+        let (lo, hi) = if r < ri { (r, ri) } else { (ri, r) };
+        parent[hi as usize] = lo;
+        lo
+    }
+    #[inline(always)]
+    fn centre(&mut self, r: u32) {
+        // The centre joins its loop's component.
+        self.parent.push(r);
+    }
+    #[inline(always)]
+    fn fan(&mut self, a: [f64; 3], v: &[[f64; 3]], ids: &[u32]) {
+        fan_v6_a2_ids_any(self.avx2, a, v, ids, &mut self.v6, &mut self.a2);
+    }
+}
+
+/// [`LoopSink`] of one chunk of the split walk ([`contour_volume_area_split`]): each
+/// triangle's volume and area terms in order (summed afterwards over all chunks in triangle
+/// order: the serial walk's bits), and the edge vertices joined in a union–find shared by
+/// all chunks (lock-free: a root is linked under a lower root by compare-and-swap, so parents
+/// only ever decrease and the forest stays acyclic; the number of roots at the end is the
+/// number of components whatever the interleaving). Centres are left out: each only hangs
+/// under its loop's set and is never a root.
+struct ChunkSums<'a> {
+    parent: &'a [std::sync::atomic::AtomicU32],
+    /// Each triangle's terms, or (`None`, the first chunk) their running sums here.
+    terms: Option<&'a mut Vec<(f64, f64)>>,
+    v6: f64,
+    a2: f64,
+    avx2: bool,
+}
+impl ChunkSums<'_> {
+    #[inline(always)]
+    fn find(&self, mut x: u32) -> u32 {
+        use std::sync::atomic::Ordering::Relaxed;
+        loop {
+            let p = self.parent[x as usize].load(Relaxed);
+            if p == x {
+                return x;
+            }
+            let g = self.parent[p as usize].load(Relaxed);
+            if g != p {
+                // Path halving: `x` is no root, and `g` stays one of its ancestors whatever
+                // other chunks write meanwhile, so a plain store is safe.
+                self.parent[x as usize].store(g, Relaxed);
+            }
+            x = g;
+        }
+    }
+}
+impl LoopSink for ChunkSums<'_> {
+    #[inline(always)]
+    fn join(&mut self, r: u32, id: u32) -> u32 {
+        use std::sync::atomic::Ordering::Relaxed;
+        // A vertex hung straight under `r` is in its set already.
+        if r != NO_ROOT && self.parent[id as usize].load(Relaxed) == r {
+            return r;
+        }
+        let mut rb = self.find(id);
+        if r == NO_ROOT {
+            return rb;
+        }
+        let mut ra = r;
+        loop {
+            if ra == rb {
+                return ra;
+            }
+            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+            // Link `hi` under `lo` if `hi` is still a root (`lo` need not be: any lower
+            // ancestor keeps the forest acyclic); else another chunk linked it first.
+            if self.parent[hi as usize].compare_exchange(hi, lo, Relaxed, Relaxed).is_ok() {
+                return lo;
+            }
+            (ra, rb) = (self.find(ra), self.find(rb));
+        }
+    }
+    #[inline(always)]
+    fn centre(&mut self, _: u32) {}
+    #[inline(always)]
+    fn fan(&mut self, a: [f64; 3], v: &[[f64; 3]], ids: &[u32]) {
+        let Some(terms) = self.terms.as_deref_mut() else {
+            return fan_v6_a2_ids_any(self.avx2, a, v, ids, &mut self.v6, &mut self.a2);
+        };
+        // The scalar fan's terms, one triangle at a time (the same bits as the AVX2 fan's).
+        for w in ids.windows(2) {
+            let (mut v6, mut a2) = (0.0, 0.0);
+            fan_v6_a2_ids(a, v, w, &mut v6, &mut a2);
+            terms.push((v6, a2));
+        }
+    }
+}
+
+/// [`contour_volume_area_upper_outside`] for a grid known to be outside on its upper faces,
+/// with the row walk's two passes run on `n` chunks of whole cube planes (about equal numbers
+/// of cubes) in parallel, for a grain that idle threads can help with. The same mesh, volume,
+/// area and component count, bit for bit: the chunks' vertices and triangles are laid end to
+/// end in the serial walk's order (the centre points renumbered after all edge vertices), the
+/// first chunk sums the volume and area as the serial walk does and the others keep their
+/// triangles' terms, added after it in triangle order, and the components are the roots of a
+/// union–find the chunks share.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn contour_volume_area_split(
+    field: &[f32],
+    dims: [usize; 3],
+    cubes: &[(u32, u8)],
+    iso: f32,
+    margin: f32,
+    spacing_xyz: [f64; 3],
+    origin_xyz: [f64; 3],
+    n: usize,
+) -> (TriMesh, (f64, f64), usize) {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+    let [nz, ny, nx] = dims;
+    let plane = nx * ny;
+    let levels = [iso, iso + margin, iso - margin];
+    // Chunks of whole cube planes, [z0, z1), with about equal numbers of cubes.
+    let mut bounds = vec![0];
+    for k in 1..n.max(1) {
+        let z = cubes.get(cubes.len() * k / n).map_or(nz, |c| c.0 as usize / plane);
+        if z > *bounds.last().expect("a bound") && z < nz {
+            bounds.push(z);
+        }
+    }
+    bounds.push(nz);
+    let at = |z: usize| cubes.partition_point(|c| (c.0 as usize) < z * plane);
+    let chunks: Vec<(usize, &[(u32, u8)])> = bounds.windows(2).map(|w| (w[0], &cubes[at(w[0])..at(w[1])])).collect();
+    // Each chunk's number of edge vertices (one per crossed corner-0 edge), so that pass 1
+    // writes every chunk's vertices in place.
+    let counts: Vec<u32> = chunks
+        .par_iter()
+        .map(|(_, c)| {
+            c.iter()
+                .map(|&(_, k)| u32::from((k ^ k >> 1) & 1) + u32::from((k ^ k >> 2) & 1) + u32::from((k ^ k >> 4) & 1))
+                .sum()
+        })
+        .collect();
+    let nv1: u32 = counts.iter().sum();
+    // Room for the centres too (about one per 20 edge vertices on grain surfaces), and about
+    // 2.1 triangles per active cube.
+    let mut mesh = TriMesh {
+        vertices: Vec::with_capacity(nv1 as usize + nv1 as usize / 8 + 8),
+        triangles: Vec::with_capacity(cubes.len() * 9 / 4 + 8),
+    };
+    // The calling thread's buffers (stale row entries belong to rows without crossed edges
+    // and are never read for one).
+    let mut wb = WALK.with(|c| c.take());
+    let mut rows = std::mem::take(&mut wb.rows);
+    if rows.len() < 3 * nz * ny {
+        rows.resize(3 * nz * ny, 0);
+    }
+    let mut parent = std::mem::take(&mut wb.shared_parent);
+    parent.truncate(nv1 as usize);
+    parent.iter_mut().enumerate().for_each(|(i, p)| *p.get_mut() = i as u32);
+    parent.extend((parent.len() as u32..nv1).map(AtomicU32::new));
+    let mut pool = std::mem::take(&mut wb.chunks);
+    pool.resize_with(pool.len().max(chunks.len()), ChunkBuffers::default);
+    let parts = &mut pool[..chunks.len()];
+    // Pass 1, each chunk into its own slices of the vertices and of the rows' first ids.
+    {
+        let mut jobs = Vec::with_capacity(chunks.len());
+        let (mut vrest, mut rrest) = (&mut mesh.vertices.spare_capacity_mut()[..nv1 as usize], &mut rows[..]);
+        let mut first = 0u32;
+        for (k, &(z0, c)) in chunks.iter().enumerate() {
+            let (v, vr) = std::mem::take(&mut vrest).split_at_mut(counts[k] as usize);
+            let z1 = bounds[k + 1];
+            let (r, rr) = std::mem::take(&mut rrest).split_at_mut(3 * (z1 - z0) * ny);
+            (vrest, rrest) = (vr, rr);
+            jobs.push((c, v, r, z0 * ny, first));
+            first += counts[k];
+        }
+        jobs.into_par_iter().for_each(|(c, v, r, row_base, first)| {
+            let mut n = 0;
+            let end = in_avx2(|| {
+                edge_vertices(c, field, dims, levels, spacing_xyz, origin_xyz, r, row_base, first, |p, _, _, _, _| {
+                    v[n].write(p);
+                    n += 1;
+                })
+            });
+            assert_eq!(end - first, v.len() as u32, "the counted edge vertices were made");
+        });
+    }
+    // SAFETY: the first nv1 slots are written: the chunks' slices tile them, and each chunk
+    // wrote its whole slice (asserted above: a short count panics before this point, and
+    // an index past a slice's end panics in the write).
+    unsafe { mesh.vertices.set_len(nv1 as usize) };
+    // Pass 2: the first chunk straight into the mesh with running sums, the others into their
+    // own triangles, centres and terms.
+    let (rows_read, parent_shared) = (&rows[..], &parent[..]);
+    let TriMesh { vertices, triangles } = &mut mesh;
+    let (first_part, rest) = parts.split_first_mut().expect("one chunk at least");
+    let ((v6, a2), ()) = rayon::join(
+        || {
+            first_part.centres.clear();
+            let mut sink = ChunkSums { parent: parent_shared, terms: None, v6: 0.0, a2: 0.0, avx2: has_avx2() };
+            let c = chunks[0].1;
+            in_avx2(|| {
+                loop_triangles(
+                    c,
+                    field,
+                    dims,
+                    levels,
+                    rows_read,
+                    vertices,
+                    &mut first_part.centres,
+                    triangles,
+                    &mut sink,
+                    &mut None,
+                )
+            });
+            (sink.v6, sink.a2)
+        },
+        || {
+            chunks[1..].par_iter().zip(rest.par_iter_mut()).for_each(|(&(_, c), part)| {
+                let ChunkBuffers { triangles, centres, terms } = part;
+                triangles.clear();
+                centres.clear();
+                terms.clear();
+                let mut sink = ChunkSums { parent: parent_shared, terms: Some(terms), v6: 0.0, a2: 0.0, avx2: false };
+                in_avx2(|| {
+                    loop_triangles(
+                        c, field, dims, levels, rows_read, vertices, centres, triangles, &mut sink, &mut None,
+                    )
+                });
+            })
+        },
+    );
+    // End to end: chunk k's centres (numbered from nv1 within the chunk) move past the earlier
+    // chunks' centres; the volume and area sums go on in triangle order.
+    let parts = &*parts;
+    let (va, components) = rayon::join(
+        || {
+            let (mut v6, mut a2) = (v6, a2);
+            for p in &parts[1..] {
+                for &(v, a) in &p.terms {
+                    v6 += v;
+                    a2 += a;
+                }
+            }
+            (v6 / 6.0, 0.5 * a2)
+        },
+        || (0..nv1).filter(|&v| parent_shared[v as usize].load(Relaxed) == v).count(),
+    );
+    let mut shift = parts[0].centres.len() as u32;
+    for p in &parts[1..] {
+        // Only a fan's first corner is ever a centre.
+        mesh.triangles.extend(p.triangles.iter().map(|s| if s[0] >= nv1 { [s[0] + shift, s[1], s[2]] } else { *s }));
+        shift += p.centres.len() as u32;
+    }
+    for p in parts {
+        mesh.vertices.extend_from_slice(&p.centres);
+    }
+    (wb.rows, wb.chunks, wb.shared_parent) = (rows, pool, parent);
     WALK.with(|c| c.set(wb));
-    (mesh, (v6 / 6.0, 0.5 * a2), components)
+    (mesh, va, components)
 }
 
 /// [`fan_v6_a2_ids`], by its AVX2 build [`fan_v6_a2_ids_avx2`] (the same bits) where `avx2`
@@ -989,6 +1309,22 @@ fn fan_v6_a2_ids_any(avx2: bool, a: [f64; 3], v: &[[f64; 3]], ids: &[u32], v6: &
     }
     let _ = avx2;
     fan_v6_a2_ids(a, v, ids, v6, a2)
+}
+
+/// `f()`, compiled for AVX2 where the CPU has it: work handed to other threads runs outside
+/// the grain's AVX2 build (the same bits either way: no fused multiply-add).
+#[inline(always)]
+fn in_avx2<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        #[target_feature(enable = "avx2")]
+        unsafe fn run<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
+        return unsafe { run(f) };
+    }
+    f()
 }
 
 /// Whether the CPU has AVX2.
@@ -1533,6 +1869,40 @@ mod tests {
                 (if ins { 0.5 + 0.5 * v.max(1e-3) } else { 0.5 * v }) as f32
             })
             .collect()
+    }
+
+    /// The chunked contour on random grids tall enough for several chunks (one of them with
+    /// an empty chunk between two blobs): the serial walk's mesh, volume, area and component
+    /// count, bit for bit, on one thread and on two.
+    #[test]
+    fn split_contour_gives_the_serial_walks_bits() {
+        for seed in 0..5u64 {
+            let dims = [37 + seed as usize * 7, 6 + seed as usize % 3, 7 + seed as usize % 4];
+            let mut field = random_grid(dims, seed + 100);
+            let plane = dims[1] * dims[2];
+            if seed == 4 {
+                field[16 * plane..34 * plane].fill(0.0);
+            }
+            let inside: Vec<bool> = field.iter().map(|&v| v > 0.5).collect();
+            let cubes = active_cubes(&inside, dims);
+            let (sp, o) = ([1.5, 2.0, 2.5], [0.5, -1.0, 3.0]);
+            let serial = contour_rows::<true>(&field, &inside, dims, &cubes, 0.5, 0.02, sp, o, None);
+            let edge_vertices: usize = cubes
+                .iter()
+                .map(|&(_, k)| ((k ^ k >> 1) & 1) as usize + ((k ^ k >> 2) & 1) as usize + ((k ^ k >> 4) & 1) as usize)
+                .sum();
+            assert!(serial.0.vertices.len() > edge_vertices, "seed {seed}: loops with centre points");
+            assert!(serial.2 > 1, "seed {seed}: several components");
+            for (threads, chunks) in [(1, 2), (2, 2), (2, 3), (2, 7)] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let split = pool.install(|| contour_volume_area_split(&field, dims, &cubes, 0.5, 0.02, sp, o, chunks));
+                let what = format!("seed {seed}, {threads} threads, {chunks} chunks");
+                assert_eq!(split.0, serial.0, "{what}: mesh");
+                let bits = |va: (f64, f64)| (va.0.to_bits(), va.1.to_bits());
+                assert_eq!(bits(split.1), bits(serial.1), "{what}: volume, area");
+                assert_eq!(split.2, serial.2, "{what}: components");
+            }
+        }
     }
 
     #[test]

@@ -177,9 +177,13 @@ pub(crate) fn grain_surfaces_overlapped(
                 }
             }
             Task::Grain(l, b, runs) => {
-                let r = surface_in_box(labels, l, &b, Some(&runs), opts);
+                // With no grain queued behind this one, its smoothing and contour go in chunks
+                // that threads running out of tasks take over (the same bits either way).
+                let split = || lock().ready.is_empty();
+                let r = surface_in_box(labels, l, &b, Some(&runs), opts, &split);
                 lock().results.push((l, b, r));
             }
+            // The thread is free for other rayon work now, such as a grain's chunks.
             Task::Done => return,
         }
     };
@@ -204,7 +208,7 @@ pub(crate) fn grain_surfaces_overlapped(
         .par_iter()
         .map(|&l| {
             let g = &labels_all[&l];
-            (l, surface_in_box(labels, l, &g.b, Some(&g.runs), opts))
+            (l, surface_in_box(labels, l, &g.b, Some(&g.runs), opts, &|| again.len() == 1))
         })
         .collect();
     done.extend(redone);
