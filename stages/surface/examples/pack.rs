@@ -93,7 +93,7 @@ fn main() {
     // BBM_AB_SHARE: repetitions alternate without and with grains shared by idle threads
     // (SurfaceOptions::share_grains), and the fastest of each is printed.
     let ab = std::env::var("BBM_AB_SHARE").is_ok();
-    let mut ab_times = [f64::INFINITY; 2];
+    let mut ab_times: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     for rep in 0..reps.max(1) {
         // The last repetition's surfaces are freed before the clock starts (peers.py does the
         // same for the peers): only the making of the surfaces is timed.
@@ -103,10 +103,21 @@ fn main() {
         out = grain_surfaces(&v, None, &o).unwrap();
         let dt = t.elapsed().as_secs_f64();
         times.push(dt);
-        ab_times[rep % 2] = ab_times[rep % 2].min(dt);
+        ab_times[rep % 2].push(dt);
     }
     if ab {
-        eprintln!("fastest without / with shared grains: {:.4} / {:.4} s", ab_times[0], ab_times[1]);
+        let [mut off, mut on] = ab_times;
+        off.sort_by(f64::total_cmp);
+        on.sort_by(f64::total_cmp);
+        let med = |t: &[f64]| t.get(t.len() / 2).copied().unwrap_or(f64::NAN);
+        let first = |t: &[f64]| t.first().copied().unwrap_or(f64::NAN);
+        eprintln!(
+            "without / with shared grains: fastest {:.4} / {:.4} s, median {:.4} / {:.4} s",
+            first(&off),
+            first(&on),
+            med(&off),
+            med(&on)
+        );
     }
     times.sort_by(f64::total_cmp);
     let secs = times[times.len() / 2];

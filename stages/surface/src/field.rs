@@ -425,7 +425,7 @@ pub fn smooth_planes_with_extents(
                 CHUNK_PLANES.with(|cell| {
                     let mut bufs = cell.take();
                     let (planes, row_buf) = (&mut bufs.0, &mut bufs.1);
-                    smooth_z_range_any(a, o, [z0, z1], planes, row_buf, &spans, dims, k, ext);
+                    smooth_z_range_avx2(a, o, [z0, z1], planes, row_buf, &spans, dims, k, ext);
                     cell.set(bufs);
                 })
             });
@@ -449,42 +449,20 @@ thread_local! {
     static CHUNK_PLANES: std::cell::Cell<(Vec<f32>, Vec<f32>)> = const { std::cell::Cell::new((Vec::new(), Vec::new())) };
 }
 
-/// [`smooth_z_range`], built for AVX2 where the CPU has it (a chunk runs outside the
-/// grain's AVX2 build; the same bits either way: no fused multiply-add).
-#[allow(clippy::too_many_arguments)]
-fn smooth_z_range_any(
-    a: &[bool],
-    out: &mut [f32],
-    zr: [usize; 2],
-    planes: &mut Vec<f32>,
-    row_buf: &mut Vec<f32>,
-    spans: &Spans,
-    dims: [usize; 3],
-    k: &[f32],
-    ext: &[(usize, usize)],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        #[target_feature(enable = "avx2")]
-        #[allow(clippy::too_many_arguments)]
-        unsafe fn avx2(
-            a: &[bool],
-            out: &mut [f32],
-            zr: [usize; 2],
-            planes: &mut Vec<f32>,
-            row_buf: &mut Vec<f32>,
-            spans: &Spans,
-            dims: [usize; 3],
-            k: &[f32],
-            ext: &[(usize, usize)],
-        ) {
-            smooth_z_range(a, out, zr, planes, row_buf, spans, dims, k, ext)
-        }
-        // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
-        return unsafe { avx2(a, out, zr, planes, row_buf, spans, dims, k, ext) };
-    }
-    smooth_z_range(a, out, zr, planes, row_buf, spans, dims, k, ext)
-}
+avx2_where_available!(
+    /// [`smooth_z_range`], for a chunk run by another thread.
+    fn smooth_z_range_avx2 = smooth_z_range(
+        a: &[bool],
+        out: &mut [f32],
+        zr: [usize; 2],
+        planes: &mut Vec<f32>,
+        row_buf: &mut Vec<f32>,
+        spans: &Spans,
+        dims: [usize; 3],
+        k: &[f32],
+        ext: &[(usize, usize)],
+    ) -> ()
+);
 
 /// [`smooth_planes_with_extents`]'s passes for the output planes z0..z1 (into `out`, plane
 /// z0 first): the x and y passes run from plane z0 - r on, so the ring holds every source

@@ -4,6 +4,30 @@
 //! Surfaces are in physical (x, y, z) coordinates, micrometres, with outward normals
 //! (counter-clockwise triangles seen from outside). Method and accuracy: docs/mesh.md.
 
+/// `fn $name(args) -> R` calling `$inner(args)`, built for AVX2 where the CPU has it: work
+/// that rayon hands to other threads runs outside the grain's AVX2 build
+/// (`surface_in_box_avx2`). The same operations in the same order (Rust never fuses a multiply
+/// and an add), so the same bits either way.
+macro_rules! avx2_where_available {
+    ($(#[$m:meta])* fn $name:ident = $inner:ident($($a:ident: $t:ty),* $(,)?) -> $r:ty) => {
+        $(#[$m])*
+        #[allow(clippy::too_many_arguments)]
+        fn $name($($a: $t),*) -> $r {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                #[target_feature(enable = "avx2")]
+                #[allow(clippy::too_many_arguments)]
+                unsafe fn avx2($($a: $t),*) -> $r {
+                    $inner($($a),*)
+                }
+                // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
+                return unsafe { avx2($($a),*) };
+            }
+            $inner($($a),*)
+        }
+    };
+}
+
 pub mod field;
 pub mod io;
 

@@ -1214,12 +1214,21 @@ pub(crate) fn contour_volume_area_split(
         }
         jobs.into_par_iter().for_each(|(c, v, r, row_base, first)| {
             let mut n = 0;
-            let end = in_avx2(|| {
-                edge_vertices(c, field, dims, levels, spacing_xyz, origin_xyz, r, row_base, first, |p, _, _, _, _| {
+            let end = edge_vertices_avx2(
+                c,
+                field,
+                dims,
+                levels,
+                spacing_xyz,
+                origin_xyz,
+                r,
+                row_base,
+                first,
+                |p, _, _, _, _| {
                     v[n].write(p);
                     n += 1;
-                })
-            });
+                },
+            );
             assert_eq!(end - first, v.len() as u32, "the counted edge vertices were made");
         });
     }
@@ -1237,20 +1246,18 @@ pub(crate) fn contour_volume_area_split(
             first_part.centres.clear();
             let mut sink = ChunkSums { parent: parent_shared, terms: None, v6: 0.0, a2: 0.0, avx2: has_avx2() };
             let c = chunks[0].1;
-            in_avx2(|| {
-                loop_triangles(
-                    c,
-                    field,
-                    dims,
-                    levels,
-                    rows_read,
-                    vertices,
-                    &mut first_part.centres,
-                    triangles,
-                    &mut sink,
-                    &mut None,
-                )
-            });
+            loop_triangles_avx2(
+                c,
+                field,
+                dims,
+                levels,
+                rows_read,
+                vertices,
+                &mut first_part.centres,
+                triangles,
+                &mut sink,
+                &mut None,
+            );
             (sink.v6, sink.a2)
         },
         || {
@@ -1260,11 +1267,9 @@ pub(crate) fn contour_volume_area_split(
                 centres.clear();
                 terms.clear();
                 let mut sink = ChunkSums { parent: parent_shared, terms: Some(terms), v6: 0.0, a2: 0.0, avx2: false };
-                in_avx2(|| {
-                    loop_triangles(
-                        c, field, dims, levels, rows_read, vertices, centres, triangles, &mut sink, &mut None,
-                    )
-                });
+                loop_triangles_avx2(
+                    c, field, dims, levels, rows_read, vertices, centres, triangles, &mut sink, &mut None,
+                );
             })
         },
     );
@@ -1311,21 +1316,37 @@ fn fan_v6_a2_ids_any(avx2: bool, a: [f64; 3], v: &[[f64; 3]], ids: &[u32], v6: &
     fan_v6_a2_ids(a, v, ids, v6, a2)
 }
 
-/// `f()`, compiled for AVX2 where the CPU has it: work handed to other threads runs outside
-/// the grain's AVX2 build (the same bits either way: no fused multiply-add).
-#[inline(always)]
-fn in_avx2<R>(f: impl FnOnce() -> R) -> R {
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2() {
-        #[target_feature(enable = "avx2")]
-        unsafe fn run<R>(f: impl FnOnce() -> R) -> R {
-            f()
-        }
-        // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
-        return unsafe { run(f) };
-    }
-    f()
-}
+avx2_where_available!(
+    /// [`edge_vertices`], for a chunk run by another thread.
+    fn edge_vertices_avx2 = edge_vertices(
+        cubes: &[(u32, u8)],
+        field: &[f32],
+        dims: [usize; 3],
+        levels: [f32; 3],
+        spacing_xyz: [f64; 3],
+        origin_xyz: [f64; 3],
+        rows: &mut [u32],
+        row_base: usize,
+        first_id: u32,
+        emit: impl FnMut([f64; 3], usize, usize, [u32; 3], usize),
+    ) -> u32
+);
+
+avx2_where_available!(
+    /// [`loop_triangles`], for a chunk run by another thread.
+    fn loop_triangles_avx2 = loop_triangles(
+        cubes: &[(u32, u8)],
+        field: &[f32],
+        dims: [usize; 3],
+        levels: [f32; 3],
+        rows: &[u32],
+        vertices: &[[f64; 3]],
+        centres: &mut Vec<[f64; 3]>,
+        triangles: &mut Vec<[u32; 3]>,
+        sink: &mut impl LoopSink,
+        sources: &mut Option<&mut VertexSources>,
+    ) -> ()
+);
 
 /// Whether the CPU has AVX2.
 fn has_avx2() -> bool {
