@@ -6,10 +6,13 @@
 # default "1 2"), YADE_STEPS (default 400), LOB (1 = linear contact in parallel on intact bonded faces,
 # `bbm-scene --linear-on-bonded-faces`, PFC's linearpbond and the coming scene default; 0 = off; default 1).
 # Rates are interaction-steps per CPU-second of the whole step (both codes), with setup removed by
-# timing two run lengths and taking the difference.
+# timing two run lengths and taking the difference. ROUNDS (default 1): with more, bbm on 1 thread and
+# YADE then alternate ROUNDS more times and each round's ratio is printed with their median and range
+# (this host's speed moves within minutes, so one ratio can be off by a third).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-400}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}; LOB=${LOB:-1}
+export ROUNDS=${ROUNDS:-1}
 OUT=bench/out/sim/bonded
 mkdir -p "$OUT"
 if ! command -v yade >/dev/null 2>&1; then
@@ -80,5 +83,19 @@ print(y)
 yr = float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", y).group(1))
 for t, (rate, ms, wms, _) in res.items():
     print(f"ratio bbm threads={t} / YADE per cpu-s: {rate / yr:.2f}x")
+rounds = int(os.environ.get("ROUNDS", "1"))
+if rounds > 1:
+    # Paired rounds: bbm (1 thread) and YADE alternate, each round's ratio kept.
+    ratios = []
+    for r in range(rounds):
+        c1, s1 = bbm(1, steps // 4)
+        c2, s2 = bbm(1, steps + steps // 4)
+        rate = (s2["contact_steps"] - s1["contact_steps"]) / (c2 - c1)
+        yr_r = float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", yade(ysteps)).group(1))
+        ratios.append(rate / yr_r)
+        print(f"round {r + 1}: bbm 1 thread {rate:.3e}, YADE {yr_r:.3e} interaction-steps per cpu-s: {rate / yr_r:.2f}x")
+    ratios.sort()
+    med = ratios[len(ratios) // 2] if len(ratios) % 2 else 0.5 * (ratios[len(ratios) // 2 - 1] + ratios[len(ratios) // 2])
+    print(f"paired rounds ({rounds}): bbm 1 thread / YADE per cpu-s median {med:.2f}x (range {ratios[0]:.2f}-{ratios[-1]:.2f})")
 print(f"load at the end: {open('/proc/loadavg').read().split()[:3]}")
 PY
