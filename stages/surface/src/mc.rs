@@ -1057,13 +1057,14 @@ impl LoopSink for SerialSums<'_> {
     }
 }
 
-/// [`LoopSink`] of one chunk of the split walk ([`contour_volume_area_split`]): each
-/// triangle's volume and area terms in order (summed afterwards over all chunks in triangle
-/// order: the serial walk's bits), and the edge vertices joined in a union–find shared by
-/// all chunks (lock-free: a root is linked under a lower root by compare-and-swap, so parents
-/// only ever decrease and the forest stays acyclic; the number of roots at the end is the
-/// number of components whatever the interleaving). Centres are left out: each only hangs
-/// under its loop's set and is never a root.
+/// [`LoopSink`] of one chunk of the split walk ([`contour_volume_area_split`]): the volume
+/// and area summed as the serial walk does (the first chunk), or each triangle's two terms in
+/// order (the others: added after the first chunk's sums in triangle order, the serial walk's
+/// bits); and the edge vertices joined in a union–find shared by all chunks (lock-free: a root
+/// is linked under a lower id by compare-and-swap, so parents only ever decrease and the forest
+/// stays acyclic; the number of roots at the end is the number of components whatever the
+/// interleaving). Centres are left out: each only hangs under its loop's set and is never a
+/// root.
 struct ChunkSums<'a> {
     parent: &'a [std::sync::atomic::AtomicU32],
     /// Each triangle's terms, or (`None`, the first chunk) their running sums here.
