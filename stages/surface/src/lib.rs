@@ -608,8 +608,9 @@ fn surface_in_box_impl(
     // A grain that `split` allows is smoothed in one chunk of planes per thread, which idle
     // threads take over (the same bits).
     let threads = rayon::current_num_threads();
-    let chunk_planes =
-        (threads > 1 && opts.share_grains && dims[0] >= 16 && split()).then(|| dims[0].div_ceil(threads));
+    // Whether this phase of the grain may go in one chunk per thread (asked as it starts).
+    let share = || threads > 1 && opts.share_grains && split();
+    let chunk_planes = (dims[0] >= 16 && share()).then(|| dims[0].div_ceil(threads));
     field::smooth_planes_with_extents(&sc.inside[..n], &mut sc.b, &mut sc.planes, dims, &kernel, &ext, chunk_planes);
     let (smooth, inside) = (&sc.b[..n], &sc.inside[..n]);
     let spacing_xyz = [sp.x_um, sp.y_um, sp.z_um];
@@ -648,7 +649,7 @@ fn surface_in_box_impl(
         // Outside on the upper faces where the crop came from runs (the padding is never
         // inside); replicated borders may not be.
         let upper_outside = runs.is_some() && !replicate;
-        let (mut mesh, (mut v, a0), comps) = if upper_outside && threads > 1 && opts.share_grains && split() {
+        let (mut mesh, (mut v, a0), comps) = if upper_outside && share() {
             // The same bits as the serial walk, in chunks run in parallel.
             mc::contour_volume_area_split(
                 smooth,
