@@ -44,6 +44,10 @@ fn pair_adjacency(n: usize, pairs: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) {
 /// Contacts per evaluation chunk: the unit of parallel work and of the order-fixed energy sums.
 const CHUNK: usize = 512;
 
+/// How many bodies ahead the per-body gather asks for its contacts' scatter records.
+#[cfg(target_arch = "x86_64")]
+const GATHER_PREFETCH: usize = 2;
+
 /// What one contact hands to its bodies in a step (compact, for the per-body gather).
 #[derive(Debug, Clone, Copy, Default)]
 struct Scatter {
@@ -544,6 +548,23 @@ impl GatherCtx<'_> {
         [f, t, ktr, krot]
     }
 
+    /// Asks the cache for the scatter records body `i` will read: the records of the contacts
+    /// where it is the second body lie anywhere in the list, and their misses otherwise stall the
+    /// gather.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn prefetch_records(&self, i: usize) {
+        use std::arch::x86_64::*;
+        let base = self.scatter.as_ptr() as *const i8;
+        let size = std::mem::size_of::<Scatter>();
+        for &e in &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize] {
+            let rec = base.add((e >> 1) as usize * size);
+            _mm_prefetch::<_MM_HINT_T0>(rec);
+            _mm_prefetch::<_MM_HINT_T0>(rec.add(64));
+            _mm_prefetch::<_MM_HINT_T0>(rec.add(size - 8));
+        }
+    }
+
     /// [`GatherCtx::contacts`] with each 3-vector in an AVX register (lanes x, y, z, 0; masked
     /// loads of the record's fields): the same additions per component in the same order.
     #[cfg(target_arch = "x86_64")]
@@ -637,7 +658,11 @@ impl GatherCtx<'_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     unsafe fn bodies_avx(&self, i0: usize, bs: &mut [Body], dcs: &mut [(f64, u8, bool)]) {
+        let n = bs.len();
         for (j, (b, dc)) in bs.iter_mut().zip(dcs.iter_mut()).enumerate() {
+            if j + GATHER_PREFETCH < n {
+                self.prefetch_records(i0 + j + GATHER_PREFETCH);
+            }
             let sums = self.contacts_avx(i0 + j);
             self.finish(i0 + j, b, dc, sums);
         }

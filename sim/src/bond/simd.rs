@@ -615,6 +615,29 @@ unsafe fn put3(v: &mut [L; 3], x: V3) {
     put(&mut v[2], x.z);
 }
 
+/// How many groups ahead [`prefetch_bodies`] asks for the bodies' cache lines.
+const PREFETCH_GROUPS: usize = 2;
+
+/// Asks the cache for the lines of the bodies group `g` reads (position, velocity and angular
+/// velocity from the `Body` records, the rotation matrices from the cache): the kernel's loads of
+/// the second bodies are scattered over a few MB, and their misses otherwise stall the lanes.
+#[inline(always)]
+unsafe fn prefetch_bodies(g: &Group, p: &Pass) {
+    let body = p.bodies.as_ptr() as *const i8;
+    let size = std::mem::size_of::<Body>();
+    let rbase = p.rotm.as_ptr() as *const i8;
+    let m3 = std::mem::size_of::<Matrix3<f64>>();
+    for idx in g.ia.iter().chain(g.ib.iter()) {
+        let b = body.add(*idx as usize * size);
+        _mm_prefetch::<_MM_HINT_T0>(b.add(BODY_X));
+        _mm_prefetch::<_MM_HINT_T0>(b.add(BODY_V + 16));
+        _mm_prefetch::<_MM_HINT_T0>(b.add(BODY_W + 16));
+        let r = rbase.add(*idx as usize * m3);
+        _mm_prefetch::<_MM_HINT_T0>(r);
+        _mm_prefetch::<_MM_HINT_T0>(r.add(m3 - 8));
+    }
+}
+
 /// The kernel ([`step_bonds`]) and its group of four, compiled for the target features `$feat`:
 /// the same source (hence the same IEEE operations per lane, the same bits) for plain AVX2 and
 /// for AVX-512VL, where the 256-bit operations may use 32 vector registers (EVEX encoding)
@@ -639,7 +662,13 @@ macro_rules! kernel {
             }
             let mut broke = false;
             let cp = cs.as_mut_ptr();
-            for (gi, g) in lanes.groups.iter_mut().enumerate() {
+            let ng = lanes.groups.len();
+            let gp = lanes.groups.as_mut_ptr();
+            for gi in 0..ng {
+                if gi + PREFETCH_GROUPS < ng {
+                    prefetch_bodies(&*gp.add(gi + PREFETCH_GROUPS), p);
+                }
+                let g = &mut *gp.add(gi);
                 let o = out.as_mut_ptr().add(4 * gi);
                 broke |= $group(cp, bond_off, g, p, o, scatter, write_records, fused.as_deref_mut());
             }
