@@ -472,13 +472,22 @@ pub(crate) unsafe fn sync_group(g: &Group, recs: [*mut u8; 4], lob: bool, bond_o
 unsafe fn sync_group_avx2(g: &Group, recs: [*mut u8; 4], lob: bool, bond_off: usize) {
     let valid = g.valid as usize;
     let lin = if lob {
+        // area and stiffnesses: the face's where the linear part is active, else zero (its
+        // defaults), as the kernel leaves them
+        let word = ld(&g.l_word);
+        let active = _mm256_castsi256_pd(_mm256_cmpeq_epi64(
+            _mm256_and_si256(_mm256_castpd_si256(word), _mm256_set1_epi64x(1)),
+            _mm256_set1_epi64x(1),
+        ));
+        let zero = _mm256_setzero_pd();
         Some(LinOut {
-            n: ld3(&g.l_n),
+            // (the linear state's normal is the bond's)
+            n: ld3(&g.n),
             point: ld3(&g.l_p),
-            area: ld(&g.l_area),
+            area: sel(active, ld(&g.face), zero),
             depth: ld(&g.l_overlap),
-            kn: ld(&g.l_kn),
-            ks: ld(&g.l_ks),
+            kn: sel(active, ld(&g.kl), zero),
+            ks: sel(active, ld(&g.ksl), zero),
             fnorm: ld(&g.l_fn),
             s: ld3(&g.l_s),
             energy: ld(&g.l_e),
@@ -757,12 +766,14 @@ macro_rules! kernel {
             let ks = ld(&g.ks);
             let kt = ld(&g.kt);
             let kb = ld(&g.kb);
+            // the rotation of the contact plane since the last step, shared by the bond and the linear
+            // part (whose normal is the bond's: both take the new normal every step)
+            let n_old = ld3(&g.n);
+            let k = cross(n_old, n);
+            let c = dot(n_old, n);
             let (st, tension, broke, released, bond_strain) = {
-                let n_old = ld3(&g.n);
                 let mut sf = ld3(&g.sf);
                 let mut bm = ld3(&g.bm);
-                let k = cross(n_old, n);
-                let c = dot(n_old, n);
                 let tilt = and(gt(dot(k, k), zero), gt(c, splat(-0.5)));
                 let inv = div(one, add(one, c));
                 let tilted = |v: V3| vadd(vadd(vscale(v, c), cross(k, v)), vscale(k, mul(dot(k, v), inv)));
@@ -840,9 +851,8 @@ macro_rules! kernel {
                 // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
                 let l_s = ld3(&g.l_s);
                 let s_rot = {
-                    let l_n = ld3(&g.l_n);
-                    let k2 = cross(l_n, n);
-                    let c2 = dot(l_n, n);
+                    // the linear state's normal is the bond's previous normal (`n_old`)
+                    let (k2, c2) = (k, c);
                     let minimal =
                         vadd(vadd(vscale(l_s, c2), cross(k2, l_s)), vscale(k2, div(dot(k2, l_s), add(one, c2))));
                     let s1 = vsel(le(c2, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
@@ -886,9 +896,12 @@ macro_rules! kernel {
                 // the new linear state: updated where the face is compressed; else deactivated (an active
                 // one reset to the defaults) with the bond's normal, point and the face's overlap
                 let kept = |v: D| sel(pos, zero, andnot(active, v)); // closed: 0 if it was active, else as it was
-                let area = sel(pos, face, kept(ld(&g.l_area)));
-                let lkn = sel(pos, kl, kept(ld(&g.l_kn)));
-                let lks = sel(pos, ksl, kept(ld(&g.l_ks)));
+                                                                     // area and stiffnesses: the face's where compressed; else zero, whether the part just
+                                                                     // closed (reset to its defaults) or stayed open (an open part's are its defaults,
+                                                                     // zero: the lanes do not keep them)
+                let area = sel(pos, face, zero);
+                let lkn = sel(pos, kl, zero);
+                let lks = sel(pos, ksl, zero);
                 let lfn = sel(pos, n_force, kept(l_fnorm));
                 let lsf = V3 {
                     x: sel(pos, s_new.x, kept(l_s.x)),
@@ -906,12 +919,8 @@ macro_rules! kernel {
                     _mm256_and_si256(posi, _mm256_set1_epi64x(1)),
                     _mm256_and_si256(slip_i, _mm256_set1_epi64x(1 << 8)),
                 ));
-                put3(&mut g.l_n, n);
                 put3(&mut g.l_p, point);
-                put(&mut g.l_area, area);
                 put(&mut g.l_overlap, depth);
-                put(&mut g.l_kn, lkn);
-                put(&mut g.l_ks, lks);
                 put(&mut g.l_fn, lfn);
                 put3(&mut g.l_s, lsf);
                 put(&mut g.l_e, len);

@@ -8,7 +8,9 @@
 //! state, the face's constant linear stiffnesses and the blocks' bounding radii (computed once,
 //! with the kernel's arithmetic), and the pair. (The force on B, which the record also holds, is
 //! not kept: [`super::simd::sync_group`] recomputes it from the state with the kernel's
-//! operations.) The last group of a chunk is padded with copies of its last bond (the kernel's
+//! operations; nor are the linear part's normal, area and stiffnesses, which are the bond's normal and
+//! the face's `kl`, `ksl` while the part is active and its zero defaults while not: six values
+//! per bond fewer to read and write every step.) The last group of a chunk is padded with copies of its last bond (the kernel's
 //! padding), whose results are never stored.
 //!
 //! **Who holds the truth.** The lanes are authoritative for the state of the bonds they hold. In
@@ -65,12 +67,8 @@ pub(crate) struct Group {
     pub mt: L,
     pub bm: [L; 3],
     // linear state (with the linear part on bonded faces)
-    pub l_n: [L; 3],
     pub l_p: [L; 3],
-    pub l_area: L,
     pub l_overlap: L,
-    pub l_kn: L,
-    pub l_ks: L,
     pub l_fn: L,
     pub l_s: [L; 3],
     pub l_e: L,
@@ -219,12 +217,21 @@ fn fill_lane(
     g.mt[l] = b.twist_moment_nm;
     put3(&mut g.bm, &b.bending_moment_nm);
     let s = &c.linear;
-    put3(&mut g.l_n, &s.normal);
+    // The linear state's normal is not kept: where the linear part is active it is the bond's
+    // normal (both paths give it the bond's new normal every step), and where it is not the
+    // kernel does not read it.
+    debug_assert!(
+        lob.is_none() || !s.active || s.normal == b.normal,
+        "an active linear part on a bonded face has the bond's normal"
+    );
+    // Nor its area and stiffnesses: the face's while active (the kernel's `kl`, `ksl`), and zero
+    // (the defaults, which a part that closes is reset to) while not.
+    debug_assert!(
+        lob.is_none() || s.active || (s.area_m2 == 0.0 && s.kn_n_per_m == 0.0 && s.ks_n_per_m == 0.0),
+        "an open linear part on a bonded face has its default area and stiffnesses"
+    );
     put3(&mut g.l_p, &s.point.coords);
-    g.l_area[l] = s.area_m2;
     g.l_overlap[l] = s.overlap_m;
-    g.l_kn[l] = s.kn_n_per_m;
-    g.l_ks[l] = s.ks_n_per_m;
     g.l_fn[l] = s.normal_force_n;
     put3(&mut g.l_s, &s.shear_force_n);
     g.l_e[l] = s.energy_j;
