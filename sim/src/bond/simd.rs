@@ -471,18 +471,19 @@ pub(crate) unsafe fn sync_group(g: &Group, recs: [*mut u8; 4], lob: bool, bond_o
 #[target_feature(enable = "avx2")]
 unsafe fn sync_group_avx2(g: &Group, recs: [*mut u8; 4], lob: bool, bond_off: usize) {
     let valid = g.valid as usize;
+    let st = BondState { n: ld3(&g.n), fnorm: ld(&g.fnorm), sf: ld3(&g.sf), mt: ld(&g.mt), bm: ld3(&g.bm) };
+    // the force on B as the kernel formed it: the bond's, plus the linear part's where it is active
+    // (compressed this step: its force and shear are this step's)
+    let mut f = vadd(vscale(st.n, st.fnorm), st.sf);
     let lin = if lob {
+        let word = ld(&g.l_word);
+        let active = _mm256_castsi256_pd(flag(word, 1));
         // area and stiffnesses: the face's where the linear part is active, else zero (its
         // defaults), as the kernel leaves them
-        let word = ld(&g.l_word);
-        let active = _mm256_castsi256_pd(_mm256_cmpeq_epi64(
-            _mm256_and_si256(_mm256_castpd_si256(word), _mm256_set1_epi64x(1)),
-            _mm256_set1_epi64x(1),
-        ));
         let zero = _mm256_setzero_pd();
-        Some(LinOut {
+        let l = LinOut {
             // (the linear state's normal is the bond's)
-            n: ld3(&g.n),
+            n: st.n,
             point: ld3(&g.l_p),
             area: sel(active, ld(&g.face), zero),
             depth: ld(&g.l_overlap),
@@ -491,21 +492,13 @@ unsafe fn sync_group_avx2(g: &Group, recs: [*mut u8; 4], lob: bool, bond_off: us
             fnorm: ld(&g.l_fn),
             s: ld3(&g.l_s),
             energy: ld(&g.l_e),
-            word: ld(&g.l_word),
-        })
+            word,
+        };
+        f = vsel(active, vadd(f, vadd(vscale(st.n, l.fnorm), l.s)), f);
+        Some(l)
     } else {
         None
     };
-    let st = BondState { n: ld3(&g.n), fnorm: ld(&g.fnorm), sf: ld3(&g.sf), mt: ld(&g.mt), bm: ld3(&g.bm) };
-    // the force on B as the kernel formed it: the bond's, plus the linear part's where it is active
-    // (compressed this step: its force and shear are this step's)
-    let mut f = vadd(vscale(st.n, st.fnorm), st.sf);
-    if let Some(l) = &lin {
-        let w = _mm256_castpd_si256(l.word);
-        let one = _mm256_set1_epi64x(1);
-        let active = _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(w, one), one));
-        f = vsel(active, vadd(f, vadd(vscale(st.n, l.fnorm), l.s)), f);
-    }
     put_records(recs, bond_off, valid, &st, ld(&g.tensile), lin.as_ref(), f);
 }
 
@@ -622,6 +615,14 @@ unsafe fn put3(v: &mut [L; 3], x: V3) {
     put(&mut v[0], x.x);
     put(&mut v[1], x.y);
     put(&mut v[2], x.z);
+}
+
+/// All-ones lanes where the flags word (`active` in byte 0, `slipping` in byte 1) has bit `b`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn flag(word: D, b: i64) -> __m256i {
+    let m = _mm256_set1_epi64x(b);
+    _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_castpd_si256(word), m), m)
 }
 
 /// How many groups ahead [`prefetch_bodies`] asks for the bodies' cache lines.
@@ -836,12 +837,9 @@ macro_rules! kernel {
             let mut was = 0;
             let mut lin = None;
             if let Some(lp) = p.lob {
-                let word_old = _mm256_castpd_si256(ld(&g.l_word));
-                let bit = |b: i64| {
-                    _mm256_cmpeq_epi64(_mm256_and_si256(word_old, _mm256_set1_epi64x(b)), _mm256_set1_epi64x(b))
-                };
-                let active = _mm256_castsi256_pd(bit(1));
-                let old_slipping = bit(1 << 8);
+                let word_old = ld(&g.l_word);
+                let active = _mm256_castsi256_pd(flag(word_old, 1));
+                let old_slipping = flag(word_old, 1 << 8);
                 was = mask_bits(active);
                 let depth = sub(ld(&g.l_overlap), du_n);
                 let pos = gt(depth, zero);
@@ -896,9 +894,10 @@ macro_rules! kernel {
                 // the new linear state: updated where the face is compressed; else deactivated (an active
                 // one reset to the defaults) with the bond's normal, point and the face's overlap
                 let kept = |v: D| sel(pos, zero, andnot(active, v)); // closed: 0 if it was active, else as it was
-                                                                     // area and stiffnesses: the face's where compressed; else zero, whether the part just
-                                                                     // closed (reset to its defaults) or stayed open (an open part's are its defaults,
-                                                                     // zero: the lanes do not keep them)
+
+                // area and stiffnesses: the face's where compressed; else zero, whether the part just
+                // closed (reset to its defaults) or stayed open (an open part's are its defaults,
+                // zero: the lanes do not keep them)
                 let area = sel(pos, face, zero);
                 let lkn = sel(pos, kl, zero);
                 let lks = sel(pos, ksl, zero);
