@@ -28,6 +28,10 @@ use bbm_surface::TriMesh;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// Default interior lattice jitter, fraction of the spacing: light enough to keep the BCC
+/// lattice's sliver-free tetrahedra, enough to break its co-spherical point sets.
+pub const DEFAULT_LATTICE_JITTER: f64 = 0.04;
+
 /// How to fill a grain.
 #[derive(Debug, Clone)]
 pub struct FillOptions {
@@ -66,7 +70,7 @@ impl FillOptions {
             seed: 1,
             min_dihedral_deg: 10.0,
             gap: 0.45,
-            jitter: 0.04,
+            jitter: DEFAULT_LATTICE_JITTER,
             grade: false,
             grade_depth: 2.0,
             perturb_rounds: 8,

@@ -66,6 +66,12 @@ struct Args {
     /// Seed of the interior jitter and sliver perturbation.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Interior lattice jitter, fraction of the lattice spacing (0 to 0.5): each body-centred cubic
+    /// lattice point moves by up to this much along each axis. The default's light jitter keeps the
+    /// lattice's aligned planes of faces; larger values give an unstructured Delaunay mesh (and more
+    /// sliver repair).
+    #[arg(long, default_value_t = bbm_blocks::DEFAULT_LATTICE_JITTER)]
+    lattice_jitter: f64,
     /// Worker threads (0 = all cores). Results do not depend on it.
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -355,6 +361,10 @@ fn run(args: Args) -> Result<()> {
     };
     let mut base = FillOptions::for_edge(args.edge_um);
     base.seed = args.seed;
+    if !(0.0..=0.5).contains(&args.lattice_jitter) {
+        bail!("--lattice-jitter {} must be between 0 and 0.5 (a fraction of the lattice spacing)", args.lattice_jitter);
+    }
+    base.jitter = args.lattice_jitter;
     base.grade = args.grade;
     base.min_surface_edge_um = args.min_edge_um.unwrap_or(0.0);
     if let Some(s) = args.surface_edge_um {

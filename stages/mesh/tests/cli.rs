@@ -93,6 +93,42 @@ fn assert_refused(args: &[&str], stl: &Path, out: &Path, what: &str) {
     assert!(!out.exists(), "{what}: left outputs");
 }
 
+/// `--lattice-jitter` reaches the fill and the report: a strongly jittered lattice gives a
+/// different, still exact and sliver-free tiling, and `mesh.json` records the value used.
+#[test]
+fn lattice_jitter_changes_the_tiling_and_is_reported() {
+    let d = tempfile::tempdir().unwrap();
+    let stl = d.path().join("cube.stl");
+    write_stl(&cube(500.0, [0.0; 3]), &stl);
+    let run = |jitter: &str, name: &str| {
+        let out = d.path().join(name);
+        let r = bin()
+            .arg(&stl)
+            .arg("--out")
+            .arg(&out)
+            .args(["--edge-um", "80", "--quiet", "--lattice-jitter", jitter])
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let bf: BlocksFile = serde_json::from_slice(&std::fs::read(out.join("blocks.json")).unwrap()).unwrap();
+        let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("mesh.json")).unwrap()).unwrap();
+        (bf, rep)
+    };
+    let (light, light_rep) = run("0.04", "light");
+    let (strong, strong_rep) = run("0.3", "strong");
+    assert_eq!(light_rep["parameters"]["lattice_jitter"].as_f64(), Some(0.04), "{}", light_rep["parameters"]);
+    assert_eq!(strong_rep["parameters"]["lattice_jitter"].as_f64(), Some(0.3), "{}", strong_rep["parameters"]);
+    for (bf, rep) in [(&light, &light_rep), (&strong, &strong_rep)] {
+        assert!((bf.grains[0].volume - 1.25e8).abs() <= 1e-9 * 1.25e8, "{}", bf.grains[0].volume);
+        assert!(rep["totals"]["min_dihedral_deg"].as_f64().unwrap() >= 10.0);
+    }
+    assert_ne!(
+        serde_json::to_string(&light.blocks).unwrap(),
+        serde_json::to_string(&strong.blocks).unwrap(),
+        "the jitter did not reach the fill"
+    );
+}
+
 #[test]
 fn bad_input_is_refused_without_outputs() {
     let d = tempfile::tempdir().unwrap();
@@ -102,6 +138,8 @@ fn bad_input_is_refused_without_outputs() {
     assert_refused(&["--edge-um", "100", "--min-edge-um", "150"], &good, &out, "min edge above edge");
     assert_refused(&["--edge-um", "2000"], &good, &out, "edge larger than the grain");
     assert_refused(&["--edge-um", "-5"], &good, &out, "negative edge");
+    assert_refused(&["--lattice-jitter", "0.6"], &good, &out, "lattice jitter above half a spacing");
+    assert_refused(&["--lattice-jitter", "-0.1"], &good, &out, "negative lattice jitter");
     // Two interpenetrating boxes in one closed surface: refused upfront as self-intersecting.
     let mut two = cube(500.0, [0.0; 3]);
     let b = cube(500.0, [200.0, 150.0, 100.0]);
