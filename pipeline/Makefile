@@ -5,6 +5,7 @@
 #   make grain           one rough grain between plates
 #   make column3         three grains in the frictionless mold (real shapes)
 #   make column3-spheres the same with equal-volume spheres
+#   make cube-meshes     the cube's peak over mesh realisations (lattice jitter x seed)
 #   make convergence     peak load against block edge length (paper Fig. 5)
 #   make sensitivity     one parameter at a time on a coarse cube (paper Fig. 3)
 #   make calibrate       fit plate modulus, bond modulus and strength to the cube experiment (Fig. 4)
@@ -40,11 +41,11 @@ SCENE := $(BIN)/bbm-scene
 REPORT := $(BIN)/bbm-report
 TOOLS := $(PHANTOM) $(SEGMENT) $(MESH) $(SIMULATE) $(SCENE) $(REPORT)
 
-.PHONY: all demo cube grain column3 column3-spheres convergence sensitivity calibrate tradeoff stability report tools clean help
+.PHONY: all demo cube cube-meshes grain column3 column3-spheres convergence sensitivity calibrate tradeoff stability report tools clean help
 all: demo
 
 help:
-	@sed -n '3,17p' Makefile
+	@sed -n '3,18p' Makefile
 
 # One cargo call builds every binary; cargo itself decides whether anything changed, and leaves
 # the files untouched when nothing did, so the stage rules below rerun only on real changes.
@@ -64,7 +65,7 @@ include studies.mk
 # made when the study's chart is newer than its inputs.
 .PRECIOUS: $(OUT)/%/phantom/volume.tif $(OUT)/%/segment/labels.tif $(OUT)/%/mesh/blocks.json \
 	$(OUT)/%/scene/scene.json $(OUT)/%/sim/summary.json $(OUT)/%/report.html \
-	$(OUT)/convergence/e%/segment/labels.tif $(OUT)/convergence/e%/mesh/blocks.json $(sens)/%/mesh/blocks.json \
+	$(OUT)/convergence/e%/segment/labels.tif $(OUT)/convergence/e%/mesh/blocks.json $(sens)/%/mesh/blocks.json $(cm)/j%/mesh/blocks.json \
 	$(trade)/surface/%/segment/labels.tif $(trade)/blocks/%/segment/labels.tif $(trade)/sim/%/mesh/blocks.json \
 	$(stab)/dem/%/mesh/blocks.json $(stab)/dem/%/sim.done
 

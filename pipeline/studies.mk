@@ -67,6 +67,36 @@ $(OUT)/cube/report.html: $(OUT)/cube/sim/summary.json $(REPORT)
 	$(REPORT) $(OUT)/cube --out $(OUT)/cube
 cube: $(OUT)/cube/report.html
 
+# --- cube-meshes: how much of the cube's peak is the mesh. The cube of `make cube` filled at CUBE_BLOCKS
+# blocks once per lattice jitter in MESH_JITTERS (bbm-mesh --lattice-jitter: 0.04 is the default's
+# near-regular lattice, 0.25 an unstructured tiling) and seed in MESH_SEEDS, each loaded with the cube's
+# scene (CUBE_PARAMS, CUBE_SCENE_ARGS) to MESH_MAX_UM, past the peak (about 28 µm), so the peaks are
+# the ones `make cube` would give. Prints each run's peak and, per jitter, the mean, standard deviation
+# and range; one chart of the curves (out/cube-meshes/curves.svg). docs/results.md, "The mesh".
+MESH_JITTERS ?= 0.04 0.25
+MESH_SEEDS ?= 1 2 3 4
+MESH_MAX_UM ?= 40
+cm := $(OUT)/cube-meshes
+cm_runs := $(foreach j,$(MESH_JITTERS),$(foreach s,$(MESH_SEEDS),j$(j)-s$(s)))
+# a run folder j<jitter>-s<seed>: its stem holds both
+$(cm)/j%/mesh/blocks.json: $(OUT)/cube/phantom/cube.stl $(MESH)
+	@mkdir -p $(@D)
+	stem='$*'; $(MESH) $< --out $(@D) --blocks $(CUBE_BLOCKS) --lattice-jitter "$${stem%-s*}" --seed "$${stem##*-s}" \
+	  --threads $(THREADS) --quiet
+$(cm)/%: SCENE_ARGS = $(CUBE_SCENE_ARGS) $(CUBE_PARAMS) --max-displacement-um $(MESH_MAX_UM)
+$(cm)/curves.svg: $(foreach r,$(cm_runs),$(cm)/$(r)/sim/summary.json) $(CURVES)
+	$(CURVES) $(foreach r,$(cm_runs),$(cm)/$(r)) --out $@ --title "the cube's force–displacement, by lattice jitter and seed"
+.PHONY: cube-meshes
+cube-meshes: $(cm)/curves.svg
+	@for r in $(cm_runs); do printf '%s %s\n' "$$r" "$$(grep -m1 '"peak_load_n"' $(cm)/$$r/sim/summary.json | tr -dc '0-9.e+-')"; done \
+	  | awk '{ j = $$1; sub(/-s.*/, "", j); n[j]++; s[j] += $$2; q[j] += $$2 * $$2; \
+	      if (!(j in lo) || $$2 < lo[j]) lo[j] = $$2; if (!(j in hi) || $$2 > hi[j]) hi[j] = $$2; \
+	      printf "%-14s peak %.2f N\n", $$1, $$2 } \
+	    END { for (j in n) { m = s[j] / n[j]; v = n[j] > 1 ? (q[j] - n[j] * m * m) / (n[j] - 1) : 0; \
+	      printf "%s: %d meshes, peak mean %.1f N, sd %.1f N (%.1f%%), range %.1f-%.1f N\n", \
+	        j, n[j], m, sqrt(v > 0 ? v : 0), 100 * sqrt(v > 0 ? v : 0) / m, lo[j], hi[j] } }'
+	@echo "chart: $(cm)/curves.svg"
+
 # --- convergence: peak load against block edge for the rough grain (Fig. 5).
 CONV_EDGES_UM ?= 150 120 100 80 60
 conv_summaries := $(foreach e,$(CONV_EDGES_UM),$(OUT)/convergence/e$(e)/sim/summary.json)
