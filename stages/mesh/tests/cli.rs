@@ -24,6 +24,11 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bbm-mesh"))
 }
 
+/// `bbm-mesh INPUT --out OUT ARGS...`, quiet.
+fn mesh(input: &Path, out: &Path, args: &[&str]) -> std::process::Output {
+    bin().arg(input).arg("--out").arg(out).args(args).arg("--quiet").output().unwrap()
+}
+
 fn write_stl(m: &TriMesh, p: &Path) {
     bbm_surface::io::write_stl(m, p).unwrap();
 }
@@ -86,7 +91,7 @@ fn same_seed_same_bytes_any_thread_count() {
 }
 
 fn assert_refused(args: &[&str], stl: &Path, out: &Path, what: &str) {
-    let r = bin().arg(stl).arg("--out").arg(out).args(args).arg("--quiet").output().unwrap();
+    let r = mesh(stl, out, args);
     assert!(!r.status.success(), "{what}: accepted");
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("error"), "{what}: {err}");
@@ -102,13 +107,7 @@ fn lattice_jitter_changes_the_tiling_and_is_reported() {
     write_stl(&cube(500.0, [0.0; 3]), &stl);
     let run = |jitter: &str, name: &str| {
         let out = d.path().join(name);
-        let r = bin()
-            .arg(&stl)
-            .arg("--out")
-            .arg(&out)
-            .args(["--edge-um", "80", "--quiet", "--lattice-jitter", jitter])
-            .output()
-            .unwrap();
+        let r = mesh(&stl, &out, &["--edge-um", "80", "--lattice-jitter", jitter]);
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
         let bf: BlocksFile = serde_json::from_slice(&std::fs::read(out.join("blocks.json")).unwrap()).unwrap();
         let rep: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("mesh.json")).unwrap()).unwrap();
@@ -166,15 +165,7 @@ fn min_edge_um_is_enforced_on_the_surface() {
     let d = tempfile::tempdir().unwrap();
     let stl = d.path().join("cube.stl");
     write_stl(&cube(500.0, [0.0; 3]), &stl);
-    let run = |min: &str, out: &Path| {
-        bin()
-            .arg(&stl)
-            .arg("--out")
-            .arg(out)
-            .args(["--edge-um", "100", "--min-edge-um", min, "--quiet"])
-            .output()
-            .unwrap()
-    };
+    let run = |min: &str, out: &Path| mesh(&stl, out, &["--edge-um", "100", "--min-edge-um", min]);
     let bad = d.path().join("bad");
     let r = run("90", &bad);
     let err = String::from_utf8_lossy(&r.stderr);
