@@ -38,13 +38,16 @@ $(OUT)/grain/%: SCENE_ARGS = --max-displacement-um 120 --density-scaling 1e4 --p
 grain: $(OUT)/grain/report.html
 
 # --- cube: the calibration cube is filled from its exact surface, not a scan (Fig. 2a, Table 2).
+# CUBE_MESH_ARGS: how bbm-mesh fills it (CUBE_BLOCKS tetrahedra by default; "--blocks 11000 --merge"
+# gives about 6,750 convex polyhedra, docs/results.md "The mesh").
 CUBE_BLOCKS ?= 6600
+CUBE_MESH_ARGS ?= --blocks $(CUBE_BLOCKS)
 $(OUT)/cube/phantom/cube.stl: $(PHANTOM)
 	@mkdir -p $(@D)
 	$(PHANTOM) cube --out $(@D) --quiet
 $(OUT)/cube/mesh/blocks.json: $(OUT)/cube/phantom/cube.stl $(MESH)
 	@mkdir -p $(@D)
-	$(MESH) $< --out $(@D) --blocks $(CUBE_BLOCKS) --threads $(THREADS) --quiet
+	$(MESH) $< --out $(@D) $(CUBE_MESH_ARGS) --threads $(THREADS) --quiet
 # CUBE_PARAMS: Table 1 values (bond Ē 70 GPa, σc = τc 290 MPa; plates at the blocks' 70 GPa) with
 # PFC's parallel-bond radius rule R̄ = λ·min(R_A, R_B) (issue 7: peak within 15% of the paper's BBM
 # at 6,471 blocks, stiffness −45%; docs/results.md "The cube with Table 1 values"). The face-area
@@ -67,11 +70,11 @@ $(OUT)/cube/report.html: $(OUT)/cube/sim/summary.json $(REPORT)
 	$(REPORT) $(OUT)/cube --out $(OUT)/cube
 cube: $(OUT)/cube/report.html
 
-# --- cube-meshes: how much of the cube's peak is the mesh. The cube of `make cube` filled at CUBE_BLOCKS
-# blocks once per lattice jitter in MESH_JITTERS (bbm-mesh --lattice-jitter: 0.04 is the default's
+# --- cube-meshes: how much of the cube's peak is the mesh. The cube of `make cube` filled as it does
+# (CUBE_MESH_ARGS) once per lattice jitter in MESH_JITTERS (bbm-mesh --lattice-jitter: 0.04 is the default's
 # near-regular lattice, 0.25 an unstructured tiling) and seed in MESH_SEEDS, each loaded with the cube's
 # scene (CUBE_PARAMS, CUBE_SCENE_ARGS) to MESH_MAX_UM, past the peak (about 28 µm), so the peaks are
-# the ones `make cube` would give. Prints each run's peak and, per jitter, the mean, standard deviation
+# the ones `make cube` would give (another CUBE_MESH_ARGS needs another OUT). Prints each run's peak and, per jitter, the mean, standard deviation
 # and range; one chart of the curves (out/cube-meshes/curves.svg). docs/results.md, "The mesh".
 MESH_JITTERS ?= 0.04 0.25
 MESH_SEEDS ?= 1 2 3 4
@@ -81,7 +84,7 @@ cm_runs := $(foreach j,$(MESH_JITTERS),$(foreach s,$(MESH_SEEDS),j$(j)-s$(s)))
 # a run folder j<jitter>-s<seed>: its stem holds both
 $(cm)/j%/mesh/blocks.json: $(OUT)/cube/phantom/cube.stl $(MESH)
 	@mkdir -p $(@D)
-	stem='$*'; $(MESH) $< --out $(@D) --blocks $(CUBE_BLOCKS) --lattice-jitter "$${stem%-s*}" --seed "$${stem##*-s}" \
+	stem='$*'; $(MESH) $< --out $(@D) $(CUBE_MESH_ARGS) --lattice-jitter "$${stem%-s*}" --seed "$${stem##*-s}" \
 	  --threads $(THREADS) --quiet
 $(cm)/%: SCENE_ARGS = $(CUBE_SCENE_ARGS) $(CUBE_PARAMS) --max-displacement-um $(MESH_MAX_UM)
 $(cm)/curves.svg: $(foreach r,$(cm_runs),$(cm)/$(r)/sim/summary.json) $(CURVES)
