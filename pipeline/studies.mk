@@ -91,7 +91,7 @@ $(cm)/curves.svg: $(foreach r,$(cm_runs),$(cm)/$(r)/sim/summary.json) $(CURVES)
 	$(CURVES) $(foreach r,$(cm_runs),$(cm)/$(r)) --out $@ --title "the cube's force–displacement, by lattice jitter and seed"
 .PHONY: cube-meshes
 cube-meshes: $(cm)/curves.svg
-	@for r in $(cm_runs); do printf '%s %s\n' "$$r" "$$(grep -m1 '"peak_load_n"' $(cm)/$$r/sim/summary.json | tr -dc '0-9.e+-')"; done \
+	@for r in $(cm_runs); do printf '%s %s\n' "$$r" "$$(grep -m1 '"peak_load_n"' $(cm)/$$r/sim/summary.json | sed 's/.*: *//; s/,.*//')"; done \
 	  | awk '{ j = $$1; sub(/-s.*/, "", j); n[j]++; s[j] += $$2; q[j] += $$2 * $$2; \
 	      if (!(j in lo) || $$2 < lo[j]) lo[j] = $$2; if (!(j in hi) || $$2 > hi[j]) hi[j] = $$2; \
 	      printf "%-14s peak %.2f N\n", $$1, $$2 } \
