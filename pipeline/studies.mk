@@ -49,8 +49,9 @@ $(OUT)/cube/mesh/blocks.json: $(OUT)/cube/phantom/cube.stl $(MESH)
 	@mkdir -p $(@D)
 	$(MESH) $< --out $(@D) $(CUBE_MESH_ARGS) --threads $(THREADS) --quiet
 # CUBE_PARAMS: Table 1 values (bond Ē 70 GPa, σc = τc 290 MPa; plates at the blocks' 70 GPa) with
-# PFC's parallel-bond radius rule R̄ = λ·min(R_A, R_B) (issue 7: peak within 15% of the paper's BBM
-# at 6,471 blocks, stiffness −45%; docs/results.md "The cube with Table 1 values"). The face-area
+# PFC's parallel-bond radius rule R̄ = λ·min(R_A, R_B): on the 6,471 tetrahedra 1,324.5 N, −19.3% of the
+# paper's BBM (−16.3% on the mean of eight mesh seeds; −4.6% with CUBE_MESH_ARGS="--blocks 11000 --merge"),
+# stiffness −45% (docs/results.md "The cube with Table 1 values" and "The mesh"). The face-area
 # rule's calibration (`make calibrate`, 600 blocks, linear part off on bonded faces) is
 # CUBE_PARAMS="--plate-modulus-gpa 814.4 --bond-modulus-gpa 431.0 --bond-strength-mpa 1151.0", or
 # CUBE_PARAMS="$$(cat out/calibrate/scene-args.txt)" for a fresh one; `make calibrate` from Table 1 +
@@ -74,8 +75,9 @@ cube: $(OUT)/cube/report.html
 # (CUBE_MESH_ARGS) once per lattice jitter in MESH_JITTERS (bbm-mesh --lattice-jitter: 0.04 is the default's
 # near-regular lattice, 0.25 an unstructured tiling) and seed in MESH_SEEDS, each loaded with the cube's
 # scene (CUBE_PARAMS, CUBE_SCENE_ARGS) to MESH_MAX_UM, past the peak (about 28 µm), so the peaks are
-# the ones `make cube` would give (another CUBE_MESH_ARGS needs another OUT). Prints each run's peak and, per jitter, the mean, standard deviation
-# and range; one chart of the curves (out/cube-meshes/curves.svg). docs/results.md, "The mesh".
+# the ones `make cube` would give (another CUBE_MESH_ARGS needs another OUT). Prints each run's peak
+# and, per jitter, the mean, standard deviation and range; one chart of the curves
+# (out/cube-meshes/curves.svg). docs/results.md, "The mesh".
 MESH_JITTERS ?= 0.04 0.25
 MESH_SEEDS ?= 1 2 3 4
 MESH_MAX_UM ?= 40
