@@ -15,6 +15,10 @@ pub enum BlocksError {
     #[error("bad size: {detail}")]
     BadSize { detail: String },
 
+    /// The interior lattice's jitter is out of range.
+    #[error("lattice jitter {jitter} is out of range: give 0 to {max} (a fraction of the lattice spacing)")]
+    BadJitter { jitter: f64, max: f64 },
+
     /// The surface has edges shorter than the minimum block edge.
     #[error("surface has {short} edges shorter than --min-edge-um {min_um} um (shortest {shortest_um:.3} um); blocks take the surface's edges, so remesh the surface coarser (--surface-edge-um) or lower --min-edge-um")]
     ShortSurfaceEdge { short: usize, shortest_um: f64, min_um: f64 },

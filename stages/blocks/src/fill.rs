@@ -32,6 +32,10 @@ use rand_chacha::ChaCha8Rng;
 /// lattice's sliver-free tetrahedra, enough to break its co-spherical point sets.
 pub const DEFAULT_LATTICE_JITTER: f64 = 0.04;
 
+/// The largest lattice jitter, fraction of the spacing: past half a spacing the points of the two
+/// sub-lattices can pass each other, and the spacing no longer sets the block size.
+pub const MAX_LATTICE_JITTER: f64 = 0.5;
+
 /// How to fill a grain.
 #[derive(Debug, Clone)]
 pub struct FillOptions {
@@ -641,6 +645,15 @@ fn tet_points(points: &[P3], t: &[u32; 4]) -> [P3; 4] {
     t.map(|i| points[i as usize])
 }
 
+/// The lattice jitter must lie in [0, [`MAX_LATTICE_JITTER`]] (a fraction of the lattice spacing).
+pub fn check_lattice_jitter(jitter: f64) -> Result<(), BlocksError> {
+    if (0.0..=MAX_LATTICE_JITTER).contains(&jitter) {
+        Ok(())
+    } else {
+        Err(BlocksError::BadJitter { jitter, max: MAX_LATTICE_JITTER })
+    }
+}
+
 /// Fill a closed surface with tetrahedral blocks.
 pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> {
     check_closed(surface)?;
@@ -648,6 +661,7 @@ pub fn fill(surface: &TriMesh, o: &FillOptions) -> Result<TetMesh, BlocksError> 
     if !(o.spacing_um > 0.0 && o.surface_edge_um > 0.0) {
         return Err(BlocksError::BadSize { detail: "edge lengths must be positive".into() });
     }
+    check_lattice_jitter(o.jitter)?;
     let mut stats =
         FillStats { spacing_um: o.spacing_um, surface_triangles_in: surface.triangles.len(), ..Default::default() };
     let mut rng = ChaCha8Rng::seed_from_u64(o.seed);

@@ -11,7 +11,7 @@ pub mod merge;
 pub mod quality;
 
 pub use error::BlocksError;
-pub use fill::{fill, FillOptions, TetMesh, DEFAULT_LATTICE_JITTER};
+pub use fill::{check_lattice_jitter, fill, FillOptions, TetMesh, DEFAULT_LATTICE_JITTER, MAX_LATTICE_JITTER};
 pub mod output;
 
 use bbm_surface::TriMesh;

@@ -58,3 +58,23 @@ fn plate_thinner_than_the_blocks_skips_costly_sliver_work() {
     assert_eq!(t.stats.perturbation_rounds, 0);
     assert_eq!(t.stats.perturbed_vertices, 0);
 }
+
+/// A lattice jitter outside [0, MAX_LATTICE_JITTER] is refused by the library itself (not only by
+/// bbm-mesh's flag), with the value and the range; the range's ends are accepted.
+#[test]
+fn lattice_jitter_out_of_range_is_refused() {
+    let m = cube_at([0.0; 3], 300.0);
+    for bad in [-0.01, bbm_blocks::MAX_LATTICE_JITTER + 0.01, f64::NAN] {
+        let mut o = FillOptions::for_edge(100.0);
+        o.jitter = bad;
+        let e = fill_sized(&m, Sizing::EdgeUm(100.0), &o).unwrap_err();
+        assert!(matches!(e, BlocksError::BadJitter { .. }), "{bad}: {e}");
+        assert!(e.to_string().contains("lattice jitter"), "{e}");
+    }
+    for ok in [0.0, bbm_blocks::MAX_LATTICE_JITTER] {
+        let mut o = FillOptions::for_edge(100.0);
+        o.jitter = ok;
+        let t = fill_sized(&m, Sizing::EdgeUm(100.0), &o).unwrap();
+        assert!((t.stats.union_volume_um3 / m.signed_volume() - 1.0).abs() < 1e-9, "{ok}");
+    }
+}

@@ -361,9 +361,7 @@ fn run(args: Args) -> Result<()> {
     };
     let mut base = FillOptions::for_edge(args.edge_um);
     base.seed = args.seed;
-    if !(0.0..=0.5).contains(&args.lattice_jitter) {
-        bail!("--lattice-jitter {} must be between 0 and 0.5 (a fraction of the lattice spacing)", args.lattice_jitter);
-    }
+    bbm_blocks::check_lattice_jitter(args.lattice_jitter).context("--lattice-jitter")?;
     base.jitter = args.lattice_jitter;
     base.grade = args.grade;
     base.min_surface_edge_um = args.min_edge_um.unwrap_or(0.0);
