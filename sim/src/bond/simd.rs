@@ -849,11 +849,10 @@ macro_rules! kernel {
                 // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
                 let l_s = ld3(&g.l_s);
                 let s_rot = {
-                    // the linear state's normal is the bond's previous normal (`n_old`)
-                    let (k2, c2) = (k, c);
-                    let minimal =
-                        vadd(vadd(vscale(l_s, c2), cross(k2, l_s)), vscale(k2, div(dot(k2, l_s), add(one, c2))));
-                    let s1 = vsel(le(c2, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
+                    // the linear state's normal is the bond's previous normal (`n_old`), so the
+                    // bond's plane rotation `k`, `c` carries it too
+                    let minimal = vadd(vadd(vscale(l_s, c), cross(k, l_s)), vscale(k, div(dot(k, l_s), add(one, c))));
+                    let s1 = vsel(le(c, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
                     let about =
                         vadd(vadd(vscale(s1, co), vscale(cross(n, s1), sn)), vscale(n, mul(dot(n, s1), sub(one, co))));
                     let s2 = vsel(phi_zero, s1, about);

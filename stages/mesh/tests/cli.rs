@@ -39,7 +39,7 @@ fn calibration_cube_6600_blocks() {
     let stl = d.path().join("cube.stl");
     write_stl(&cube(1000.0, [0.0; 3]), &stl);
     let out = d.path().join("out");
-    let r = bin().arg(&stl).arg("--out").arg(&out).args(["--blocks", "6600", "--quiet"]).output().unwrap();
+    let r = mesh(&stl, &out, &["--blocks", "6600"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let bf: BlocksFile = serde_json::from_slice(&std::fs::read(out.join("blocks.json")).unwrap()).unwrap();
     assert_eq!(bf.length_unit, "um");
@@ -186,9 +186,7 @@ fn mesh_equal_volume_sphere(d: &Path, edge_um: &str) -> std::path::PathBuf {
     let stl = d.join("cube.stl");
     write_stl(&cube(500.0, [0.0; 3]), &stl);
     let out = d.join("out");
-    let r =
-        bin().arg(&stl).arg("--out").arg(&out).args(["--edge-um", edge_um, "--shape", "sphere", "--quiet"]).output();
-    let r = r.unwrap();
+    let r = mesh(&stl, &out, &["--edge-um", edge_um, "--shape", "sphere"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     out
 }
@@ -234,8 +232,8 @@ fn merge_fuses_tets_into_fewer_convex_blocks() {
     write_stl(&cube(500.0, [0.0; 3]), &stl);
     let run = |out: &str, extra: &[&str]| -> (serde_json::Value, serde_json::Value) {
         let o = d.path().join(out);
-        let r =
-            bin().arg(&stl).arg("--out").arg(&o).args(["--edge-um", "100", "--quiet"]).args(extra).output().unwrap();
+        let args: Vec<&str> = ["--edge-um", "100"].into_iter().chain(extra.iter().copied()).collect();
+        let r = mesh(&stl, &o, &args);
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
         let b: serde_json::Value = serde_json::from_slice(&std::fs::read(o.join("blocks.json")).unwrap()).unwrap();
         let m: serde_json::Value = serde_json::from_slice(&std::fs::read(o.join("mesh.json")).unwrap()).unwrap();
@@ -265,8 +263,7 @@ fn knife_edged_corner_grain_fills() {
     let d = tempfile::tempdir().unwrap();
     let tif = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/knife_edge_corner.tif");
     let out = d.path().join("out");
-    let r =
-        bin().arg(&tif).arg("--out").arg(&out).args(["--edge-um", "5", "--close-border", "--quiet"]).output().unwrap();
+    let r = mesh(&tif, &out, &["--edge-um", "5", "--close-border"]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let rep: MeshReport = serde_json::from_slice(&std::fs::read(out.join("mesh.json")).unwrap()).unwrap();
     assert_eq!(rep.grains.len(), 1);
