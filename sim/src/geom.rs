@@ -17,6 +17,7 @@
 use nalgebra::{Point3, Vector3};
 use std::cell::RefCell;
 
+mod small;
 mod tet;
 
 /// A convex polyhedron posed in world coordinates (borrowed from the per-body cache).
@@ -144,6 +145,9 @@ pub fn penetration_cached(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> O
     if let Some(r) = tet::penetration(a, b, eps_m, hint) {
         return r;
     }
+    if let Some(r) = small::penetration(a, b, eps_m, hint) {
+        return r;
+    }
     penetration_general(a, b, eps_m, hint)
 }
 
@@ -167,6 +171,9 @@ pub fn contact_geometry(
     }
     if hint_separates(a, b, eps_m, *hint) {
         return None;
+    }
+    if let Some(r) = small::contact(a, b, eps_m, hint, reference, tol_m, s) {
+        return r;
     }
     let pen = penetration_general(a, b, eps_m, hint)?;
     Some((pen, overlap_general(a, b, reference, tol_m, s)))
@@ -364,6 +371,8 @@ pub struct Scratch {
     q: Vec<Point3<f64>>,
     /// Signed vertex distances to a plane.
     d: Vec<f64>,
+    /// The small-block path's tables.
+    small: Box<small::Tables>,
 }
 
 thread_local! {
@@ -375,10 +384,9 @@ pub fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
     SCRATCH.with(|s| f(&mut s.borrow_mut()))
 }
 
-/// Clip the polygon in `s.p` by the half-space n·x ≤ d (result back in `s.p`).
+/// Clip the polygon in `p` by the half-space n·x ≤ d (result back in `p`; `q` is scratch).
 #[inline]
-fn clip(s: &mut Scratch, n: &Vector3<f64>, d: f64) {
-    let Scratch { p, q, .. } = s;
+fn clip(p: &mut Vec<Point3<f64>>, q: &mut Vec<Point3<f64>>, n: &Vector3<f64>, d: f64) {
     q.clear();
     let len = p.len();
     if len == 0 {
@@ -463,6 +471,92 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
     overlap_general(a, b, reference, tol_m, s)
 }
 
+/// Clip face `f` of `x` by the planes of `y` in `cut` (bit k: plane k; a convex polygon inside
+/// the other planes stays inside them after any clip), in stack polygons, and add its box and
+/// fan. The first cut reads the vertices' distances `d(v, k)` from the caller's table.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn clip_face_stack(
+    x: &Posed,
+    f: &[u32],
+    y: &Posed,
+    mut cut: u64,
+    d: impl Fn(usize, usize) -> f64,
+    poly: &mut [[Point3<f64>; POLY_CAP]; 2],
+    dist: &mut [f64; POLY_CAP],
+    r: &Point3<f64>,
+    vol: &mut f64,
+    mom: &mut Vector3<f64>,
+    bb: &mut BoxAcc,
+) {
+    let mut len = f.len().min(POLY_CAP);
+    for (w, &v) in poly[0].iter_mut().zip(f) {
+        *w = x.verts[v as usize];
+    }
+    let mut cur = 0usize;
+    let mut first = true;
+    while cut != 0 {
+        let k = cut.trailing_zeros() as usize;
+        cut &= cut - 1;
+        if first {
+            for (w, &v) in dist.iter_mut().zip(f) {
+                *w = d(v as usize, k);
+            }
+            first = false;
+        } else {
+            let (n, dk) = (y.normals[k], y.offsets[k]);
+            for (w, q) in dist.iter_mut().zip(&poly[cur][..len]) {
+                *w = n.dot(&q.coords) - dk;
+            }
+        }
+        let (l, rest) = poly.split_at_mut(1);
+        let (src, dst) = if cur == 0 { (&l[0], &mut rest[0]) } else { (&rest[0], &mut l[0]) };
+        len = clip_into(&src[..len], &dist[..len], dst);
+        cur ^= 1;
+        if len < 3 {
+            return;
+        }
+    }
+    let pts = &poly[cur][..len];
+    bb.add(pts);
+    fan(pts, r, vol, mom);
+}
+
+/// [`clip_face_stack`] for faces too large for the stack polygons: clip face `f` of `x` by every
+/// plane of `y` except those `skip(k)` leaves out (none when `inside`: no vertex lies outside
+/// one), in the scratch buffers, and add its box and fan.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn clip_face_vec(
+    x: &Posed,
+    f: &[u32],
+    y: &Posed,
+    inside: bool,
+    skip: impl Fn(usize) -> bool,
+    p: &mut Vec<Point3<f64>>,
+    q: &mut Vec<Point3<f64>>,
+    r: &Point3<f64>,
+    vol: &mut f64,
+    mom: &mut Vector3<f64>,
+    bb: &mut BoxAcc,
+) {
+    p.clear();
+    p.extend(f.iter().map(|&v| x.verts[v as usize]));
+    if !inside {
+        for (k, (n, d)) in y.normals.iter().zip(y.offsets).enumerate() {
+            if skip(k) {
+                continue;
+            }
+            clip(p, q, n, *d);
+            if p.len() < 3 {
+                return;
+            }
+        }
+    }
+    bb.add(p);
+    fan(p, r, vol, mom);
+}
+
 /// [`overlap_volume`] for any convex pair.
 fn overlap_general(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64, s: &mut Scratch) -> OverlapVolume {
     let r = *reference;
@@ -514,63 +608,14 @@ fn overlap_general(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64, s:
                     cut |= 1 << k;
                 }
             }
+            let Scratch { p, q, d: t, .. } = &mut *s;
             if f.len() + np <= POLY_CAP && np <= 64 {
-                // stack polygons; only the planes some vertex of the face lies outside of can cut
-                // it (a convex polygon inside a plane stays inside after any other clip), and the
-                // first cut reuses the vertex distances computed above
-                let mut len = f.len();
-                for (i, &v) in f.iter().enumerate() {
-                    poly[0][i] = x.verts[v as usize];
-                }
-                let mut cur = 0usize;
-                let mut first = true;
-                while cut != 0 {
-                    let k = cut.trailing_zeros() as usize;
-                    cut &= cut - 1;
-                    let (n, d) = (y.normals[k], y.offsets[k]);
-                    if first {
-                        for (i, &v) in f.iter().enumerate() {
-                            dist[i] = s.d[v as usize * np + k];
-                        }
-                        first = false;
-                    } else {
-                        for i in 0..len {
-                            dist[i] = n.dot(&poly[cur][i].coords) - d;
-                        }
-                    }
-                    let (src, dst) = if cur == 0 {
-                        let (l, r) = poly.split_at_mut(1);
-                        (&l[0], &mut r[0])
-                    } else {
-                        let (l, r) = poly.split_at_mut(1);
-                        (&r[0], &mut l[0])
-                    };
-                    len = clip_into(&src[..len], &dist[..len], dst);
-                    cur ^= 1;
-                    if len < 3 {
-                        continue 'faces;
-                    }
-                }
-                let pts = &poly[cur][..len];
-                bb.add(pts);
-                fan(pts, &r, &mut vol, &mut mom);
-                continue 'faces;
+                let d = |v: usize, k: usize| t[v * np + k];
+                clip_face_stack(x, f, y, cut, d, &mut poly, &mut dist, &r, &mut vol, &mut mom, &mut bb);
+            } else {
+                let skip = |k| !skip_coplanar && coplanar(k);
+                clip_face_vec(x, f, y, all_inside, skip, p, q, &r, &mut vol, &mut mom, &mut bb);
             }
-            s.p.clear();
-            s.p.extend(f.iter().map(|&v| x.verts[v as usize]));
-            if !all_inside {
-                for (k, (n, d)) in y.normals.iter().zip(y.offsets).enumerate() {
-                    if !skip_coplanar && coplanar(k) {
-                        continue;
-                    }
-                    clip(s, n, *d);
-                    if s.p.len() < 3 {
-                        continue 'faces;
-                    }
-                }
-            }
-            bb.add(&s.p);
-            fan(&s.p, &r, &mut vol, &mut mom);
         }
     }
     let centroid = if vol > 0.0 { bb.clamp(r + mom / vol) } else { r };
@@ -933,6 +978,97 @@ mod tests {
         Ok(())
     }
 
+    /// Small convex blocks like `bbm-mesh --merge`'s (at most 8 vertices, 12 faces, 18 edges):
+    /// 0 a triangular bipyramid (two tetrahedra merged), 1 an octahedron, 2 a box, 3 a
+    /// tetrahedron; `r` sets their proportions (each in 0.3..1).
+    fn small_block(kind: usize, r: [f64; 3]) -> Placed {
+        match kind {
+            0 => {
+                // a triangle in z = 0 and apexes above and below a point inside it
+                let v = vec![
+                    Point3::new(0.0, 0.0, 0.0),
+                    Point3::new(r[0], 0.0, 0.0),
+                    Point3::new(0.3 * r[1], r[1], 0.0),
+                    Point3::new(0.3 * r[0], 0.3 * r[1], r[2]),
+                    Point3::new(0.35 * r[0], 0.25 * r[1], -0.7 * r[2]),
+                ];
+                let f = vec![vec![0, 1, 3], vec![1, 2, 3], vec![2, 0, 3], vec![1, 0, 4], vec![2, 1, 4], vec![0, 2, 4]];
+                place(&v, &f)
+            }
+            1 => {
+                let v = vec![
+                    Point3::new(r[0], 0.0, 0.0),
+                    Point3::new(-r[0], 0.0, 0.0),
+                    Point3::new(0.0, r[1], 0.0),
+                    Point3::new(0.0, -r[1], 0.0),
+                    Point3::new(0.0, 0.0, r[2]),
+                    Point3::new(0.0, 0.0, -r[2]),
+                ];
+                let f = vec![
+                    vec![0, 2, 4],
+                    vec![2, 1, 4],
+                    vec![1, 3, 4],
+                    vec![3, 0, 4],
+                    vec![2, 0, 5],
+                    vec![1, 2, 5],
+                    vec![3, 1, 5],
+                    vec![0, 3, 5],
+                ];
+                place(&v, &f)
+            }
+            2 => {
+                let (v, f) = crate::body::box_polyhedron(Point3::origin(), Point3::new(r[0], r[1], r[2]));
+                place(&v, &f)
+            }
+            _ => tet_of([
+                Point3::origin(),
+                Point3::new(r[0], 0.0, 0.0),
+                Point3::new(0.0, r[1], 0.0),
+                Point3::new(0.0, 0.0, r[2]),
+            ])
+            .unwrap(),
+        }
+    }
+
+    /// `x` mirrored across its face `face`'s plane (faces reversed, so still outward), then moved
+    /// along that face's normal by `shift` (< 0: into `x`): a neighbour sharing that face, as
+    /// the blocks of a broken bond are.
+    fn mirrored_neighbour(x: &PosedBuf, face: usize, shift: f64) -> PosedBuf {
+        let (n, d) = (x.normals[face], x.offsets[face]);
+        let v: Vec<Point3<f64>> = x.verts.iter().map(|p| p - n * (2.0 * (n.dot(&p.coords) - d)) + n * shift).collect();
+        let f: Vec<Vec<u32>> = x.faces.iter().map(|f| f.iter().rev().copied().collect()).collect();
+        posed(&place(&v, &f), Isometry3::identity())
+    }
+
+    /// The small-block path against the general code on one pair, bit for bit: the SAT's depth,
+    /// normal and cached axis (from a cold and from a stale hint), the overlap's volume and
+    /// centroid.
+    fn assert_small_path_matches_general(a: &PosedBuf, b: &PosedBuf) -> Result<(), TestCaseError> {
+        let (pa, pb) = (a.posed(), b.posed());
+        let r = Point3::from((a.verts[0].coords + b.verts[1].coords) * 0.5);
+        let bits = |p: Option<Penetration>| p.map(|p| (p.depth.to_bits(), p.normal.map(f64::to_bits)));
+        let ov_bits = |o: OverlapVolume| (o.volume.to_bits(), o.centroid.coords.map(f64::to_bits));
+        for eps in [0.0, 1e-12] {
+            for start in [u32::MAX, 0, 5] {
+                let (mut h1, mut h2) = (start, start);
+                let small = with_scratch(|s| small::contact(&pa, &pb, eps, &mut h1, &r, 1e-9, s));
+                prop_assert!(small.is_some(), "the blocks fit the small path");
+                let small = small.unwrap();
+                let general = penetration_general(&pa, &pb, eps, &mut h2);
+                prop_assert_eq!(bits(small.map(|x| x.0)), bits(general));
+                prop_assert_eq!(h1, h2);
+                let mut h3 = start;
+                prop_assert_eq!(bits(small::penetration(&pa, &pb, eps, &mut h3).unwrap()), bits(general));
+                prop_assert_eq!(h3, h2);
+                if let Some((_, ov)) = small {
+                    let ov_general = with_scratch(|s| overlap_general(&pa, &pb, &r, 1e-9, s));
+                    prop_assert_eq!(ov_bits(ov), ov_bits(ov_general));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The six Kuhn tetrahedra of a cube of edge 100 µm (the bench pack's cells), each scaled by
     /// 1 + `inflate` about its centroid, posed as the simulator poses them (principal frames).
     fn kuhn_cell(inflate: f64) -> Vec<PosedBuf> {
@@ -1222,6 +1358,29 @@ mod tests {
                     }
                 }
             }
+        }
+
+        /// The small-block path (`small`: the blocks of `bbm-mesh --merge`) gives the general
+        /// path's bits: random pairs of bipyramids, octahedra, boxes and tetrahedra in random
+        /// poses, and face-sharing neighbours (a block mirrored across one of its faces and
+        /// moved in or out by up to 2%, as the two blocks of a broken bond lie).
+        #[test]
+        fn small_path_matches_general(
+            ka in 0usize..4, kb in 0usize..4,
+            ra in proptest::array::uniform3(0.3f64..1.0), rb in proptest::array::uniform3(0.3f64..1.0),
+            off in proptest::array::uniform3(-0.8f64..0.8),
+            ax in proptest::array::uniform3(-1.0f64..1.0), ang in 0.0f64..3.1,
+            neighbour in proptest::bool::ANY, face in 0usize..12, shift in -0.02f64..0.02,
+        ) {
+            let a = posed(&small_block(ka, ra), Isometry3::identity());
+            let b = if neighbour {
+                mirrored_neighbour(&a, face % a.normals.len(), shift)
+            } else {
+                let rot = UnitQuaternion::from_scaled_axis(Vector3::from(ax).normalize() * ang);
+                posed(&small_block(kb, rb), Isometry3::from_parts(Translation3::from(Vector3::from(off)), rot))
+            };
+            assert_small_path_matches_general(&a, &b)?;
+            assert_small_path_matches_general(&b, &a)?;
         }
 
         /// Overlap volume is symmetric in A and B and its centroid lies in both.
