@@ -472,23 +472,21 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
 }
 
 /// Clip face `f` of `x` by the planes of `y` in `cut` (bit k: plane k; a convex polygon inside
-/// the other planes stays inside them after any clip), in stack polygons, and add its box and
-/// fan. The first cut reads the vertices' distances `d(v, k)` from the caller's table.
+/// the other planes stays inside them after any clip) in the stack polygons `poly`, and return
+/// the clipped polygon (empty when fewer than 3 points are left). The first cut reads the
+/// vertices' distances `d(v, k)` from the caller's table. `WIDE` (set only where the CPU has
+/// AVX2) clips with each point in one register (`tet::clip_len_avx2`: the same bits).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn clip_face_stack(
+fn clip_face_stack<'p, const WIDE: bool>(
     x: &Posed,
     f: &[u32],
     y: &Posed,
     mut cut: u64,
     d: impl Fn(usize, usize) -> f64,
-    poly: &mut [[Point3<f64>; POLY_CAP]; 2],
+    poly: &'p mut [[Point3<f64>; POLY_CAP]; 2],
     dist: &mut [f64; POLY_CAP],
-    r: &Point3<f64>,
-    vol: &mut f64,
-    mom: &mut Vector3<f64>,
-    bb: &mut BoxAcc,
-) {
+) -> &'p [Point3<f64>] {
     let mut len = f.len().min(POLY_CAP);
     for (w, &v) in poly[0].iter_mut().zip(f) {
         *w = x.verts[v as usize];
@@ -511,15 +509,30 @@ fn clip_face_stack(
         }
         let (l, rest) = poly.split_at_mut(1);
         let (src, dst) = if cur == 0 { (&l[0], &mut rest[0]) } else { (&rest[0], &mut l[0]) };
-        len = clip_into(&src[..len], &dist[..len], dst);
+        len = clip_stack::<WIDE>(src, dist, len, dst);
         cur ^= 1;
         if len < 3 {
-            return;
+            return &[];
         }
     }
-    let pts = &poly[cur][..len];
-    bb.add(pts);
-    fan(pts, r, vol, mom);
+    &poly[cur][..len]
+}
+
+/// [`clip_into`] on the stack polygons, in AVX2 lanes when `WIDE`.
+#[inline(always)]
+fn clip_stack<const WIDE: bool>(
+    src: &[Point3<f64>; POLY_CAP],
+    dist: &[f64; POLY_CAP],
+    len: usize,
+    dst: &mut [Point3<f64>; POLY_CAP],
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE && len > 0 {
+        // SAFETY: `WIDE` is set only under an AVX2 entry point (`small::contact_avx2`), which runs
+        // where the CPU has AVX2; 1 ≤ len ≤ POLY_CAP (the caller's polygons).
+        return unsafe { tet::clip_len_avx2(src, dist, len.min(POLY_CAP), dst) };
+    }
+    clip_into(&src[..len], &dist[..len], dst)
 }
 
 /// [`clip_face_stack`] for faces too large for the stack polygons: clip face `f` of `x` by every
@@ -611,7 +624,11 @@ fn overlap_general(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64, s:
             let Scratch { p, q, d: t, .. } = &mut *s;
             if f.len() + np <= POLY_CAP && np <= 64 {
                 let d = |v: usize, k: usize| t[v * np + k];
-                clip_face_stack(x, f, y, cut, d, &mut poly, &mut dist, &r, &mut vol, &mut mom, &mut bb);
+                let pts = clip_face_stack::<false>(x, f, y, cut, d, &mut poly, &mut dist);
+                if !pts.is_empty() {
+                    bb.add(pts);
+                    fan(pts, &r, &mut vol, &mut mom);
+                }
             } else {
                 let skip = |k| !skip_coplanar && coplanar(k);
                 clip_face_vec(x, f, y, all_inside, skip, p, q, &r, &mut vol, &mut mom, &mut bb);
@@ -980,8 +997,36 @@ mod tests {
 
     /// Small convex blocks like `bbm-mesh --merge`'s (at most 8 vertices, 12 faces, 18 edges):
     /// 0 a triangular bipyramid (two tetrahedra merged), 1 an octahedron, 2 a box, 3 a
-    /// tetrahedron; `r` sets their proportions (each in 0.3..1).
+    /// tetrahedron, 4 a heptagonal pyramid (its base with the other block's up to 12 planes
+    /// overflows the stack polygons: the heap path), 5 a hexagonal bipyramid (8 vertices, 12
+    /// faces, 18 edges: the limits); `r` sets their proportions (each in 0.3..1).
     fn small_block(kind: usize, r: [f64; 3]) -> Placed {
+        let ring = |m: usize, z: f64| -> Vec<Point3<f64>> {
+            (0..m)
+                .map(|i| {
+                    let t = std::f64::consts::TAU * i as f64 / m as f64;
+                    Point3::new(r[0] * t.cos(), r[1] * t.sin(), z)
+                })
+                .collect()
+        };
+        match kind {
+            4 => {
+                let mut v = ring(7, 0.0);
+                v.push(Point3::new(0.1 * r[0], 0.0, r[2]));
+                let mut f = vec![(0..7u32).rev().collect::<Vec<u32>>()];
+                f.extend((0..7u32).map(|i| vec![i, (i + 1) % 7, 7]));
+                return place(&v, &f);
+            }
+            5 => {
+                let mut v = ring(6, 0.0);
+                v.push(Point3::new(0.0, 0.0, r[2]));
+                v.push(Point3::new(0.1 * r[0], 0.0, -0.8 * r[2]));
+                let mut f: Vec<Vec<u32>> = (0..6u32).map(|i| vec![i, (i + 1) % 6, 6]).collect();
+                f.extend((0..6u32).map(|i| vec![(i + 1) % 6, i, 7]));
+                return place(&v, &f);
+            }
+            _ => {}
+        }
         match kind {
             0 => {
                 // a triangle in z = 0 and apexes above and below a point inside it
@@ -1367,12 +1412,12 @@ mod tests {
         }
 
         /// The small-block path (`small`: the blocks of `bbm-mesh --merge`) gives the general
-        /// path's bits: random pairs of bipyramids, octahedra, boxes and tetrahedra in random
-        /// poses, and face-sharing neighbours (a block mirrored across one of its faces and
+        /// path's bits: random pairs of bipyramids, octahedra, boxes, tetrahedra and pyramids in
+        /// random poses, and face-sharing neighbours (a block mirrored across one of its faces and
         /// moved in or out by up to 2%, as the two blocks of a broken bond lie).
         #[test]
         fn small_path_matches_general(
-            ka in 0usize..4, kb in 0usize..4,
+            ka in 0usize..6, kb in 0usize..6,
             ra in proptest::array::uniform3(0.3f64..1.0), rb in proptest::array::uniform3(0.3f64..1.0),
             off in proptest::array::uniform3(-0.8f64..0.8),
             ax in proptest::array::uniform3(-1.0f64..1.0), ang in 0.0f64..3.1,

@@ -20,6 +20,7 @@
 //! table has the general test's bits for the reason given in the `tet` module: rounding is
 //! monotone, so min_j fl(n·v_j − d) = fl(min_j(n·v_j) − d), and −fl(x − d) = fl(d − x).
 
+use super::tet::Box4;
 use super::{
     clip_face_stack, clip_face_vec, edge_axis, sat_result, BoxAcc, OverlapVolume, Penetration, Posed, Scratch, POLY_CAP,
 };
@@ -352,7 +353,7 @@ fn contact_impl<const WIDE: bool>(
     q: &mut Vec<Point3<f64>>,
 ) -> Option<(Penetration, OverlapVolume)> {
     let pen = sat::<WIDE>(a, b, t, eps_m, hint)?;
-    Some((pen, overlap(a, b, t, reference, tol_m, p, q)))
+    Some((pen, overlap::<WIDE>(a, b, t, reference, tol_m, p, q)))
 }
 
 /// [`super::penetration_cached`]'s general branch after its hint test, for two small blocks
@@ -449,7 +450,7 @@ fn sat<const WIDE: bool>(a: &Posed, b: &Posed, t: &mut Tables, eps_m: f64, hint:
 /// The general overlap (`overlap_general`) with the distances from the SAT's tables and each
 /// face's outside and cut sets from the vertices' plane masks.
 #[allow(clippy::too_many_arguments)]
-fn overlap(
+fn overlap<const WIDE: bool>(
     a: &Posed,
     b: &Posed,
     tables: &mut Tables,
@@ -463,7 +464,7 @@ fn overlap(
     let r = *reference;
     let mut vol = 0.0;
     let mut mom = Vector3::zeros();
-    let mut bb = BoxAcc::new();
+    let mut bb = Box4::new();
     for (x, y, t, skip_coplanar) in [(a, b, ab, false), (b, a, ba, true)] {
         let np = y.normals.len();
         let out = t.outside_masks(x.verts.len(), np);
@@ -511,14 +512,35 @@ fn overlap(
             let cut = u64::from(any_out & !cop);
             if f.len() + np <= POLY_CAP {
                 let d = |v: usize, k: usize| t.d[k & (MAX_F - 1)][v & (MAX_V - 1)];
-                clip_face_stack(x, f, y, cut, d, poly, dist, &r, &mut vol, &mut mom, &mut bb);
+                let pts = clip_face_stack::<WIDE>(x, f, y, cut, d, poly, dist);
+                if !pts.is_empty() {
+                    bb.add::<WIDE>(pts);
+                    fan_wide::<WIDE>(pts, &r, &mut vol, &mut mom);
+                }
             } else {
                 let inside = cut == 0;
                 let skip = |k| !skip_coplanar && coplanar(k);
-                clip_face_vec(x, f, y, inside, skip, p, q, &r, &mut vol, &mut mom, &mut bb);
+                let mut big = BoxAcc::new();
+                clip_face_vec(x, f, y, inside, skip, p, q, &r, &mut vol, &mut mom, &mut big);
+                if big.min.x <= big.max.x {
+                    // the face's box corners give the same box as its points
+                    bb.add::<false>(&[Point3::from(big.min), Point3::from(big.max)]);
+                }
             }
         }
     }
-    let centroid = if vol > 0.0 { bb.clamp(r + mom / vol) } else { r };
+    let centroid = if vol > 0.0 { bb.acc().clamp(r + mom / vol) } else { r };
     OverlapVolume { volume: vol.max(0.0), centroid }
+}
+
+/// [`super::fan`], in AVX2 lanes when `WIDE` (`tet::fan_avx2`: the same bits).
+#[inline(always)]
+fn fan_wide<const WIDE: bool>(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        // SAFETY: as in `Soa8::project`.
+        unsafe { super::tet::fan_avx2(p, r, vol, mom) };
+        return;
+    }
+    super::fan(p, r, vol, mom);
 }

@@ -121,19 +121,19 @@ fn min_max(p: &L4) -> (f64, f64) {
 /// a, b` is a < b ? a : b and `vmaxpd a, b` is a > b ? a : b, the comparisons of
 /// [`BoxAcc::add`] ([`lo`]/[`hi`] of the point and the box); min and max are exact, hence the
 /// same box.
-struct Box4 {
+pub(super) struct Box4 {
     min: L4,
     max: L4,
 }
 
 impl Box4 {
     #[inline(always)]
-    fn new() -> Box4 {
+    pub(super) fn new() -> Box4 {
         Box4 { min: [f64::INFINITY; 4], max: [f64::NEG_INFINITY; 4] }
     }
 
     #[inline(always)]
-    fn add<const WIDE: bool>(&mut self, pts: &[Point3<f64>]) {
+    pub(super) fn add<const WIDE: bool>(&mut self, pts: &[Point3<f64>]) {
         #[cfg(target_arch = "x86_64")]
         if WIDE {
             // SAFETY: `WIDE` is set only by `contact_avx2`, which runs where the CPU has AVX2.
@@ -166,7 +166,7 @@ impl Box4 {
     }
 
     #[inline(always)]
-    fn acc(&self) -> BoxAcc {
+    pub(super) fn acc(&self) -> BoxAcc {
         let [x0, y0, z0, _] = self.min;
         let [x1, y1, z1, _] = self.max;
         BoxAcc { min: Vector3::new(x0, y0, z0), max: Vector3::new(x1, y1, z1) }
@@ -466,18 +466,18 @@ fn clip_len<const WIDE: bool>(
     m.min(CAP)
 }
 
-/// [`clip_len`] (for 1 ≤ `len` ≤ [`CAP`]) with each point as the x, y, z lanes of one register:
+/// [`clip_len`] (for 1 ≤ `len` ≤ `N`, a power of two) with each point as the x, y, z lanes of one register:
 /// a point is read by one masked load and written by one masked store (three lanes, never past
 /// the point), and the crossing point pp + (p − pp)·t is three four-lane operations, lane by
 /// lane the scalar ones (same bits).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn clip_len_avx2(
-    src: &[Point3<f64>; CAP],
-    dist: &[f64; CAP],
+pub(super) unsafe fn clip_len_avx2<const N: usize>(
+    src: &[Point3<f64>; N],
+    dist: &[f64; N],
     len: usize,
-    dst: &mut [Point3<f64>; CAP],
+    dst: &mut [Point3<f64>; N],
 ) -> usize {
     use std::arch::x86_64::*;
     let mask = _mm256_set_epi64x(0, -1, -1, -1);
@@ -488,17 +488,17 @@ unsafe fn clip_len_avx2(
         if (pd < 0.0 && d > 0.0) || (pd > 0.0 && d < 0.0) {
             let t = pd / (pd - d);
             let x = _mm256_add_pd(pp, _mm256_mul_pd(_mm256_sub_pd(pv, pp), _mm256_set1_pd(t)));
-            _mm256_maskstore_pd(dst[m & (CAP - 1)].coords.as_mut_ptr(), mask, x);
+            _mm256_maskstore_pd(dst[m & (N - 1)].coords.as_mut_ptr(), mask, x);
             m += 1;
         }
         if d <= 0.0 {
-            _mm256_maskstore_pd(dst[m & (CAP - 1)].coords.as_mut_ptr(), mask, pv);
+            _mm256_maskstore_pd(dst[m & (N - 1)].coords.as_mut_ptr(), mask, pv);
             m += 1;
         }
         pp = pv;
         pd = d;
     }
-    m.min(CAP)
+    m.min(N)
 }
 
 /// [`super::fan`] with each point's offset from `r` computed once (it is the `c` of one
@@ -535,7 +535,7 @@ fn fan_tet<const WIDE: bool>(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn fan_avx2(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
+pub(super) unsafe fn fan_avx2(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
     use std::arch::x86_64::*;
     let mask = _mm256_set_epi64x(0, -1, -1, -1);
     let load = |q: &Point3<f64>| _mm256_maskload_pd(q.coords.as_ptr(), mask);
