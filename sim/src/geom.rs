@@ -1101,7 +1101,7 @@ mod tests {
                 let small = small.unwrap();
                 // the portable build too (the call above takes the AVX2 build where the CPU has it)
                 let mut h0 = start;
-                let portable = with_scratch(|s| small::contact_portable(&pa, &pb, eps, &mut h0, &r, 1e-9, s));
+                let portable = with_scratch(|s| small::contact_portable(&pa, &pb, eps, &mut h0, (&r, 1e-9), s));
                 prop_assert_eq!(bits(portable.map(|x| x.0)), bits(small.map(|x| x.0)));
                 prop_assert_eq!(portable.map(|x| ov_bits(x.1)), small.map(|x| ov_bits(x.1)));
                 prop_assert_eq!(h0, h1);

@@ -298,13 +298,12 @@ pub(super) fn contact(
     if !(fits(a) && fits(b)) {
         return None;
     }
-    let Scratch { p, q, small, .. } = s;
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
-        return Some(unsafe { contact_avx2(a, b, eps_m, hint, reference, tol_m, small, p, q) });
+        return Some(unsafe { contact_avx2(a, b, eps_m, hint, reference, tol_m, s) });
     }
-    Some(contact_impl::<false>(a, b, eps_m, hint, reference, tol_m, small, p, q))
+    Some(contact_impl::<false>(a, b, eps_m, hint, reference, tol_m, s))
 }
 
 /// [`contact`] built without AVX2 whatever the CPU (tests: both builds give the same bits).
@@ -314,17 +313,14 @@ pub(super) fn contact_portable(
     b: &Posed,
     eps_m: f64,
     hint: &mut u32,
-    reference: &Point3<f64>,
-    tol_m: f64,
+    (reference, tol_m): (&Point3<f64>, f64),
     s: &mut Scratch,
 ) -> Option<(Penetration, OverlapVolume)> {
-    let Scratch { p, q, small, .. } = s;
-    contact_impl::<false>(a, b, eps_m, hint, reference, tol_m, small, p, q)
+    contact_impl::<false>(a, b, eps_m, hint, reference, tol_m, s)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
 unsafe fn contact_avx2(
     a: &Posed,
     b: &Posed,
@@ -332,15 +328,13 @@ unsafe fn contact_avx2(
     hint: &mut u32,
     reference: &Point3<f64>,
     tol_m: f64,
-    t: &mut Tables,
-    p: &mut Vec<Point3<f64>>,
-    q: &mut Vec<Point3<f64>>,
+    s: &mut Scratch,
 ) -> Option<(Penetration, OverlapVolume)> {
-    contact_impl::<true>(a, b, eps_m, hint, reference, tol_m, t, p, q)
+    contact_impl::<true>(a, b, eps_m, hint, reference, tol_m, s)
 }
 
+/// The SAT, then the overlap of an overlapping pair (`WIDE`: the AVX2 build).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn contact_impl<const WIDE: bool>(
     a: &Posed,
     b: &Posed,
@@ -348,12 +342,11 @@ fn contact_impl<const WIDE: bool>(
     hint: &mut u32,
     reference: &Point3<f64>,
     tol_m: f64,
-    t: &mut Tables,
-    p: &mut Vec<Point3<f64>>,
-    q: &mut Vec<Point3<f64>>,
+    s: &mut Scratch,
 ) -> Option<(Penetration, OverlapVolume)> {
-    let pen = sat::<WIDE>(a, b, t, eps_m, hint)?;
-    Some((pen, overlap::<WIDE>(a, b, t, reference, tol_m, p, q)))
+    let Scratch { p, q, small, .. } = s;
+    let pen = sat::<WIDE>(a, b, small, eps_m, hint)?;
+    Some((pen, overlap::<WIDE>(a, b, small, reference, tol_m, p, q)))
 }
 
 /// [`super::penetration_cached`]'s general branch after its hint test, for two small blocks
