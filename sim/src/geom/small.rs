@@ -1,24 +1,25 @@
-//! Two small convex polyhedra (at most [`MAX_V`] vertices, [`MAX_F`] faces and [`MAX_E`] edges
+//! Two small convex polyhedra (at most [`MAX_V`] vertices, so at most 12 faces and 18 edges
 //! each: the blocks of `bbm-mesh --merge`, merged tetrahedra of 4–8 vertices): the general
-//! separating-axis test and clipping of the parent module with the per-pair products they need
-//! computed once into fixed-size tables on the stack.
+//! separating-axis test and clipping of the parent module, with what they compute per pair laid
+//! out in fixed-size tables (kept in each thread's scratch, never zeroed) and AVX2 lanes:
 //!
 //! * The vertex–plane distances of each block's vertices to the other's planes (2·V·F values),
-//!   a plane's column at a time, so the SAT's face axes read them and stop at the first
-//!   separating face as the general test does, and the clipping reuses them (the general path
-//!   computes them again, through the heap scratch buffer).
-//! * The Gauss-map products of every face normal with every edge arc of the other block (2·F·E
-//!   values), which the edge-pair test reads four at a time, where the general path computes
-//!   four dot products per edge pair (E_A·E_B pairs: 144 for two 6-vertex blocks, against
-//!   2·8·12 = 192 products here).
+//!   a plane's row at a time, so the SAT's face axes read them and stop at the first separating
+//!   face as the general test does, and the clipping reuses them (the general path computes
+//!   them again, through the heap scratch buffer).
+//! * The Gauss-map test of one edge of A against four edges of B at a time, from lanes of B's
+//!   edges' face normals and arcs (the general path computes four dot products per edge pair in
+//!   scalar code: E_A·E_B pairs, 144 for two 6-vertex blocks); the edge axes' projections from
+//!   the vertices' lanes.
 //! * Per vertex, the bit mask of the other block's planes it lies outside of, so a face's
 //!   "all vertices outside one plane" and "cut by" sets are two bit operations each instead of a
-//!   loop over planes and vertices.
+//!   loop over planes and vertices; the clipping, boxes and fans in lanes (`tet`'s kernels).
 //!
 //! The arithmetic is the general path's, value for value and in the same order, so the results
-//! are **bit-identical** (test `small_path_matches_general`). A face axis' depth from the shared
-//! table has the general test's bits for the reason given in the `tet` module: rounding is
-//! monotone, so min_j fl(n·v_j − d) = fl(min_j(n·v_j) − d), and −fl(x − d) = fl(d − x).
+//! are **bit-identical** (test `small_path_matches_general`, for the AVX2 and the portable
+//! build). A face axis' depth from the shared table has the general test's bits for the reason
+//! given in the `tet` module: rounding is monotone, so min_j fl(n·v_j − d) = fl(min_j(n·v_j) − d),
+//! and −fl(x − d) = fl(d − x).
 
 use super::tet::Box4;
 use super::{
@@ -266,7 +267,8 @@ unsafe fn gauss_row_avx2(l: &EdgeLanes, neb: usize, an: &Vector3<f64>, bn: &Vect
         bits |= (_mm256_movemask_pd(_mm256_and_pd(_mm256_and_pd(t1, t2), t3)) as u32) << j;
         j += 4;
     }
-    bits & ((1u32 << neb.min(MAX_E - 1)) - 1)
+    // the lanes past B's last edge
+    bits & ((1u64 << neb.min(MAX_E)) - 1) as u32
 }
 
 impl Dist {
