@@ -371,8 +371,9 @@ pub struct Scratch {
     q: Vec<Point3<f64>>,
     /// Signed vertex distances to a plane.
     d: Vec<f64>,
-    /// The small-block path's tables.
-    small: Box<small::Tables>,
+    /// The small-block path's tables, allocated at its first pair (the simulator makes a
+    /// `Scratch` per chunk of contacts, so an unused one must stay free of allocations).
+    small: Option<Box<small::Tables>>,
 }
 
 thread_local! {

@@ -48,7 +48,7 @@ struct Dist {
     d: [[f64; MAX_V]; MAX_F],
 }
 
-/// The per-pair tables, kept in each thread's [`Scratch`] so that no call zeroes them: every
+/// The per-pair tables, kept in the caller's [`Scratch`] so that no call zeroes them: every
 /// entry read in a call is written earlier in the same call (rows and columns up to the pair's
 /// own counts).
 pub(super) struct Tables {
@@ -347,6 +347,7 @@ fn contact_impl<const WIDE: bool>(
     s: &mut Scratch,
 ) -> Option<(Penetration, OverlapVolume)> {
     let Scratch { p, q, small, .. } = s;
+    let small = small.get_or_insert_with(Default::default);
     let pen = sat::<WIDE>(a, b, small, eps_m, hint)?;
     Some((pen, overlap::<WIDE>(a, b, small, reference, tol_m, p, q)))
 }
@@ -362,9 +363,9 @@ pub(super) fn penetration(a: &Posed, b: &Posed, eps_m: f64, hint: &mut u32) -> O
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked just above), the only requirement of the call.
-            return unsafe { sat_avx2(a, b, &mut s.small, eps_m, hint) };
+            return unsafe { sat_avx2(a, b, s.small.get_or_insert_with(Default::default), eps_m, hint) };
         }
-        sat::<false>(a, b, &mut s.small, eps_m, hint)
+        sat::<false>(a, b, s.small.get_or_insert_with(Default::default), eps_m, hint)
     }))
 }
 
