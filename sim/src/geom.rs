@@ -413,38 +413,6 @@ fn clip(p: &mut Vec<Point3<f64>>, q: &mut Vec<Point3<f64>>, n: &Vector3<f64>, d:
 /// planes has at most k + m vertices; larger cases take the `Vec` path).
 const POLY_CAP: usize = 16;
 
-/// Clip polygon `src` (signed plane distances `dist`, same length) by the half-space dist ≤ 0
-/// into `dst`; returns the new length. The same cyclic polygon as [`clip`] computes (started at the
-/// closing edge, without the index wrap-around).
-#[inline]
-fn clip_into(src: &[Point3<f64>], dist: &[f64], dst: &mut [Point3<f64>; POLY_CAP]) -> usize {
-    let len = src.len().min(dist.len());
-    if len == 0 {
-        return 0;
-    }
-    // edges (prev → cur), starting with the closing edge: the same cyclic polygon as [`clip`]
-    let (mut pp, mut pd) = (src[len - 1], dist[len - 1]);
-    let mut m = 0usize;
-    for (p, &d) in src[..len].iter().zip(&dist[..len]) {
-        if (pd < 0.0 && d > 0.0) || (pd > 0.0 && d < 0.0) {
-            let t = pd / (pd - d);
-            if let Some(w) = dst.get_mut(m) {
-                *w = pp + (p - pp) * t;
-            }
-            m += 1;
-        }
-        if d <= 0.0 {
-            if let Some(w) = dst.get_mut(m) {
-                *w = *p;
-            }
-            m += 1;
-        }
-        pp = *p;
-        pd = d;
-    }
-    m.min(POLY_CAP)
-}
-
 /// Accumulate the fan tetrahedra of polygon `s.p` to reference `r`.
 #[inline]
 fn fan(p: &[Point3<f64>], r: &Point3<f64>, vol: &mut f64, mom: &mut Vector3<f64>) {
@@ -475,9 +443,8 @@ pub fn overlap_volume(a: &Posed, b: &Posed, reference: &Point3<f64>, tol_m: f64,
 /// Clip face `f` of `x` by the planes of `y` in `cut` (bit k: plane k; a convex polygon inside
 /// the other planes stays inside them after any clip) in the stack polygons `poly`, and return
 /// the clipped polygon (empty when fewer than 3 points are left). The first cut reads the
-/// vertices' distances `d(v, k)` from the caller's table. `WIDE` (set only where the CPU has
-/// AVX2) clips with each point in one register (`tet::clip_len_avx2`: the same bits).
-#[allow(clippy::too_many_arguments)]
+/// vertices' distances `d(v, k)` from the caller's table. `WIDE` (set only under an AVX2 entry
+/// point) clips with each point in one register (`tet::clip_len`: the same bits).
 #[inline(always)]
 fn clip_face_stack<'p, const WIDE: bool>(
     x: &Posed,
@@ -510,30 +477,13 @@ fn clip_face_stack<'p, const WIDE: bool>(
         }
         let (l, rest) = poly.split_at_mut(1);
         let (src, dst) = if cur == 0 { (&l[0], &mut rest[0]) } else { (&rest[0], &mut l[0]) };
-        len = clip_stack::<WIDE>(src, dist, len, dst);
+        len = tet::clip_len::<POLY_CAP, WIDE>(src, dist, len, dst);
         cur ^= 1;
         if len < 3 {
             return &[];
         }
     }
     &poly[cur][..len]
-}
-
-/// [`clip_into`] on the stack polygons, in AVX2 lanes when `WIDE`.
-#[inline(always)]
-fn clip_stack<const WIDE: bool>(
-    src: &[Point3<f64>; POLY_CAP],
-    dist: &[f64; POLY_CAP],
-    len: usize,
-    dst: &mut [Point3<f64>; POLY_CAP],
-) -> usize {
-    #[cfg(target_arch = "x86_64")]
-    if WIDE && len > 0 {
-        // SAFETY: `WIDE` is set only under an AVX2 entry point (`small::contact_avx2`), which runs
-        // where the CPU has AVX2; 1 ≤ len ≤ POLY_CAP (the caller's polygons).
-        return unsafe { tet::clip_len_avx2(src, dist, len.min(POLY_CAP), dst) };
-    }
-    clip_into(&src[..len], &dist[..len], dst)
 }
 
 /// [`clip_face_stack`] for faces too large for the stack polygons: clip face `f` of `x` by every

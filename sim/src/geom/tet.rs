@@ -414,8 +414,7 @@ pub(super) fn sat<const WIDE: bool>(p: &TetPair, eps_m: f64, hint: &mut u32) -> 
 /// Largest polygon: a triangle clipped by four planes (one more vertex per cut at most).
 const CAP: usize = 8;
 
-/// [`super::clip_into`] on fixed-size polygons: clip `src[..len]` (signed distances `dist`) by
-/// dist ≤ 0 into `dst`; returns the new length (the same cyclic polygon, point for point).
+/// [`clip_len`] for the tetrahedron path's polygons, with the common lengths unrolled.
 #[inline(always)]
 fn clip8<const WIDE: bool>(
     src: &[Point3<f64>; CAP],
@@ -425,27 +424,34 @@ fn clip8<const WIDE: bool>(
 ) -> usize {
     // the common lengths unrolled (the same loop with a constant bound)
     match len {
-        3 => clip_len::<WIDE>(src, dist, 3, dst),
-        4 => clip_len::<WIDE>(src, dist, 4, dst),
-        5 => clip_len::<WIDE>(src, dist, 5, dst),
-        _ => clip_len::<WIDE>(src, dist, len, dst),
+        3 => clip_len::<CAP, WIDE>(src, dist, 3, dst),
+        4 => clip_len::<CAP, WIDE>(src, dist, 4, dst),
+        5 => clip_len::<CAP, WIDE>(src, dist, 5, dst),
+        _ => clip_len::<CAP, WIDE>(src, dist, len, dst),
     }
 }
 
+/// Sutherland–Hodgman on fixed-size polygons (capacity `N`, a power of two, at least the
+/// clipped polygon's length): clip `src[..len]` (signed distances `dist`) by dist ≤ 0 into `dst`
+/// and return the new length; the edges are taken from the closing one on, so the cyclic polygon
+/// is the heap path's ([`super::clip`]) point for point. Used by this module's clipping and by
+/// the parent's stack polygons. `WIDE` (set only under an AVX2 entry point) runs
+/// [`clip_len_avx2`]: the same bits.
 #[inline(always)]
-fn clip_len<const WIDE: bool>(
-    src: &[Point3<f64>; CAP],
-    dist: &[f64; CAP],
+pub(super) fn clip_len<const N: usize, const WIDE: bool>(
+    src: &[Point3<f64>; N],
+    dist: &[f64; N],
     len: usize,
-    dst: &mut [Point3<f64>; CAP],
+    dst: &mut [Point3<f64>; N],
 ) -> usize {
-    let len = len.min(CAP);
+    let len = len.min(N);
     if len == 0 {
         return 0;
     }
     #[cfg(target_arch = "x86_64")]
     if WIDE {
-        // SAFETY: `WIDE` is set only by `contact_avx2`, which runs where the CPU has AVX2.
+        // SAFETY: `WIDE` is set only by the AVX2 entry points (`contact_avx2` here,
+        // `small::contact_avx2`), which run where the CPU has AVX2.
         return unsafe { clip_len_avx2(src, dist, len, dst) };
     }
     let (mut pp, mut pd) = (src[len - 1], dist[len - 1]);
@@ -453,17 +459,17 @@ fn clip_len<const WIDE: bool>(
     for (p, &d) in src[..len].iter().zip(&dist[..len]) {
         if (pd < 0.0 && d > 0.0) || (pd > 0.0 && d < 0.0) {
             let t = pd / (pd - d);
-            dst[m & (CAP - 1)] = pp + (p - pp) * t;
+            dst[m & (N - 1)] = pp + (p - pp) * t;
             m += 1;
         }
         if d <= 0.0 {
-            dst[m & (CAP - 1)] = *p;
+            dst[m & (N - 1)] = *p;
             m += 1;
         }
         pp = *p;
         pd = d;
     }
-    m.min(CAP)
+    m.min(N)
 }
 
 /// [`clip_len`] (for 1 ≤ `len` ≤ `N`, a power of two) with each point as the x, y, z lanes of one register:
@@ -611,7 +617,7 @@ fn clip_faces<const WIDE: bool>(
             dist[0] = t[k][i0];
             dist[1] = t[k][i1];
             dist[2] = t[k][i2];
-            len = clip_len::<WIDE>(src, &dist, 3, dst);
+            len = clip_len::<CAP, WIDE>(src, &dist, 3, dst);
             std::mem::swap(&mut src, &mut dst);
             if len < 3 {
                 continue 'faces;
