@@ -236,6 +236,28 @@ const SCATTER_PACKED: bool = std::mem::offset_of!(Scatter, force_on_b) == 0
     && std::mem::offset_of!(Scatter, k_rot_b) == 120
     && std::mem::size_of::<Scatter>() == crate::bond::simd::SCATTER_BYTES;
 
+/// Adds a chunk's scatter records (`scs`, the chunk's contacts from `base` on, pairs `kys`) into
+/// the bodies' contact sums `acc` (force, torque, translational and rotational stiffness), contact
+/// by contact in `hits` order: [`GatherCtx::contacts`]'s additions in its order, so one thread gets
+/// the gather's bits without reading the records back from memory after the whole list.
+#[inline(never)]
+fn add_chunk_scatter(acc: &mut [[Vector3<f64>; 4]], hits: &[u32], base: usize, scs: &[Scatter], kys: &[(u32, u32)]) {
+    for &ci in hits {
+        let j = ci as usize - base;
+        let (sc, (a, b)) = (&scs[j], kys[j]);
+        let sa = &mut acc[a as usize];
+        sa[0] -= sc.force_on_b;
+        sa[1] += sc.torque_on_a;
+        sa[2] += sc.k_tr;
+        sa[3] += sc.k_rot_a;
+        let sb = &mut acc[b as usize];
+        sb[0] += sc.force_on_b;
+        sb[1] += sc.torque_on_b;
+        sb[2] += sc.k_tr;
+        sb[3] += sc.k_rot_b;
+    }
+}
+
 /// The contact-order part of the batched bonded step ([`crate::bond::simd`]): the energy terms
 /// added to `sums` in the order of [`bond_step`] / [`bond_step_linear`], the break recorded, and
 /// the scatter record (none where the kernel wrote it, [`SCATTER_PACKED`]).
@@ -844,6 +866,11 @@ pub struct Model {
     status: Vec<u8>,
     /// Per contact: what it hands to its two bodies this step (valid where `status` ≠ 0).
     scatter: Vec<Scatter>,
+    /// Per body, its contacts' sums (force, torque, translational and rotational stiffness)
+    /// added chunk by chunk on one thread (the gather's additions, in its order).
+    acc: Vec<[Vector3<f64>; 4]>,
+    /// One chunk's scatter records on one thread (reused chunk after chunk).
+    scatter_chunk: Vec<Scatter>,
     /// Body → contact adjacency (CSR): entries `contact << 1 | side` (side 1 = B), contact order.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
@@ -1060,6 +1087,8 @@ impl Model {
             intact: Vec::new(),
             status: Vec::new(),
             scatter: Vec::new(),
+            acc: Vec::new(),
+            scatter_chunk: Vec::new(),
             adj_start: Vec::new(),
             adj: Vec::new(),
             hit_start: Vec::new(),
@@ -1560,202 +1589,240 @@ impl Model {
         let eps_rel = 1e-12;
         // status per contact: 0 = not evaluated or found separated while dead (nothing to scatter,
         // its record untouched but for the cached axis), 1 = evaluated, dead after, 3 = evaluated, live
-        let chunks: Vec<ChunkSums> = self.pool.install(|| {
-            self.contacts
-                .par_chunks_mut(CHUNK)
-                .zip(self.status.par_chunks_mut(CHUNK))
-                .zip(self.live.par_chunks_mut(CHUNK))
-                .zip(self.scatter.par_chunks_mut(CHUNK))
-                .zip(self.keys.par_chunks(CHUNK))
-                .zip(self.intact.par_chunks(CHUNK))
-                .zip(self.bond_lanes.chunks.par_iter_mut())
-                .enumerate()
-                .map(|(k, ((((((cs, sts), lives), scs), kys), ints), lanes))| {
-                    let mut sums = ChunkSums::default();
-                    #[cfg(not(target_arch = "x86_64"))]
-                    let _ = (ints, lanes, batch);
-                    // intact bonds (always live): their whole bonded step first, four at a time
-                    // (each reads only the poses and its own record, so the order is free); their
-                    // energies and scatter records below, in contact order
-                    #[cfg(target_arch = "x86_64")]
-                    let mut batched = BATCH.with_borrow_mut(std::mem::take);
-                    #[cfg(target_arch = "x86_64")]
-                    if batch {
-                        let (sel, out) = (&mut batched.0, &mut batched.1);
-                        sel.clear();
-                        // from the compact flags (kept in step with breaks and appended pairs), not
-                        // the ~650-byte records: reading one byte of each record was a cache miss
-                        // per contact, ~1/3 of this closure's time after fracture
-                        if ints.iter().zip(lives.iter()).all(|(&int, &live)| int && live) {
-                            // every contact a live intact bond (an intact fragment): all of them
-                            debug_assert!(
-                                cs.iter().all(|c| c.bond.as_ref().is_some_and(|b| b.is_intact())),
-                                "intact flags are stale"
-                            );
-                            sel.extend(0..cs.len() as u32);
-                        } else {
-                            for (j, (&int, &live)) in ints.iter().zip(lives.iter()).enumerate() {
-                                debug_assert_eq!(
-                                    int,
-                                    cs[j].bond.as_ref().is_some_and(|b| b.is_intact()),
-                                    "intact flags are stale"
-                                );
-                                if live && int {
-                                    sel.push(j as u32);
-                                }
-                            }
-                        }
-                        let lin = if lob { Some(&lp) } else { None };
-                        if !lanes.valid || lanes.sel != *sel {
-                            if lanes.valid && lanes.dirty {
-                                // SAFETY: AVX2 (`batch`); the lanes were built from this chunk
-                                unsafe { crate::bond::simd::sync_chunk(cs, lanes, lob, bond_off) };
-                            }
-                            // the records are current here: the lanes start from them
-                            lanes.build(cs, kys, sel, shapes, lin);
-                        }
-                        let pass = crate::bond::simd::Pass { bodies, rotm, dt_s: dt, lob: lin };
-                        // SAFETY: AVX2 is available (`batch`); the lanes were built from `cs` for
-                        // its intact bonds `sel` (valid body indices).
-                        let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
-                        // a chunk of intact bonds only (an intact fragment: the usual case before
-                        // fracture): every contact is live and batched in contact order, so the
-                        // kernel adds the energy sums itself (the same additions, same order)
-                        let all = sel.len() == cs.len() && SCATTER_PACKED;
-                        let mut fused = crate::bond::simd::Fused {
-                            acc: [sums.strain, sums.bond_strain, sums.slip, sums.residual],
-                            broke: &mut sums.broke,
-                            base: (k * CHUNK) as u32,
-                        };
-                        let into = if all { Some(&mut fused) } else { None };
-                        let broke = unsafe {
-                            crate::bond::simd::step_bonds(cs, lanes, &pass, out, direct, write_records, bond_off, into)
-                        };
-                        let fused_acc = fused.acc;
-                        if broke {
-                            // the chunk's intact bonds change: its records take the lanes' state,
-                            // the lanes are rebuilt next step
-                            if !write_records {
-                                // SAFETY: as above
-                                unsafe { crate::bond::simd::sync_chunk(cs, lanes, lob, bond_off) };
-                            }
-                            lanes.valid = false;
-                        }
-                        lanes.dirty = !write_records && !broke;
-                        // (the chunk of intact bonds only: nothing left of the walk below but its flags)
-                        if all {
-                            let base = k * CHUNK;
-                            [sums.strain, sums.bond_strain, sums.slip, sums.residual] = fused_acc;
-                            sums.evaluated += cs.len() as u64;
-                            sums.hits.extend(base as u32..(base + cs.len()) as u32);
-                            sts.fill(3);
-                            BATCH.with_borrow_mut(|b| *b = batched);
-                            return sums;
+        type ChunkArgs<'c> = (
+            usize,
+            (
+                (
+                    ((((&'c mut [Contact], &'c mut [u8]), &'c mut [bool]), &'c mut [Scatter]), &'c [(u32, u32)]),
+                    &'c [bool],
+                ),
+                &'c mut crate::bond::soa::ChunkLanes,
+            ),
+        );
+        let eval_chunk = |(k, ((((((cs, sts), lives), scs), kys), ints), lanes)): ChunkArgs<'_>| {
+            let mut sums = ChunkSums::default();
+            #[cfg(not(target_arch = "x86_64"))]
+            let _ = (ints, lanes, batch);
+            // intact bonds (always live): their whole bonded step first, four at a time
+            // (each reads only the poses and its own record, so the order is free); their
+            // energies and scatter records below, in contact order
+            #[cfg(target_arch = "x86_64")]
+            let mut batched = BATCH.with_borrow_mut(std::mem::take);
+            #[cfg(target_arch = "x86_64")]
+            if batch {
+                let (sel, out) = (&mut batched.0, &mut batched.1);
+                sel.clear();
+                // from the compact flags (kept in step with breaks and appended pairs), not
+                // the ~650-byte records: reading one byte of each record was a cache miss
+                // per contact, ~1/3 of this closure's time after fracture
+                if ints.iter().zip(lives.iter()).all(|(&int, &live)| int && live) {
+                    // every contact a live intact bond (an intact fragment): all of them
+                    debug_assert!(
+                        cs.iter().all(|c| c.bond.as_ref().is_some_and(|b| b.is_intact())),
+                        "intact flags are stale"
+                    );
+                    sel.extend(0..cs.len() as u32);
+                } else {
+                    for (j, (&int, &live)) in ints.iter().zip(lives.iter()).enumerate() {
+                        debug_assert_eq!(
+                            int,
+                            cs[j].bond.as_ref().is_some_and(|b| b.is_intact()),
+                            "intact flags are stale"
+                        );
+                        if live && int {
+                            sel.push(j as u32);
                         }
                     }
-                    #[cfg(target_arch = "x86_64")]
-                    let mut next_batched = 0;
-                    // the contacts to visit, from the compact flags and keys in one tight pass: live
-                    // ones and dead candidates whose tight boxes overlap. Every other one is a far
-                    // dead candidate (most of the list: the broad phase's margin): status 0, its
-                    // record untouched, as the visit would leave it
-                    // clipping buffers for the general polyhedron path, per chunk (two tetrahedra
-                    // never touch them, and an unused `Scratch` holds no allocation: no
-                    // thread-local look-up per evaluated pair)
-                    let mut scratch = crate::geom::Scratch::default();
-                    const { assert!(CHUNK <= 1 << 16, "contact indices within a chunk are u16") };
-                    let mut todo = [0u16; CHUNK];
-                    let nt = crate::contact::scan_near(lives, kys, tight, &mut todo);
-                    sts.fill(0);
-                    for &j in &todo[..nt] {
-                        let j = j as usize;
-                        let (c, st, live, sc) = (&mut cs[j], &mut sts[j], &mut lives[j], &mut scs[j]);
-                        let (a, b) = (kys[j].0 as usize, kys[j].1 as usize);
-                        debug_assert_eq!((c.a as usize, c.b as usize), (a, b), "contact keys are stale");
-                        sums.evaluated += 1;
-                        #[cfg(target_arch = "x86_64")]
-                        if batch && batched.0.get(next_batched) == Some(&(j as u32)) {
-                            let r = &batched.1[next_batched];
-                            next_batched += 1;
-                            if let Some(x) = batched_bond_sums(r, lob, &mut sums, k * CHUNK + j) {
-                                *sc = x;
-                            }
-                            *st = 3;
-                            sums.hits.push((k * CHUNK + j) as u32);
-                            *live = true;
-                            continue;
-                        }
-                        let bonded_intact = c.bond.as_ref().is_some_and(|b| b.is_intact());
-                        if bonded_intact {
-                            let lin = if lob { Some(&lp) } else { None };
-                            *sc = bond_step(c, a, b, bodies, rotm, shapes, dt, lin, &mut sums, k * CHUNK + j);
-                            *st = 3;
-                            sums.hits.push((k * CHUNK + j) as u32);
-                            *live = true;
-                            continue;
-                        }
-                        if !bonded_intact && !c.linear.active {
-                            // dead pair: only a separation test, no writes unless it now penetrates
-                            debug_assert!(fresh[a] && fresh[b], "pose cache of an unbonded pair is stale");
-                            let eps = eps_rel * shapes[a].enclosing_radius_m.min(shapes[b].enclosing_radius_m);
-                            let separated = crate::geom::penetration_cached(
-                                &posed[a].posed(),
-                                &posed[b].posed(),
-                                eps,
-                                &mut c.sep_axis,
-                            )
-                            .is_none();
-                            if separated {
-                                *st = 0;
-                                continue;
-                            }
-                            evaluate(c, &view(a), &view(b), &lp, lob, dt, &mut scratch);
-                        } else if !bonded_intact && !tight[a].overlaps(&tight[b]) {
-                            c.out = Default::default();
-                            c.out.residual_j = c.linear.deactivate();
-                        } else {
-                            debug_assert!(fresh[a] && fresh[b], "pose cache of an unbonded pair is stale");
-                            evaluate(c, &view(a), &view(b), &lp, lob, dt, &mut scratch);
-                        }
-                        *st = if c.bond.is_some() || c.linear.active { 3 } else { 1 };
-                        *live = *st == 3;
-                        sums.hits.push((k * CHUNK + j) as u32);
-                        let o = &c.out;
-                        sums.slip += o.slip_j;
-                        sums.residual += o.residual_j;
-                        sums.strain += c.linear.strain_energy_j();
-                        if let Some(bd) = &c.bond {
-                            sums.bond_strain += bd.strain_energy_j();
-                        }
-                        if let Some(ev) = o.broke {
-                            sums.broke.push(((k * CHUNK + j) as u32, ev));
-                        }
-                        *sc = if o.k_normal == 0.0 && o.force_on_b == Vector3::zeros() {
-                            Scatter::default()
-                        } else {
-                            let kt = gersh(&c.linear.normal, o.k_normal, o.k_shear);
-                            let kmax = o.k_normal.max(o.k_shear);
-                            let point = c.linear.point;
-                            let ra = point - bodies[a].position();
-                            let rb = point - bodies[b].position();
-                            Scatter {
-                                force_on_b: o.force_on_b,
-                                torque_on_a: o.torque_on_a,
-                                torque_on_b: o.torque_on_b,
-                                k_tr: kt,
-                                k_rot_a: rot_k(&ra, kmax, shapes[a].bounding_radius_m) + Vector3::repeat(o.k_rot),
-                                k_rot_b: rot_k(&rb, kmax, shapes[b].bounding_radius_m) + Vector3::repeat(o.k_rot),
-                            }
-                        };
+                }
+                let lin = if lob { Some(&lp) } else { None };
+                if !lanes.valid || lanes.sel != *sel {
+                    if lanes.valid && lanes.dirty {
+                        // SAFETY: AVX2 (`batch`); the lanes were built from this chunk
+                        unsafe { crate::bond::simd::sync_chunk(cs, lanes, lob, bond_off) };
                     }
-                    #[cfg(target_arch = "x86_64")]
+                    // the records are current here: the lanes start from them
+                    lanes.build(cs, kys, sel, shapes, lin);
+                }
+                let pass = crate::bond::simd::Pass { bodies, rotm, dt_s: dt, lob: lin };
+                // SAFETY: AVX2 is available (`batch`); the lanes were built from `cs` for
+                // its intact bonds `sel` (valid body indices).
+                let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
+                // a chunk of intact bonds only (an intact fragment: the usual case before
+                // fracture): every contact is live and batched in contact order, so the
+                // kernel adds the energy sums itself (the same additions, same order)
+                let all = sel.len() == cs.len() && SCATTER_PACKED;
+                let mut fused = crate::bond::simd::Fused {
+                    acc: [sums.strain, sums.bond_strain, sums.slip, sums.residual],
+                    broke: &mut sums.broke,
+                    base: (k * CHUNK) as u32,
+                };
+                let into = if all { Some(&mut fused) } else { None };
+                let broke = unsafe {
+                    crate::bond::simd::step_bonds(cs, lanes, &pass, out, direct, write_records, bond_off, into)
+                };
+                let fused_acc = fused.acc;
+                if broke {
+                    // the chunk's intact bonds change: its records take the lanes' state,
+                    // the lanes are rebuilt next step
+                    if !write_records {
+                        // SAFETY: as above
+                        unsafe { crate::bond::simd::sync_chunk(cs, lanes, lob, bond_off) };
+                    }
+                    lanes.valid = false;
+                }
+                lanes.dirty = !write_records && !broke;
+                // (the chunk of intact bonds only: nothing left of the walk below but its flags)
+                if all {
+                    let base = k * CHUNK;
+                    [sums.strain, sums.bond_strain, sums.slip, sums.residual] = fused_acc;
+                    sums.evaluated += cs.len() as u64;
+                    sums.hits.extend(base as u32..(base + cs.len()) as u32);
+                    sts.fill(3);
                     BATCH.with_borrow_mut(|b| *b = batched);
-                    sums
-                })
-                .collect()
-        });
+                    return sums;
+                }
+            }
+            #[cfg(target_arch = "x86_64")]
+            let mut next_batched = 0;
+            // the contacts to visit, from the compact flags and keys in one tight pass: live
+            // ones and dead candidates whose tight boxes overlap. Every other one is a far
+            // dead candidate (most of the list: the broad phase's margin): status 0, its
+            // record untouched, as the visit would leave it
+            // clipping buffers for the general polyhedron path, per chunk (two tetrahedra
+            // never touch them, and an unused `Scratch` holds no allocation: no
+            // thread-local look-up per evaluated pair)
+            let mut scratch = crate::geom::Scratch::default();
+            const { assert!(CHUNK <= 1 << 16, "contact indices within a chunk are u16") };
+            let mut todo = [0u16; CHUNK];
+            let nt = crate::contact::scan_near(lives, kys, tight, &mut todo);
+            sts.fill(0);
+            for &j in &todo[..nt] {
+                let j = j as usize;
+                let (c, st, live, sc) = (&mut cs[j], &mut sts[j], &mut lives[j], &mut scs[j]);
+                let (a, b) = (kys[j].0 as usize, kys[j].1 as usize);
+                debug_assert_eq!((c.a as usize, c.b as usize), (a, b), "contact keys are stale");
+                sums.evaluated += 1;
+                #[cfg(target_arch = "x86_64")]
+                if batch && batched.0.get(next_batched) == Some(&(j as u32)) {
+                    let r = &batched.1[next_batched];
+                    next_batched += 1;
+                    if let Some(x) = batched_bond_sums(r, lob, &mut sums, k * CHUNK + j) {
+                        *sc = x;
+                    }
+                    *st = 3;
+                    sums.hits.push((k * CHUNK + j) as u32);
+                    *live = true;
+                    continue;
+                }
+                let bonded_intact = c.bond.as_ref().is_some_and(|b| b.is_intact());
+                if bonded_intact {
+                    let lin = if lob { Some(&lp) } else { None };
+                    *sc = bond_step(c, a, b, bodies, rotm, shapes, dt, lin, &mut sums, k * CHUNK + j);
+                    *st = 3;
+                    sums.hits.push((k * CHUNK + j) as u32);
+                    *live = true;
+                    continue;
+                }
+                if !bonded_intact && !c.linear.active {
+                    // dead pair: only a separation test, no writes unless it now penetrates
+                    debug_assert!(fresh[a] && fresh[b], "pose cache of an unbonded pair is stale");
+                    let eps = eps_rel * shapes[a].enclosing_radius_m.min(shapes[b].enclosing_radius_m);
+                    let separated =
+                        crate::geom::penetration_cached(&posed[a].posed(), &posed[b].posed(), eps, &mut c.sep_axis)
+                            .is_none();
+                    if separated {
+                        *st = 0;
+                        continue;
+                    }
+                    evaluate(c, &view(a), &view(b), &lp, lob, dt, &mut scratch);
+                } else if !bonded_intact && !tight[a].overlaps(&tight[b]) {
+                    c.out = Default::default();
+                    c.out.residual_j = c.linear.deactivate();
+                } else {
+                    debug_assert!(fresh[a] && fresh[b], "pose cache of an unbonded pair is stale");
+                    evaluate(c, &view(a), &view(b), &lp, lob, dt, &mut scratch);
+                }
+                *st = if c.bond.is_some() || c.linear.active { 3 } else { 1 };
+                *live = *st == 3;
+                sums.hits.push((k * CHUNK + j) as u32);
+                let o = &c.out;
+                sums.slip += o.slip_j;
+                sums.residual += o.residual_j;
+                sums.strain += c.linear.strain_energy_j();
+                if let Some(bd) = &c.bond {
+                    sums.bond_strain += bd.strain_energy_j();
+                }
+                if let Some(ev) = o.broke {
+                    sums.broke.push(((k * CHUNK + j) as u32, ev));
+                }
+                *sc = if o.k_normal == 0.0 && o.force_on_b == Vector3::zeros() {
+                    Scatter::default()
+                } else {
+                    let kt = gersh(&c.linear.normal, o.k_normal, o.k_shear);
+                    let kmax = o.k_normal.max(o.k_shear);
+                    let point = c.linear.point;
+                    let ra = point - bodies[a].position();
+                    let rb = point - bodies[b].position();
+                    Scatter {
+                        force_on_b: o.force_on_b,
+                        torque_on_a: o.torque_on_a,
+                        torque_on_b: o.torque_on_b,
+                        k_tr: kt,
+                        k_rot_a: rot_k(&ra, kmax, shapes[a].bounding_radius_m) + Vector3::repeat(o.k_rot),
+                        k_rot_b: rot_k(&rb, kmax, shapes[b].bounding_radius_m) + Vector3::repeat(o.k_rot),
+                    }
+                };
+            }
+            #[cfg(target_arch = "x86_64")]
+            BATCH.with_borrow_mut(|b| *b = batched);
+            sums
+        };
+        // One thread: the chunks in order, each chunk's scatter records added into its bodies'
+        // sums right after it (still in cache), in contact order, which is the gather's order per
+        // body (its contacts in contact order), so the sums have the gather's bits.
+        let direct = self.pool.current_num_threads() == 1;
+        let chunks: Vec<ChunkSums> = if direct {
+            let acc = &mut self.acc;
+            // (zero: the last gather zeroed every entry it read)
+            acc.resize(bodies.len(), [Vector3::zeros(); 4]);
+            // one chunk's records, reused (the whole list's would be written and read back
+            // from memory: 144 bytes per contact)
+            let local = &mut self.scatter_chunk;
+            local.resize(CHUNK, Scatter::default());
+            let mut out = Vec::with_capacity(nc.div_ceil(CHUNK));
+            for (k, (((((cs, sts), lives), kys), ints), lanes)) in self
+                .contacts
+                .chunks_mut(CHUNK)
+                .zip(self.status.chunks_mut(CHUNK))
+                .zip(self.live.chunks_mut(CHUNK))
+                .zip(self.keys.chunks(CHUNK))
+                .zip(self.intact.chunks(CHUNK))
+                .zip(self.bond_lanes.chunks.iter_mut())
+                .enumerate()
+            {
+                let scs = &mut local[..cs.len()];
+                let sums = eval_chunk((k, ((((((cs, sts), lives), &mut *scs), kys), ints), lanes)));
+                add_chunk_scatter(acc, &sums.hits, k * CHUNK, scs, kys);
+                out.push(sums);
+            }
+            out
+        } else {
+            self.pool.install(|| {
+                self.contacts
+                    .par_chunks_mut(CHUNK)
+                    .zip(self.status.par_chunks_mut(CHUNK))
+                    .zip(self.live.par_chunks_mut(CHUNK))
+                    .zip(self.scatter.par_chunks_mut(CHUNK))
+                    .zip(self.keys.par_chunks(CHUNK))
+                    .zip(self.intact.par_chunks(CHUNK))
+                    .zip(self.bond_lanes.chunks.par_iter_mut())
+                    .enumerate()
+                    .map(eval_chunk)
+                    .collect()
+            })
+        };
         self.wall_pass(dt);
-        self.gather(&chunks);
+        self.gather(&chunks, direct);
         let nw = self.walls.len();
         let mut strain = 0.0;
         let mut bond_strain = 0.0;
@@ -1960,14 +2027,15 @@ impl Model {
     /// The per-body gather of [`Model::compute_forces`] (forces, torques, stiffness sums and the
     /// time-step candidates) from this step's scatter records and wall outputs.
     #[inline(never)]
-    fn gather(&mut self, chunks: &[ChunkSums]) {
+    fn gather(&mut self, chunks: &[ChunkSums], direct: bool) {
         let nw = self.walls.len();
         let shapes = &self.shapes;
         // ---- gather per body, fixed order: its contacts in contact order, then its walls ----
         // Few contacts to gather (most candidates far): a CSR over those alone, same entries in
         // the same order as `adj` filtered by status ≠ 0, so the sums are bit-identical.
+        // (`direct`: the contact sums are in `acc` already, added chunk by chunk.)
         let nh: usize = chunks.iter().map(|c| c.hits.len()).sum();
-        let compact = 4 * nh < self.contacts.len();
+        let compact = !direct && 4 * nh < self.contacts.len();
         if compact {
             let n = self.bodies.len();
             let (hs, ha) = (&mut self.hit_start, &mut self.hit_adj);
@@ -2015,6 +2083,17 @@ impl Model {
         dt_cand.resize(self.bodies.len(), (0.0, 0, false));
         #[cfg(target_arch = "x86_64")]
         let avx = crate::integrate::free4_available();
+        if direct {
+            // from the last body back: the integration pass that follows starts at the first,
+            // whose records are then the ones still in cache (each body's finish is its own)
+            for (i, ((b, dc), sums)) in
+                self.bodies.iter_mut().zip(dt_cand.iter_mut()).zip(self.acc.iter_mut()).enumerate().rev()
+            {
+                ctx.finish(i, b, dc, std::mem::replace(sums, [Vector3::zeros(); 4]));
+            }
+            self.dt_cand = dt_cand;
+            return;
+        }
         self.pool.install(|| {
             // runs of GATHER_RUN bodies (each body's gather is independent of the others')
             const GATHER_RUN: usize = 64;

@@ -58,3 +58,34 @@ fn steps_inside_in_pool_give_the_bits_of_steps_handed_to_the_pool() {
         assert!(each == inline, "in_pool changed the history on {threads} thread(s)");
     }
 }
+
+/// Every body's force, torque and stiffness sums at every step of [`history_with`]'s run.
+fn body_sums(threads: usize) -> Vec<u64> {
+    let dir = tempfile::tempdir().unwrap();
+    let (bf, scene) = tet_cube_scene(4, 5e7);
+    let mut m = build_model(dir.path(), &bf, scene, threads);
+    let top = m.wall_index(WallRole::TopPlate).unwrap();
+    m.walls[top].velocity = Vector3::new(0.0, 0.0, -100.0);
+    let mut h = Vec::new();
+    for _ in 0..600 {
+        m.step().expect("stable");
+        for (i, b) in m.bodies.iter().enumerate() {
+            let (ktr, krot) = m.stiffness_sums(i);
+            for v in [b.force, b.torque, ktr, krot] {
+                h.extend(v.iter().map(|x| x.to_bits()));
+            }
+        }
+    }
+    h
+}
+
+/// On one thread the contact sums are added chunk by chunk as the chunks finish, on two by the
+/// per-body gather after all of them: each body's additions must come in the same order (its
+/// contacts in contact order), every step, through breaks and the fragments' unbonded contacts.
+#[test]
+fn one_thread_chunk_sums_match_the_two_thread_gather_body_by_body() {
+    let (one, two) = (body_sums(1), body_sums(2));
+    assert_eq!(one.len(), two.len());
+    let first = one.iter().zip(&two).position(|(a, b)| a != b);
+    assert!(first.is_none(), "body sums differ first at value {first:?} (12 per body per step)");
+}
