@@ -400,6 +400,8 @@ fn integrate_body(b: &mut Body, e: &mut [f64; 5], dt: f64, h: f64, alpha: f64, g
 /// What the per-body cache update reads (see [`Model::update_caches`]).
 struct CacheCtx<'a> {
     shapes: &'a [Shape],
+    /// The shapes' bounding radii ([`Model::bound_r`]).
+    bound_r: &'a [f64],
     inflated: &'a [Aabb],
     walls: &'a [Wall],
     unbonded: &'a [bool],
@@ -485,22 +487,21 @@ impl CacheCtx<'_> {
             *rm = *b.pose.rotation.to_rotation_matrix().matrix();
             b.omega = b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia);
         }
-        let s = &self.shapes[i];
+        let (s, rb) = (&self.shapes[i], self.bound_r[i]);
         let x = b.pose.translation.vector;
-        let need = self.unbonded[i]
-            || (!self.tet[i] && self.walls.iter().any(|w| !w.is_far(&Point3::from(x), s.bounding_radius_m)));
+        let need = self.unbonded[i] || (!self.tet[i] && self.walls.iter().any(|w| !w.is_far(&Point3::from(x), rb)));
         *fresh = need;
         let q = &b.pose.rotation;
         if need {
             p.update_with_matrix(s, rm, &x);
             *t = Aabb::of(&p.verts);
-        } else if br.holds(&x, q, s.bounding_radius_m) {
+        } else if br.holds(&x, q, rb) {
             br.exact = false;
             return false;
         } else {
             *t = posed_box(s, rm, &x);
         }
-        br.set(&x, q, t, &self.inflated[i], s.bounding_radius_m);
+        br.set(&x, q, t, &self.inflated[i], rb);
         !self.inflated[i].contains(t)
     }
 }
@@ -869,6 +870,10 @@ pub struct Model {
     /// Per body, its contacts' sums (force, torque, translational and rotational stiffness)
     /// added chunk by chunk on one thread (the gather's additions, in its order).
     acc: Vec<[Vector3<f64>; 4]>,
+    /// Per body, its shape's bounding radius, m, apart from the shapes (built at the first
+    /// pose-cache pass; the shapes do not change): the integration pass reads it for every
+    /// body every step, and each shape's would be a cache line of its own.
+    bound_r: Vec<f64>,
     /// One chunk's scatter records on one thread (reused chunk after chunk).
     scatter_chunk: Vec<Scatter>,
     /// Body → contact adjacency (CSR): entries `contact << 1 | side` (side 1 = B), contact order.
@@ -1088,6 +1093,7 @@ impl Model {
             status: Vec::new(),
             scatter: Vec::new(),
             acc: Vec::new(),
+            bound_r: Vec::new(),
             scatter_chunk: Vec::new(),
             adj_start: Vec::new(),
             adj: Vec::new(),
@@ -1157,8 +1163,12 @@ impl Model {
         if self.keys.len() != self.contacts.len() || self.indexed_len != self.contacts.len() {
             self.index_contacts();
         }
+        if self.bound_r.len() != self.shapes.len() {
+            self.bound_r = self.shapes.iter().map(|s| s.bounding_radius_m).collect();
+        }
         let ctx = CacheCtx {
             shapes: &self.shapes,
+            bound_r: &self.bound_r,
             inflated: &self.inflated,
             walls: &self.walls,
             unbonded: &self.unbonded,
@@ -2177,8 +2187,12 @@ impl Model {
         for w in self.walls.iter_mut() {
             w.advance(dt);
         }
+        if self.bound_r.len() != self.shapes.len() {
+            self.bound_r = self.shapes.iter().map(|s| s.bounding_radius_m).collect();
+        }
         let ctx = CacheCtx {
             shapes: &self.shapes,
+            bound_r: &self.bound_r,
             inflated: &self.inflated,
             walls: &self.walls,
             unbonded: &self.unbonded,
@@ -2227,7 +2241,7 @@ impl Model {
                 <&mut [[f64; 5]; 4]>::try_from(&mut *es),
                 <&mut [Matrix3<f64>; 4]>::try_from(&mut *rms),
             ) {
-                let r = |l: usize| ctx.shapes[4 * gi + l].bounding_radius_m;
+                let r = |l: usize| ctx.bound_r[4 * gi + l];
                 let tests = crate::integrate::LaneTests { planes: &lane_planes, radius_m: [r(0), r(1), r(2), r(3)] };
                 flags = crate::integrate::kick_drift_free4(b4, e4, r4, dt, h, alpha, &g, &tests);
                 pre = [true; 4];
@@ -2242,7 +2256,7 @@ impl Model {
             {
                 let i = 4 * gi + l;
                 // the walls this block's sphere reaches (for the next wall pass)
-                let (x, r) = (b.position(), ctx.shapes[i].bounding_radius_m);
+                let (x, r) = (b.position(), ctx.bound_r[i]);
                 let fast = if pre[l] {
                     // the lane kernel tested the plates and the speed
                     let mut m = flags.near[l];

@@ -792,12 +792,15 @@ macro_rules! kernel {
                 let mt = sub(ld(&g.mt), mul(kt, dth_t));
                 bm = vsub(bm, vscale(dth_b, kb));
                 let inv_area = ld(&g.inv_area);
-                let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), ld(&g.r_over_i)));
-                let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), ld(&g.r_over_j)));
+                let r_over_i = ld(&g.r_over_i);
+                let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), r_over_i));
+                // R̄/J̄ = ½ R̄/Ī exactly (the lanes do not keep it, `soa::fill_lane`)
+                let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), mul(half, r_over_i)));
                 let tension = gt(sigma, ld(&g.tensile));
                 let shear = andnot(tension, gt(tau, ld(&g.shear_strength)));
                 let broke = or(tension, shear);
-                let h = [ld(&g.half_inv_k[0]), ld(&g.half_inv_k[1]), ld(&g.half_inv_k[2]), ld(&g.half_inv_k[3])];
+                // ½/K̄ as `Bond::new` forms them (the lanes do not keep them)
+                let h = [div(half, kn), div(half, ks), div(half, kt), div(half, kb)];
                 let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
                     add(
                         add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),

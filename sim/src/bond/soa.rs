@@ -43,11 +43,10 @@ pub(crate) struct Group {
     pub kt: L,
     pub kb: L,
     pub inv_area: L,
+    /// R̄/Ī (R̄/J̄ is half of it, exactly: J̄ = 2Ī).
     pub r_over_i: L,
-    pub r_over_j: L,
     pub tensile: L,
     pub shear_strength: L,
-    pub half_inv_k: [L; 4],
     pub face: L,
     /// The linear part's stiffnesses on the face (k̄ = A E / (r_A + r_B), k̄/κ), N/m.
     pub kl: L,
@@ -187,12 +186,22 @@ fn fill_lane(
     g.kb[l] = b.k_bend_nm_per_rad;
     g.inv_area[l] = b.inv_area;
     g.r_over_i[l] = b.r_over_i;
-    g.r_over_j[l] = b.r_over_j;
+    // Not kept, as the kernel forms them with the same bits: R̄/J̄ = ½ R̄/Ī (J̄ = 2Ī, so the
+    // quotient halves exactly), and the strain energy's ½/K̄ (each K̄ the product `Bond::new`
+    // divided by): five values per bond fewer to read every step.
+    debug_assert!(b.r_over_j == 0.5 * b.r_over_i, "R/J is half of R/I");
+    debug_assert!(
+        b.half_inv_k
+            == [
+                0.5 / b.k_normal_n_per_m,
+                0.5 / b.k_shear_n_per_m,
+                0.5 / b.k_twist_nm_per_rad,
+                0.5 / b.k_bend_nm_per_rad
+            ],
+        "the energy's reciprocals are those of the stiffnesses"
+    );
     g.tensile[l] = b.tensile_strength_pa;
     g.shear_strength[l] = b.shear_strength_pa;
-    for k in 0..4 {
-        g.half_inv_k[k][l] = b.half_inv_k[k];
-    }
     g.face[l] = b.face_area_m2;
     if let Some(lp) = lob {
         // the kernel's (and `bond_step_linear`'s) arithmetic: (A E) / (r_A + r_B), then / κ
