@@ -1154,6 +1154,13 @@ impl Model {
         Ok(m)
     }
 
+    /// [`Model::bound_r`] from the shapes, where it is not built yet.
+    fn ensure_bound_r(&mut self) {
+        if self.bound_r.len() != self.shapes.len() {
+            self.bound_r = self.shapes.iter().map(|s| s.bounding_radius_m).collect();
+        }
+    }
+
     /// Pose caches, world angular velocities, tight boxes, broad-phase trigger.
     ///
     /// Only the bodies that need a pose cache get one ([`Model::posed`]'s field docs); every
@@ -1163,9 +1170,7 @@ impl Model {
         if self.keys.len() != self.contacts.len() || self.indexed_len != self.contacts.len() {
             self.index_contacts();
         }
-        if self.bound_r.len() != self.shapes.len() {
-            self.bound_r = self.shapes.iter().map(|s| s.bounding_radius_m).collect();
-        }
+        self.ensure_bound_r();
         let ctx = CacheCtx {
             shapes: &self.shapes,
             bound_r: &self.bound_r,
@@ -1554,6 +1559,7 @@ impl Model {
     /// adjacency), then its walls: every sum has a fixed order, so results are bit-identical
     /// whatever the thread count.
     pub fn compute_forces(&mut self) {
+        self.ensure_bound_r();
         let dt = self.dt_prev_s;
         let nc = self.contacts.len();
         if self.keys.len() != nc || self.indexed_len != nc || self.intact.len() != nc {
@@ -1583,6 +1589,7 @@ impl Model {
         let bodies = &self.bodies;
         let posed = &self.posed;
         let shapes = &self.shapes;
+        let bound_r = &self.bound_r;
         let tight = &self.tight;
         let rotm = &self.rotm;
         let lp = self.params.linear;
@@ -1653,7 +1660,7 @@ impl Model {
                     // the records are current here: the lanes start from them
                     lanes.build(cs, kys, sel, shapes, lin);
                 }
-                let pass = crate::bond::simd::Pass { bodies, rotm, dt_s: dt, lob: lin };
+                let pass = crate::bond::simd::Pass { bodies, rotm, bound_r, dt_s: dt, lob: lin };
                 // SAFETY: AVX2 is available (`batch`); the lanes were built from `cs` for
                 // its intact bonds `sel` (valid body indices).
                 let direct = if SCATTER_PACKED { Some(scs.as_mut_ptr() as *mut u8) } else { None };
@@ -2187,9 +2194,7 @@ impl Model {
         for w in self.walls.iter_mut() {
             w.advance(dt);
         }
-        if self.bound_r.len() != self.shapes.len() {
-            self.bound_r = self.shapes.iter().map(|s| s.bounding_radius_m).collect();
-        }
+        self.ensure_bound_r();
         let ctx = CacheCtx {
             shapes: &self.shapes,
             bound_r: &self.bound_r,

@@ -113,6 +113,8 @@ pub(crate) struct Fused<'a> {
 pub(crate) struct Pass<'a> {
     pub bodies: &'a [Body],
     pub rotm: &'a [Matrix3<f64>],
+    /// The blocks' bounding radii (the lever-arm cap of the time-step stiffness), m.
+    pub bound_r: &'a [f64],
     pub dt_s: f64,
     /// The linear part in parallel on bonded faces (`active_on_bonded_faces`), or none.
     pub lob: Option<&'a LinearParams>,
@@ -930,8 +932,11 @@ macro_rules! kernel {
             }
             let kmax = fmax(kn_all, ks_all);
             let k_tr = gersh(n, kn_all, ks_all);
-            let k_rot_a = rot_k(ra_arm, kmax, ld(&g.rmax_a), k_rot);
-            let k_rot_b = rot_k(rb_arm, kmax, ld(&g.rmax_b), k_rot);
+            let rbound = p.bound_r.as_ptr() as *const u8;
+            let rmax_a = gather(&rows(rbound, &g.ia, 8), 0);
+            let rmax_b = gather(&rows(rbound, &g.ib, 8), 0);
+            let k_rot_a = rot_k(ra_arm, kmax, rmax_a, k_rot);
+            let k_rot_b = rot_k(rb_arm, kmax, rmax_b, k_rot);
 
             // ---- the scatter values and energy terms ----
             let mode = sel(tension, one, sel(broke, splat(2.0), zero));

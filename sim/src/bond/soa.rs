@@ -51,9 +51,6 @@ pub(crate) struct Group {
     /// The linear part's stiffnesses on the face (k̄ = A E / (r_A + r_B), k̄/κ), N/m.
     pub kl: L,
     pub ksl: L,
-    /// Bounding radii of A and B (the lever-arm cap of the time-step stiffness), m.
-    pub rmax_a: L,
-    pub rmax_b: L,
     // body-frame geometry
     pub pia: [L; 3],
     pub pib: [L; 3],
@@ -209,8 +206,6 @@ fn fill_lane(
         g.kl[l] = kl;
         g.ksl[l] = kl / lp.stiffness_ratio;
     }
-    g.rmax_a[l] = shapes[ia].bounding_radius_m;
-    g.rmax_b[l] = shapes[ib].bounding_radius_m;
     let put3 = |dst: &mut [L; 3], v: &nalgebra::Vector3<f64>| {
         for k in 0..3 {
             dst[k][l] = v[k];
