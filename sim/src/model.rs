@@ -718,39 +718,32 @@ pub enum Fix {
 }
 
 /// One rigid block's dynamic state (SI units, world frame unless stated).
-///
-/// `repr(C)`, in this order: the bond kernel reads the centroid, velocity and angular velocity
-/// of both blocks of every bond, the second ones scattered over the whole array, so they are one
-/// 72-byte run (two cache lines for most records, where the default layout spread them over 96);
-/// the gather's per-body finish (force, torque, stiffness sums written; inertial mass, moments and
-/// fixity read for the time step) touches the 160 bytes after them.
 #[derive(Debug, Clone)]
-#[repr(C)]
 pub struct Body {
+    pub block_id: u32,
+    pub grain: u32,
+    /// Real (gravitational) mass, kg.
+    pub mass_kg: f64,
+    /// Inertial mass (density-scaled), kg.
+    pub inertial_mass_kg: f64,
+    /// Principal moments (density-scaled), kg m².
+    pub inertia: Vector3<f64>,
+    pub inv_inertia: Vector3<f64>,
     /// Body → world: translation = centroid, rotation = principal frame orientation.
     pub pose: Isometry3<f64>,
     /// Mid-step centroid velocity v^{t−½}, m/s.
     pub velocity: Vector3<f64>,
+    /// Mid-step body-frame angular momentum π, kg m²/s.
+    pub ang_mom_body: Vector3<f64>,
     /// Angular velocity R(q^t) I⁻¹ π, rad/s (derived each step).
     pub omega: Vector3<f64>,
+    pub fix: Fix,
     /// Force and torque about the centroid from contacts this step, N and N m.
     pub force: Vector3<f64>,
     pub torque: Vector3<f64>,
     /// Gershgorin stiffness sums for the timestep (per world axis).
     k_tr: Vector3<f64>,
     k_rot: Vector3<f64>,
-    /// Principal moments (density-scaled), kg m².
-    pub inertia: Vector3<f64>,
-    /// Inertial mass (density-scaled), kg.
-    pub inertial_mass_kg: f64,
-    pub fix: Fix,
-    /// Mid-step body-frame angular momentum π, kg m²/s.
-    pub ang_mom_body: Vector3<f64>,
-    pub inv_inertia: Vector3<f64>,
-    /// Real (gravitational) mass, kg.
-    pub mass_kg: f64,
-    pub block_id: u32,
-    pub grain: u32,
 }
 
 impl Body {
