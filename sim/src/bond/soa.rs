@@ -5,12 +5,13 @@
 //!
 //! Per group of four bonds ([`Group`]): the bond's constants (stiffnesses, reciprocals,
 //! strengths), its body-frame geometry, its state (normal, forces, moments), the linear part's
-//! state, the face's constant linear stiffnesses and the blocks' bounding radii (computed once,
-//! with the kernel's arithmetic), and the pair. (The force on B, which the record also holds, is
-//! not kept: [`super::simd::sync_group`] recomputes it from the state with the kernel's
-//! operations; nor are the linear part's normal, area and stiffnesses, which are the bond's normal and
-//! the face's `kl`, `ksl` while the part is active and its zero defaults while not: six values
-//! per bond fewer to read and write every step.) The last group of a chunk is padded with copies of its last bond (the kernel's
+//! state, the face's constant linear stiffnesses (computed once, with the kernel's arithmetic),
+//! and the pair. (The force on B, which the record also holds, is not kept:
+//! [`super::simd::sync_group`] recomputes it from the state with the kernel's operations; nor are
+//! the linear part's normal, area and stiffnesses, which are the bond's normal and the face's
+//! `kl`, `ksl` while the part is active and its zero defaults while not; nor the reciprocals the
+//! kernel forms with the same bits (R̄/J̄, ½/K̄), nor the blocks' bounding radii, which the kernel
+//! reads from the model's radius array: thirteen values per bond fewer to read every step.) The last group of a chunk is padded with copies of its last bond (the kernel's
 //! padding), whose results are never stored.
 //!
 //! **Who holds the truth.** The lanes are authoritative for the state of the bonds they hold. In
