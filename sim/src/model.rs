@@ -44,10 +44,6 @@ fn pair_adjacency(n: usize, pairs: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) {
 /// Contacts per evaluation chunk: the unit of parallel work and of the order-fixed energy sums.
 const CHUNK: usize = 512;
 
-/// How many contacts ahead the one-thread chunk sums ask for the second body's sums.
-#[cfg(target_arch = "x86_64")]
-const ACC_PREFETCH: usize = 8;
-
 /// How many bodies ahead the per-body gather asks for its contacts' scatter records.
 #[cfg(target_arch = "x86_64")]
 const GATHER_PREFETCH: usize = 2;
@@ -246,21 +242,7 @@ const SCATTER_PACKED: bool = std::mem::offset_of!(Scatter, force_on_b) == 0
 /// the gather's bits without reading the records back from memory after the whole list.
 #[inline(never)]
 fn add_chunk_scatter(acc: &mut [[Vector3<f64>; 4]], hits: &[u32], base: usize, scs: &[Scatter], kys: &[(u32, u32)]) {
-    for (h, &ci) in hits.iter().enumerate() {
-        // the second bodies' sums lie anywhere in `acc`: ask for them a few contacts ahead
-        #[cfg(target_arch = "x86_64")]
-        if let Some(&cn) = hits.get(h + ACC_PREFETCH) {
-            let b = kys[cn as usize - base].1 as usize;
-            if b < acc.len() {
-                // SAFETY: a prefetch of an in-bounds element; it reads nothing
-                unsafe {
-                    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-                    let p = acc.as_ptr().add(b) as *const i8;
-                    _mm_prefetch::<_MM_HINT_T0>(p);
-                    _mm_prefetch::<_MM_HINT_T0>(p.add(64));
-                }
-            }
-        }
+    for &ci in hits {
         let j = ci as usize - base;
         let (sc, (a, b)) = (&scs[j], kys[j]);
         let sa = &mut acc[a as usize];
