@@ -1556,8 +1556,10 @@ impl Model {
     /// force, torques and timestep stiffness contributions into a compact [`Scatter`] record,
     /// and each chunk sums its energies in contact order (chunk sums then combined in order).
     /// Bodies then gather in parallel, each over its own contacts in contact order (CSR
-    /// adjacency), then its walls: every sum has a fixed order, so results are bit-identical
-    /// whatever the thread count.
+    /// adjacency), then its walls; on one thread the chunks run in order and each chunk's records
+    /// are added into its bodies' sums as it finishes (the same additions in the same order),
+    /// so the gather only adds the walls. Every sum has a fixed order, so results are
+    /// bit-identical whatever the thread count.
     pub fn compute_forces(&mut self) {
         self.ensure_bound_r();
         let dt = self.dt_prev_s;
@@ -2042,7 +2044,8 @@ impl Model {
     }
 
     /// The per-body gather of [`Model::compute_forces`] (forces, torques, stiffness sums and the
-    /// time-step candidates) from this step's scatter records and wall outputs.
+    /// time-step candidates) from this step's scatter records and wall outputs (`direct`: the
+    /// contact sums are already in [`Model::acc`], added chunk by chunk on one thread).
     #[inline(never)]
     fn gather(&mut self, chunks: &[ChunkSums], direct: bool) {
         let nw = self.walls.len();
