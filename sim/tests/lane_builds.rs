@@ -1,5 +1,6 @@
 //! The two builds of the lane kernels (the batched bonds and the free-body kick–drift: AVX2 / AVX,
-//! and AVX-512VL where the CPU has it) give the same bits: two models of a bonded cube stepped
+//! and AVX-512 where the CPU has it: the bonds two groups at a time as eight lanes, the last odd
+//! group of a chunk alone, on AVX-512VL) give the same bits: two models of a bonded cube stepped
 //! side by side under the same random motions (bonds stretch, shear, bend and break; spins on
 //! both sides of the 1e-3 rad Taylor range), one with the AVX-512VL builds allowed and one
 //! without, every contact record, body, energy and break compared after each step. On a CPU

@@ -1,4 +1,5 @@
-//! Four intact bonds at a time with explicit AVX2 intrinsics: the contact loop's bonded step
+//! Four intact bonds at a time with explicit AVX2 intrinsics (eight, two groups of four, where the
+//! CPU has AVX-512F/DQ/VL: [`w8`]): the contact loop's bonded step
 //! (`bond_step` + `bond_step_linear` in sim/src/model.rs: geometry from the rotation-matrix
 //! caches, kinematics, the bond law, the linear part in parallel on the bonded face, and the
 //! forces, torques and time-step stiffnesses of the scatter record) as lane arithmetic.
@@ -173,13 +174,14 @@ const _: () = assert!(
 
 type D = __m256d;
 
-/// Three lanes-vectors: x, y, z of four bonds.
+/// Three lanes-vectors: x, y, z of a group's bonds (`T`: four lanes here, eight in [`w8`]).
 #[derive(Clone, Copy)]
-struct V3 {
-    x: D,
-    y: D,
-    z: D,
+struct V3T<T> {
+    x: T,
+    y: T,
+    z: T,
 }
+type V3 = V3T<D>;
 
 // ---- lane primitives (each one IEEE operation per lane, as the scalar code) ----
 
@@ -314,84 +316,95 @@ unsafe fn gather3(r: &Rows, off: usize) -> V3 {
     V3 { x: gather(r, off), y: gather(r, off + 8), z: gather(r, off + 16) }
 }
 
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn vadd(a: V3, b: V3) -> V3 {
-    V3 { x: add(a.x, b.x), y: add(a.y, b.y), z: add(a.z, b.z) }
+/// The 3-vector operations on lanes (nalgebra's operation order), from the width's primitives in
+/// scope where it is expanded: four lanes here, eight in [`w8`].
+macro_rules! v3_ops {
+    ($feat:literal) => {
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn vadd(a: V3, b: V3) -> V3 {
+            V3 { x: add(a.x, b.x), y: add(a.y, b.y), z: add(a.z, b.z) }
+        }
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn vsub(a: V3, b: V3) -> V3 {
+            V3 { x: sub(a.x, b.x), y: sub(a.y, b.y), z: sub(a.z, b.z) }
+        }
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn vneg(a: V3) -> V3 {
+            V3 { x: neg(a.x), y: neg(a.y), z: neg(a.z) }
+        }
+        /// v · s per component.
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn vscale(a: V3, s: D) -> V3 {
+            V3 { x: mul(a.x, s), y: mul(a.y, s), z: mul(a.z, s) }
+        }
+        /// v / s per component (nalgebra's `Div<f64>`).
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn vdiv(a: V3, s: D) -> V3 {
+            V3 { x: div(a.x, s), y: div(a.y, s), z: div(a.z, s) }
+        }
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn vsel(m: D, a: V3, b: V3) -> V3 {
+            V3 { x: sel(m, a.x, b.x), y: sel(m, a.y, b.y), z: sel(m, a.z, b.z) }
+        }
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn vzero() -> V3 {
+            let z = dzero();
+            V3 { x: z, y: z, z }
+        }
+        /// nalgebra's dot (and `norm_squared`): (a₀b₀ + a₁b₁) + a₂b₂.
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn dot(a: V3, b: V3) -> D {
+            add(add(mul(a.x, b.x), mul(a.y, b.y)), mul(a.z, b.z))
+        }
+        /// nalgebra's cross.
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn cross(a: V3, b: V3) -> V3 {
+            V3 {
+                x: sub(mul(a.y, b.z), mul(a.z, b.y)),
+                y: sub(mul(a.z, b.x), mul(a.x, b.z)),
+                z: sub(mul(a.x, b.y), mul(a.y, b.x)),
+            }
+        }
+        /// Rotation matrix (rows of lanes) times vector: row i = (m_i0 x₀ + m_i1 x₁) + m_i2 x₂.
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn matvec(r: &[[D; 3]; 3], v: V3) -> V3 {
+            let row = |i: usize| add(add(mul(r[i][0], v.x), mul(r[i][1], v.y)), mul(r[i][2], v.z));
+            V3 { x: row(0), y: row(1), z: row(2) }
+        }
+        /// The model's `gersh`: per axis kn x x + ks (1 − x x).
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn gersh(n: V3, kn: D, ks: D) -> V3 {
+            let one = splat(1.0);
+            let g = |x: D| add(mul(mul(kn, x), x), mul(ks, sub(one, mul(x, x))));
+            V3 { x: g(n.x), y: g(n.y), z: g(n.z) }
+        }
+        /// The model's `rot_k` (lever arm capped at `rmax`) plus the rotational stiffness `krot`.
+        #[inline]
+        #[target_feature(enable = $feat)]
+        unsafe fn rot_k(r: V3, k: D, rmax: D, krot: D) -> V3 {
+            let l2 = dot(r, r);
+            let r = vsel(gt(l2, mul(rmax, rmax)), vscale(r, div(rmax, sqrt(l2))), r);
+            let (x2, y2, z2) = (mul(r.x, r.x), mul(r.y, r.y), mul(r.z, r.z));
+            V3 {
+                x: add(mul(add(y2, z2), k), krot),
+                y: add(mul(add(x2, z2), k), krot),
+                z: add(mul(add(x2, y2), k), krot),
+            }
+        }
+    };
 }
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn vsub(a: V3, b: V3) -> V3 {
-    V3 { x: sub(a.x, b.x), y: sub(a.y, b.y), z: sub(a.z, b.z) }
-}
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn vneg(a: V3) -> V3 {
-    V3 { x: neg(a.x), y: neg(a.y), z: neg(a.z) }
-}
-/// v · s per component.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn vscale(a: V3, s: D) -> V3 {
-    V3 { x: mul(a.x, s), y: mul(a.y, s), z: mul(a.z, s) }
-}
-/// v / s per component (nalgebra's `Div<f64>`).
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn vdiv(a: V3, s: D) -> V3 {
-    V3 { x: div(a.x, s), y: div(a.y, s), z: div(a.z, s) }
-}
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn vsel(m: D, a: V3, b: V3) -> V3 {
-    V3 { x: sel(m, a.x, b.x), y: sel(m, a.y, b.y), z: sel(m, a.z, b.z) }
-}
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn vzero() -> V3 {
-    let z = _mm256_setzero_pd();
-    V3 { x: z, y: z, z }
-}
-/// nalgebra's dot (and `norm_squared`): (a₀b₀ + a₁b₁) + a₂b₂.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn dot(a: V3, b: V3) -> D {
-    add(add(mul(a.x, b.x), mul(a.y, b.y)), mul(a.z, b.z))
-}
-/// nalgebra's cross.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn cross(a: V3, b: V3) -> V3 {
-    V3 {
-        x: sub(mul(a.y, b.z), mul(a.z, b.y)),
-        y: sub(mul(a.z, b.x), mul(a.x, b.z)),
-        z: sub(mul(a.x, b.y), mul(a.y, b.x)),
-    }
-}
-/// Rotation matrix (rows of lanes) times vector: row i = (m_i0 x₀ + m_i1 x₁) + m_i2 x₂.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn matvec(r: &[[D; 3]; 3], v: V3) -> V3 {
-    let row = |i: usize| add(add(mul(r[i][0], v.x), mul(r[i][1], v.y)), mul(r[i][2], v.z));
-    V3 { x: row(0), y: row(1), z: row(2) }
-}
-/// The model's `gersh`: per axis kn x x + ks (1 − x x).
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn gersh(n: V3, kn: D, ks: D) -> V3 {
-    let one = splat(1.0);
-    let g = |x: D| add(mul(mul(kn, x), x), mul(ks, sub(one, mul(x, x))));
-    V3 { x: g(n.x), y: g(n.y), z: g(n.z) }
-}
-/// The model's `rot_k` (lever arm capped at `rmax`) plus the rotational stiffness `krot`.
-#[inline]
-#[target_feature(enable = "avx2")]
-unsafe fn rot_k(r: V3, k: D, rmax: D, krot: D) -> V3 {
-    let l2 = dot(r, r);
-    let r = vsel(gt(l2, mul(rmax, rmax)), vscale(r, div(rmax, sqrt(l2))), r);
-    let (x2, y2, z2) = (mul(r.x, r.x), mul(r.y, r.y), mul(r.z, r.z));
-    V3 { x: add(mul(add(y2, z2), k), krot), y: add(mul(add(x2, z2), k), krot), z: add(mul(add(x2, y2), k), krot) }
-}
+v3_ops!("avx2");
 
 /// 4 × 4 transpose: `r[k]` holds field k of four bonds; the result's `[l]` holds bond l's four
 /// fields, to be stored with one 256-bit store.
@@ -454,7 +467,9 @@ pub(crate) unsafe fn step_bonds(
     fused: Option<&mut Fused>,
 ) -> bool {
     debug_assert!(fused.is_none() || scatter.is_some(), "the fused sums need the direct scatter records");
-    if evex() {
+    if wide() {
+        step_bonds_wide(cs, lanes, p, out, scatter, write_records, bond_off, fused)
+    } else if evex() {
         step_bonds_evex(cs, lanes, p, out, scatter, write_records, bond_off, fused)
     } else {
         step_bonds_avx2(cs, lanes, p, out, scatter, write_records, bond_off, fused)
@@ -526,28 +541,58 @@ pub(crate) unsafe fn sync_chunk(cs: &mut [Contact], lanes: &ChunkLanes, lob: boo
     }
 }
 
-/// The bond's state after a step, four lanes.
-struct BondState {
-    n: V3,
-    fnorm: D,
-    sf: V3,
-    mt: D,
-    bm: V3,
+/// The bond's state after a step, one group's lanes.
+#[derive(Clone, Copy)]
+struct BondStateT<T> {
+    n: V3T<T>,
+    fnorm: T,
+    sf: V3T<T>,
+    mt: T,
+    bm: V3T<T>,
 }
+type BondState = BondStateT<D>;
 
-/// The linear part's new state, four lanes (the record's 16 words).
-struct LinOut {
-    n: V3,
-    point: V3,
-    area: D,
-    depth: D,
-    kn: D,
-    ks: D,
-    fnorm: D,
-    s: V3,
-    energy: D,
-    word: D,
+/// The linear part's new state, one group's lanes (the record's 16 words).
+#[derive(Clone, Copy)]
+struct LinOutT<T> {
+    n: V3T<T>,
+    point: V3T<T>,
+    area: T,
+    depth: T,
+    kn: T,
+    ks: T,
+    fnorm: T,
+    s: V3T<T>,
+    energy: T,
+    word: T,
 }
+type LinOut = LinOutT<D>;
+
+/// What the lane arithmetic of a bonded step ([`lane_step`]) hands to the stores: the new
+/// state, the scatter values and energy terms, and the masks the per-lane work reads.
+#[derive(Clone, Copy)]
+struct ResT<T> {
+    st: BondStateT<T>,
+    lin: Option<LinOutT<T>>,
+    /// The linear part's `active` flag before the step (all-ones lanes; zero without the part).
+    active: T,
+    f: V3T<T>,
+    torque_a: V3T<T>,
+    torque_b: V3T<T>,
+    k_tr: V3T<T>,
+    k_rot_a: V3T<T>,
+    k_rot_b: V3T<T>,
+    slip_out: T,
+    residual_out: T,
+    strain_out: T,
+    bond_strain: T,
+    released: T,
+    point: V3T<T>,
+    mode: T,
+    tension: T,
+    broke: T,
+}
+type Res = ResT<D>;
 
 /// The state of the first `valid` lanes into their contact records (the bond's state block, the
 /// linear state with the linear part on bonded faces, the force on B).
@@ -589,6 +634,17 @@ pub(crate) fn evex() -> bool {
             std::arch::is_x86_feature_detected!("avx512f")
                 && std::arch::is_x86_feature_detected!("avx512vl")
                 && std::env::var_os("BBM_NO_EVEX").is_none()
+        })
+}
+
+/// Whether the kernel runs two groups at a time in AVX-512 registers ([`w8`]; also needs
+/// AVX-512DQ): where [`evex`] holds, unless `BBM_BOND_LANES=4` (the four-lane AVX-512VL build,
+/// for comparisons). The same bits either way.
+pub(crate) fn wide() -> bool {
+    static WIDE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    evex()
+        && *WIDE.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx512dq") && std::env::var("BBM_BOND_LANES").as_deref() != Ok("4")
         })
 }
 
@@ -650,12 +706,327 @@ unsafe fn prefetch_bodies(g: &Group, p: &Pass) {
     }
 }
 
-/// The kernel ([`step_bonds`]) and its group of four, compiled for the target features `$feat`:
-/// the same source (hence the same IEEE operations per lane, the same bits) for plain AVX2 and
-/// for AVX-512VL, where the 256-bit operations may use 32 vector registers (EVEX encoding)
-/// instead of 16 and the straight-line kernel spills far less.
+// ---- what the shared step reads and writes of a group (four lanes; [`w8`]: a pair of groups) ----
+
+/// Lanes that are all set: the mask of every lane.
+const ALL: i32 = 0b1111;
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn dzero() -> D {
+    _mm256_setzero_pd()
+}
+/// Every lane holding the bits `u`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn bits(u: u64) -> D {
+    _mm256_castsi256_pd(_mm256_set1_epi64x(u as i64))
+}
+/// [`flag`] as an all-ones lane mask.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn flag_pd(word: D, b: i64) -> D {
+    _mm256_castsi256_pd(flag(word, b))
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn from_lanes(a: [f64; 4]) -> D {
+    _mm256_loadu_pd(a.as_ptr())
+}
+/// The field `f` of the group's lanes.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn ldf(g: &Group, f: impl Fn(&Group) -> &L) -> D {
+    ld(f(g))
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn ldf3(g: &Group, f: impl Fn(&Group) -> &[L; 3]) -> V3 {
+    ld3(f(g))
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn putf(g: &mut Group, f: impl Fn(&mut Group) -> &mut L, x: D) {
+    put(f(g), x)
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn putf3(g: &mut Group, f: impl Fn(&mut Group) -> &mut [L; 3], x: V3) {
+    put3(f(g), x)
+}
+/// The records of the lanes' bodies `idx` (A or B) in the array at `base` (`size` bytes each).
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn rows_g(g: &Group, idx: impl Fn(&Group) -> &[u32; 4], base: *const u8, size: usize) -> Rows {
+    rows(base, idx(g), size)
+}
+
+/// The lane arithmetic of one bonded step (`bond_step` + `bond_step_linear` in sim/src/model.rs):
+/// geometry from the rotation-matrix caches, kinematics, the bond law, the linear part in
+/// parallel on the bonded face, and the forces, torques and time-step stiffnesses, from the
+/// lanes `$g` (their new state is stored into them) and the pass `$p`; a [`ResT`] for the stores.
+/// Expanded where the primitives in scope (`add`, `ldf`, `gather`, ...) are those of one vector
+/// width: four lanes (a [`Group`]) or eight ([`w8`], two groups), the same IEEE operations per
+/// lane in the same order either way, so the same bits.
+macro_rules! lane_step {
+    ($g:ident, $p:ident) => {{
+        let body = $p.bodies.as_ptr() as *const u8;
+        let size = std::mem::size_of::<Body>();
+        let (xa_i, xb_i) = (rows_g(&*$g, |x| &x.ia, body, size), rows_g(&*$g, |x| &x.ib, body, size));
+        let rbase = $p.rotm.as_ptr() as *const u8;
+        let m3 = std::mem::size_of::<Matrix3<f64>>();
+        let (ra_i, rb_i) = (rows_g(&*$g, |x| &x.ia, rbase, m3), rows_g(&*$g, |x| &x.ib, rbase, m3));
+        let zero = dzero();
+        let one = splat(1.0);
+        let half = splat(0.5);
+
+        // ---- geometry (Bond::current_geometry_rm) ----
+        let xa = gather3(&xa_i, BODY_X);
+        let xb = gather3(&xb_i, BODY_X);
+        let (n, point) = {
+            // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes (written out: a
+            // function or closure here is not always inlined)
+            let (a, b) = (&ra_i, &rb_i);
+            let ra = [
+                [gather(a, 0), gather(a, 24), gather(a, 48)],
+                [gather(a, 8), gather(a, 32), gather(a, 56)],
+                [gather(a, 16), gather(a, 40), gather(a, 64)],
+            ];
+            let rb = [
+                [gather(b, 0), gather(b, 24), gather(b, 48)],
+                [gather(b, 8), gather(b, 32), gather(b, 56)],
+                [gather(b, 16), gather(b, 40), gather(b, 64)],
+            ];
+            let pa = vadd(matvec(&ra, ldf3(&*$g, |x| &x.pia)), xa);
+            let pb = vadd(matvec(&rb, ldf3(&*$g, |x| &x.pib)), xb);
+            let s = vadd(matvec(&ra, ldf3(&*$g, |x| &x.nia)), matvec(&rb, ldf3(&*$g, |x| &x.nib)));
+            (vdiv(s, sqrt(dot(s, s))), vscale(vadd(pa, pb), half))
+        };
+
+        // ---- kinematics (BondKinematics::from_motion) ----
+        let ra_arm = vsub(point, xa);
+        let rb_arm = vsub(point, xb);
+        let dt = splat($p.dt_s);
+        let (du, dth, phi) = {
+            let va = gather3(&xa_i, BODY_V);
+            let vb = gather3(&xb_i, BODY_V);
+            let wa = gather3(&xa_i, BODY_W);
+            let wb = gather3(&xb_i, BODY_W);
+            let ua = vadd(va, cross(wa, ra_arm));
+            let ub = vadd(vb, cross(wb, rb_arm));
+            (vscale(vsub(ub, ua), dt), vscale(vsub(wb, wa), dt), mul(mul(half, dot(vadd(wa, wb), n)), dt))
+        };
+        // small_sin_cos: the Taylor branch in lanes, the library call per lane outside its range
+        let (sn, co) = if mask_bits(lt(abs(phi), splat(1e-3))) == ALL {
+            let p2 = mul(phi, phi);
+            let sn = mul(phi, sub(one, mul(mul(p2, splat(1.0 / 6.0)), sub(one, mul(p2, splat(1.0 / 20.0))))));
+            let co = sub(one, mul(mul(half, p2), sub(one, mul(p2, splat(1.0 / 12.0)))));
+            (sn, co)
+        } else {
+            let sc = lanes(phi).map(small_sin_cos);
+            (from_lanes(sc.map(|s| s.0)), from_lanes(sc.map(|s| s.1)))
+        };
+        let phi_zero = eq(phi, zero);
+
+        // ---- the bond law (Bond::update, intact) ----
+        let du_n = dot(n, du);
+        let du_s = vsub(du, vscale(n, du_n));
+        let kn = ldf(&*$g, |x| &x.kn);
+        let ks = ldf(&*$g, |x| &x.ks);
+        let kt = ldf(&*$g, |x| &x.kt);
+        let kb = ldf(&*$g, |x| &x.kb);
+        // the rotation of the contact plane since the last step, shared by the bond and the linear
+        // part (whose normal is the bond's: both take the new normal every step)
+        let n_old = ldf3(&*$g, |x| &x.n);
+        let k = cross(n_old, n);
+        let c = dot(n_old, n);
+        let (st, tension, broke, released, bond_strain) = {
+            let mut sf = ldf3(&*$g, |x| &x.sf);
+            let mut bm = ldf3(&*$g, |x| &x.bm);
+            let tilt = and(gt(dot(k, k), zero), gt(c, splat(-0.5)));
+            let inv = div(one, add(one, c));
+            let tilted = |v: V3| vadd(vadd(vscale(v, c), cross(k, v)), vscale(k, mul(dot(k, v), inv)));
+            sf = vsel(tilt, tilted(sf), sf);
+            bm = vsel(tilt, tilted(bm), bm);
+            let twirled = |v: V3| vadd(vscale(v, co), vscale(cross(n, v), sn));
+            sf = vsel(phi_zero, sf, twirled(sf));
+            bm = vsel(phi_zero, bm, twirled(bm));
+            sf = vsub(sf, vscale(n, dot(n, sf)));
+            bm = vsub(bm, vscale(n, dot(n, bm)));
+            let dth_t = dot(n, dth);
+            let dth_b = vsub(dth, vscale(n, dth_t));
+            let fnorm = sub(ldf(&*$g, |x| &x.fnorm), mul(kn, du_n));
+            sf = vsub(sf, vscale(du_s, ks));
+            let mt = sub(ldf(&*$g, |x| &x.mt), mul(kt, dth_t));
+            bm = vsub(bm, vscale(dth_b, kb));
+            let inv_area = ldf(&*$g, |x| &x.inv_area);
+            let r_over_i = ldf(&*$g, |x| &x.r_over_i);
+            let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), r_over_i));
+            // R̄/J̄ = ½ R̄/Ī exactly (the lanes do not keep it, `soa::fill_lane`)
+            let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), mul(half, r_over_i)));
+            let tension = gt(sigma, ldf(&*$g, |x| &x.tensile));
+            let shear = andnot(tension, gt(tau, ldf(&*$g, |x| &x.shear_strength)));
+            let broke = or(tension, shear);
+            // ½/K̄ as `Bond::new` forms them (the lanes do not keep them)
+            let h = [div(half, kn), div(half, ks), div(half, kt), div(half, kb)];
+            let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
+                add(
+                    add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),
+                    mul(dot(bm, bm), h[3]),
+                )
+            };
+            let released = strain(fnorm, sf, mt, bm);
+            let (fnorm, sf, mt, bm, bond_strain) = if mask_bits(broke) == 0 {
+                (fnorm, sf, mt, bm, released) // no break (the usual case): the selects would keep all
+            } else {
+                let fnorm = sel(broke, zero, fnorm);
+                let sf = vsel(broke, vzero(), sf);
+                let mt = sel(broke, zero, mt);
+                let bm = vsel(broke, vzero(), bm);
+                (fnorm, sf, mt, bm, strain(fnorm, sf, mt, bm))
+            };
+            // the bond's state: normal, normal force, shear force, twist, bending
+            putf3(&mut *$g, |x| &mut x.n, n);
+            putf(&mut *$g, |x| &mut x.fnorm, fnorm);
+            putf3(&mut *$g, |x| &mut x.sf, sf);
+            putf(&mut *$g, |x| &mut x.mt, mt);
+            putf3(&mut *$g, |x| &mut x.bm, bm);
+            (BondState { n, fnorm, sf, mt, bm }, tension, broke, released, bond_strain)
+        };
+
+        // ---- forces on B, torques (bond_step / bond_step_linear) ----
+        let mut f = vadd(vscale(n, st.fnorm), st.sf);
+        let m = vadd(vscale(n, st.mt), st.bm);
+        let mut torque_b = vadd(cross(rb_arm, f), m);
+        let mut torque_a = vsub(vneg(cross(ra_arm, f)), m);
+        let k_rot = fmax(kt, kb);
+        let (mut kn_all, mut ks_all) = (kn, ks);
+        let (mut slip_out, mut residual_out, mut strain_out) = (zero, zero, zero);
+
+        // ---- the linear part in parallel on the bonded face (contact::linear_update) ----
+        let mut was_active = zero;
+        let mut lin = None;
+        if let Some(lp) = $p.lob {
+            let word_old = ldf(&*$g, |x| &x.l_word);
+            let active = flag_pd(word_old, 1);
+            let old_slipping = flag_pd(word_old, 1 << 8);
+            was_active = active;
+            let depth = sub(ldf(&*$g, |x| &x.l_overlap), du_n);
+            let pos = gt(depth, zero);
+            let face = ldf(&*$g, |x| &x.face);
+            let kl = ldf(&*$g, |x| &x.kl);
+            let ksl = ldf(&*$g, |x| &x.ksl);
+            // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
+            let l_s = ldf3(&*$g, |x| &x.l_s);
+            let s_rot = {
+                // the linear state's normal is the bond's previous normal (`n_old`), so the
+                // bond's plane rotation `k`, `c` carries it too
+                let minimal = vadd(vadd(vscale(l_s, c), cross(k, l_s)), vscale(k, div(dot(k, l_s), add(one, c))));
+                let s1 = vsel(le(c, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
+                let about =
+                    vadd(vadd(vscale(s1, co), vscale(cross(n, s1), sn)), vscale(n, mul(dot(n, s1), sub(one, co))));
+                let s2 = vsel(phi_zero, s1, about);
+                vsel(active, vsub(s2, vscale(n, dot(n, s2))), vzero())
+            };
+            let n_force = max0(mul(kl, depth));
+            let trial = vsub(s_rot, vscale(du_s, ksl));
+            let limit = mul(splat(lp.friction), n_force);
+            let tn = sqrt(dot(trial, trial));
+            let slipping = gt(tn, limit);
+            let s_new = vsel(slipping, vsel(gt(tn, zero), vscale(trial, div(limit, tn)), trial), trial);
+            let slips = and(slipping, gt(ksl, zero));
+            // (no lane slipping, the usual case: both are zero, as the selects would give)
+            let (du_slip, slip_j) = if mask_bits(slips) == 0 {
+                (vzero(), zero)
+            } else {
+                let du_slip = vsel(slips, vadd(du_s, vdiv(vsub(s_new, s_rot), ksl)), vzero());
+                (du_slip, sel(slips, max0(mul(splat(-0.5), dot(vadd(s_rot, s_new), du_slip))), zero))
+            };
+            let elastic = vsub(du_s, du_slip);
+            let l_fnorm = ldf(&*$g, |x| &x.l_fn);
+            let l_energy = ldf(&*$g, |x| &x.l_e);
+            let e_kept = sub(
+                sub(l_energy, mul(mul(half, add(l_fnorm, n_force)), du_n)),
+                mul(half, dot(vadd(s_rot, s_new), elastic)),
+            );
+            let e_fresh = sub(mul(mul(half, n_force), max0(depth)), mul(half, dot(s_new, elastic)));
+            let energy = sel(active, e_kept, e_fresh);
+            let fl = vadd(vscale(n, n_force), s_new);
+            f = vsel(pos, vadd(f, fl), f);
+            torque_b = vsel(pos, vadd(torque_b, cross(rb_arm, fl)), torque_b);
+            torque_a = vsel(pos, vsub(torque_a, cross(ra_arm, fl)), torque_a);
+            kn_all = sel(pos, add(kn, kl), kn);
+            ks_all = sel(pos, add(ks, ksl), ks);
+            slip_out = sel(pos, slip_j, zero);
+            residual_out = andnot(pos, and(active, l_energy));
+            strain_out = sel(pos, energy, zero);
+            // the new linear state: updated where the face is compressed; else deactivated (an active
+            // one reset to the defaults) with the bond's normal, point and the face's overlap
+            let kept = |v: D| sel(pos, zero, andnot(active, v)); // closed: 0 if it was active, else as it was
+
+            // area and stiffnesses: the face's where compressed; else zero, whether the part just
+            // closed (reset to its defaults) or stayed open (an open part's are its defaults,
+            // zero: the lanes do not keep them)
+            let area = sel(pos, face, zero);
+            let lkn = sel(pos, kl, zero);
+            let lks = sel(pos, ksl, zero);
+            let lfn = sel(pos, n_force, kept(l_fnorm));
+            let lsf = V3 {
+                x: sel(pos, s_new.x, kept(l_s.x)),
+                y: sel(pos, s_new.y, kept(l_s.y)),
+                z: sel(pos, s_new.z, kept(l_s.z)),
+            };
+            let len = sel(pos, energy, kept(l_energy));
+            // flags word: active (byte 0) = compressed, slipping (byte 1): kept where closed and
+            // not active before
+            let slip_m = or(and(pos, slipping), andnot(pos, andnot(active, old_slipping)));
+            let word = or(and(pos, bits(1)), and(slip_m, bits(1 << 8)));
+            putf3(&mut *$g, |x| &mut x.l_p, point);
+            putf(&mut *$g, |x| &mut x.l_overlap, depth);
+            putf(&mut *$g, |x| &mut x.l_fn, lfn);
+            putf3(&mut *$g, |x| &mut x.l_s, lsf);
+            putf(&mut *$g, |x| &mut x.l_e, len);
+            putf(&mut *$g, |x| &mut x.l_word, word);
+            lin = Some(LinOut { n, point, area, depth, kn: lkn, ks: lks, fnorm: lfn, s: lsf, energy: len, word });
+        }
+        let kmax = fmax(kn_all, ks_all);
+        let k_tr = gersh(n, kn_all, ks_all);
+        let rbound = $p.bound_r.as_ptr() as *const u8;
+        let rmax_a = gather(&rows_g(&*$g, |x| &x.ia, rbound, 8), 0);
+        let rmax_b = gather(&rows_g(&*$g, |x| &x.ib, rbound, 8), 0);
+        let k_rot_a = rot_k(ra_arm, kmax, rmax_a, k_rot);
+        let k_rot_b = rot_k(rb_arm, kmax, rmax_b, k_rot);
+        let mode = sel(tension, one, sel(broke, splat(2.0), zero));
+        Res {
+            st,
+            lin,
+            active: was_active,
+            f,
+            torque_a,
+            torque_b,
+            k_tr,
+            k_rot_a,
+            k_rot_b,
+            slip_out,
+            residual_out,
+            strain_out,
+            bond_strain,
+            released,
+            point,
+            mode,
+            tension,
+            broke,
+        }
+    }};
+}
+
+/// The kernel ([`step_bonds`]), its group of four and the stores of a group's results, compiled
+/// for the target features `$feat`: the same source (hence the same IEEE operations per lane, the
+/// same bits) for plain AVX2, for AVX-512VL, where the 256-bit operations may use 32 vector
+/// registers (EVEX encoding) instead of 16 and the straight-line kernel spills far less, and
+/// (`pairs`) for AVX-512 proper, where two groups run as eight lanes ([`w8::step`]) and only a
+/// chunk's odd last group runs alone.
 macro_rules! kernel {
-    ($step:ident, $group:ident, $feat:literal) => {
+    ($step:ident, $group:ident, $stores:ident, $feat:literal, $pairs:literal) => {
         #[target_feature(enable = $feat)]
         #[allow(clippy::too_many_arguments)]
         unsafe fn $step(
@@ -676,13 +1047,30 @@ macro_rules! kernel {
             let cp = cs.as_mut_ptr();
             let ng = lanes.groups.len();
             let gp = lanes.groups.as_mut_ptr();
-            for gi in 0..ng {
-                if gi + PREFETCH_GROUPS < ng {
-                    prefetch_bodies(&*gp.add(gi + PREFETCH_GROUPS), p);
+            let mut gi = 0;
+            while gi < ng {
+                let pair = $pairs && gi + 1 < ng;
+                if pair {
+                    for ahead in [gi + PREFETCH_GROUPS, gi + PREFETCH_GROUPS + 1] {
+                        if ahead < ng {
+                            prefetch_bodies(&*gp.add(ahead), p);
+                        }
+                    }
+                    let (g0, g1) = (&mut *gp.add(gi), &mut *gp.add(gi + 1));
+                    let (r0, r1) = w8::step(g0, g1, p);
+                    let o = out.as_mut_ptr().add(4 * gi);
+                    broke |= $stores(cp, bond_off, g0, p, o, scatter, write_records, fused.as_deref_mut(), &r0);
+                    broke |= $stores(cp, bond_off, g1, p, o.add(4), scatter, write_records, fused.as_deref_mut(), &r1);
+                    gi += 2;
+                } else {
+                    if gi + PREFETCH_GROUPS < ng {
+                        prefetch_bodies(&*gp.add(gi + PREFETCH_GROUPS), p);
+                    }
+                    let g = &mut *gp.add(gi);
+                    let o = out.as_mut_ptr().add(4 * gi);
+                    broke |= $group(cp, bond_off, g, p, o, scatter, write_records, fused.as_deref_mut());
+                    gi += 1;
                 }
-                let g = &mut *gp.add(gi);
-                let o = out.as_mut_ptr().add(4 * gi);
-                broke |= $group(cp, bond_off, g, p, o, scatter, write_records, fused.as_deref_mut());
             }
             broke
         }
@@ -698,16 +1086,31 @@ macro_rules! kernel {
             out: *mut BondOut,
             scatter: Option<*mut u8>,
             write_records: bool,
+            fused: Option<&mut Fused>,
+        ) -> bool {
+            let r = lane_step!(g, p);
+            $stores(cp, bond_off, g, p, out, scatter, write_records, fused, &r)
+        }
+
+        /// The stores of group `g`'s results `r`: the scatter values (into the model's records or
+        /// `out`), the energy sums or terms, the contact records where they are written, and the
+        /// breaks. Returns whether a bond broke.
+        #[inline]
+        #[target_feature(enable = $feat)]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn $stores(
+            cp: *mut Contact,
+            bond_off: usize,
+            g: &Group,
+            p: &Pass,
+            out: *mut BondOut,
+            scatter: Option<*mut u8>,
+            write_records: bool,
             mut fused: Option<&mut Fused>,
+            r: &Res,
         ) -> bool {
             let ju = [g.ju[0] as usize, g.ju[1] as usize, g.ju[2] as usize, g.ju[3] as usize];
             let valid = g.valid as usize;
-            let body = p.bodies.as_ptr() as *const u8;
-            let size = std::mem::size_of::<Body>();
-            let (xa_i, xb_i) = (rows(body, &g.ia, size), rows(body, &g.ib, size));
-            let rbase = p.rotm.as_ptr() as *const u8;
-            let m3 = std::mem::size_of::<Matrix3<f64>>();
-            let (ra_i, rb_i) = (rows(rbase, &g.ia, m3), rows(rbase, &g.ib, m3));
             let last = valid - 1;
             let orec = [
                 out as *mut u8,
@@ -715,231 +1118,13 @@ macro_rules! kernel {
                 out.add(2.min(last)) as *mut u8,
                 out.add(3.min(last)) as *mut u8,
             ];
-            // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes
-            let mat = |r: &Rows| {
-                let e = |i: usize, j: usize| gather(r, (3 * j + i) * 8);
-                [[e(0, 0), e(0, 1), e(0, 2)], [e(1, 0), e(1, 1), e(1, 2)], [e(2, 0), e(2, 1), e(2, 2)]]
-            };
             let zero = _mm256_setzero_pd();
-            let one = splat(1.0);
-            let half = splat(0.5);
-
-            // ---- geometry (Bond::current_geometry_rm) ----
-            let xa = gather3(&xa_i, BODY_X);
-            let xb = gather3(&xb_i, BODY_X);
-            let (n, point) = {
-                let ra = mat(&ra_i);
-                let rb = mat(&rb_i);
-                let pa = vadd(matvec(&ra, ld3(&g.pia)), xa);
-                let pb = vadd(matvec(&rb, ld3(&g.pib)), xb);
-                let s = vadd(matvec(&ra, ld3(&g.nia)), matvec(&rb, ld3(&g.nib)));
-                (vdiv(s, sqrt(dot(s, s))), vscale(vadd(pa, pb), half))
-            };
-
-            // ---- kinematics (BondKinematics::from_motion) ----
-            let ra_arm = vsub(point, xa);
-            let rb_arm = vsub(point, xb);
-            let dt = splat(p.dt_s);
-            let (du, dth, phi) = {
-                let va = gather3(&xa_i, BODY_V);
-                let vb = gather3(&xb_i, BODY_V);
-                let wa = gather3(&xa_i, BODY_W);
-                let wb = gather3(&xb_i, BODY_W);
-                let ua = vadd(va, cross(wa, ra_arm));
-                let ub = vadd(vb, cross(wb, rb_arm));
-                (vscale(vsub(ub, ua), dt), vscale(vsub(wb, wa), dt), mul(mul(half, dot(vadd(wa, wb), n)), dt))
-            };
-            // small_sin_cos: the Taylor branch in lanes, the library call per lane outside its range
-            let (sn, co) = if mask_bits(lt(abs(phi), splat(1e-3))) == 0b1111 {
-                let p2 = mul(phi, phi);
-                let sn = mul(phi, sub(one, mul(mul(p2, splat(1.0 / 6.0)), sub(one, mul(p2, splat(1.0 / 20.0))))));
-                let co = sub(one, mul(mul(half, p2), sub(one, mul(p2, splat(1.0 / 12.0)))));
-                (sn, co)
-            } else {
-                let ph = lanes(phi);
-                let sc = ph.map(small_sin_cos);
-                (_mm256_setr_pd(sc[0].0, sc[1].0, sc[2].0, sc[3].0), _mm256_setr_pd(sc[0].1, sc[1].1, sc[2].1, sc[3].1))
-            };
-            let phi_zero = eq(phi, zero);
-
-            // ---- the bond law (Bond::update, intact) ----
-            let du_n = dot(n, du);
-            let du_s = vsub(du, vscale(n, du_n));
-            let kn = ld(&g.kn);
-            let ks = ld(&g.ks);
-            let kt = ld(&g.kt);
-            let kb = ld(&g.kb);
-            // the rotation of the contact plane since the last step, shared by the bond and the linear
-            // part (whose normal is the bond's: both take the new normal every step)
-            let n_old = ld3(&g.n);
-            let k = cross(n_old, n);
-            let c = dot(n_old, n);
-            let (st, tension, broke, released, bond_strain) = {
-                let mut sf = ld3(&g.sf);
-                let mut bm = ld3(&g.bm);
-                let tilt = and(gt(dot(k, k), zero), gt(c, splat(-0.5)));
-                let inv = div(one, add(one, c));
-                let tilted = |v: V3| vadd(vadd(vscale(v, c), cross(k, v)), vscale(k, mul(dot(k, v), inv)));
-                sf = vsel(tilt, tilted(sf), sf);
-                bm = vsel(tilt, tilted(bm), bm);
-                let twirled = |v: V3| vadd(vscale(v, co), vscale(cross(n, v), sn));
-                sf = vsel(phi_zero, sf, twirled(sf));
-                bm = vsel(phi_zero, bm, twirled(bm));
-                sf = vsub(sf, vscale(n, dot(n, sf)));
-                bm = vsub(bm, vscale(n, dot(n, bm)));
-                let dth_t = dot(n, dth);
-                let dth_b = vsub(dth, vscale(n, dth_t));
-                let fnorm = sub(ld(&g.fnorm), mul(kn, du_n));
-                sf = vsub(sf, vscale(du_s, ks));
-                let mt = sub(ld(&g.mt), mul(kt, dth_t));
-                bm = vsub(bm, vscale(dth_b, kb));
-                let inv_area = ld(&g.inv_area);
-                let r_over_i = ld(&g.r_over_i);
-                let sigma = add(mul(neg(fnorm), inv_area), mul(sqrt(dot(bm, bm)), r_over_i));
-                // R̄/J̄ = ½ R̄/Ī exactly (the lanes do not keep it, `soa::fill_lane`)
-                let tau = add(mul(sqrt(dot(sf, sf)), inv_area), mul(abs(mt), mul(half, r_over_i)));
-                let tension = gt(sigma, ld(&g.tensile));
-                let shear = andnot(tension, gt(tau, ld(&g.shear_strength)));
-                let broke = or(tension, shear);
-                // ½/K̄ as `Bond::new` forms them (the lanes do not keep them)
-                let h = [div(half, kn), div(half, ks), div(half, kt), div(half, kb)];
-                let strain = |fnorm: D, sf: V3, mt: D, bm: V3| {
-                    add(
-                        add(add(mul(mul(fnorm, fnorm), h[0]), mul(dot(sf, sf), h[1])), mul(mul(mt, mt), h[2])),
-                        mul(dot(bm, bm), h[3]),
-                    )
-                };
-                let released = strain(fnorm, sf, mt, bm);
-                let (fnorm, sf, mt, bm, bond_strain) = if mask_bits(broke) == 0 {
-                    (fnorm, sf, mt, bm, released) // no break (the usual case): the selects would keep all
-                } else {
-                    let fnorm = sel(broke, zero, fnorm);
-                    let sf = vsel(broke, vzero(), sf);
-                    let mt = sel(broke, zero, mt);
-                    let bm = vsel(broke, vzero(), bm);
-                    (fnorm, sf, mt, bm, strain(fnorm, sf, mt, bm))
-                };
-                // the bond's state: normal, normal force, shear force, twist, bending
-                put3(&mut g.n, n);
-                put(&mut g.fnorm, fnorm);
-                put3(&mut g.sf, sf);
-                put(&mut g.mt, mt);
-                put3(&mut g.bm, bm);
-                (BondState { n, fnorm, sf, mt, bm }, tension, broke, released, bond_strain)
-            };
-            let broke_bits = mask_bits(broke);
-
-            // ---- forces on B, torques (bond_step / bond_step_linear) ----
-            let mut f = vadd(vscale(n, st.fnorm), st.sf);
-            let m = vadd(vscale(n, st.mt), st.bm);
-            let mut torque_b = vadd(cross(rb_arm, f), m);
-            let mut torque_a = vsub(vneg(cross(ra_arm, f)), m);
-            let k_rot = fmax(kt, kb);
-            let (mut kn_all, mut ks_all) = (kn, ks);
-            let (mut slip_out, mut residual_out, mut strain_out) = (zero, zero, zero);
-
-            // ---- the linear part in parallel on the bonded face (contact::linear_update) ----
-            let mut was = 0;
-            let mut lin = None;
-            if let Some(lp) = p.lob {
-                let word_old = ld(&g.l_word);
-                let active = _mm256_castsi256_pd(flag(word_old, 1));
-                let old_slipping = flag(word_old, 1 << 8);
-                was = mask_bits(active);
-                let depth = sub(ld(&g.l_overlap), du_n);
-                let pos = gt(depth, zero);
-                let face = ld(&g.face);
-                let kl = ld(&g.kl);
-                let ksl = ld(&g.ksl);
-                // stored shear force carried into the new plane: rotate_minimal, rotate_about, projection
-                let l_s = ld3(&g.l_s);
-                let s_rot = {
-                    // the linear state's normal is the bond's previous normal (`n_old`), so the
-                    // bond's plane rotation `k`, `c` carries it too
-                    let minimal = vadd(vadd(vscale(l_s, c), cross(k, l_s)), vscale(k, div(dot(k, l_s), add(one, c))));
-                    let s1 = vsel(le(c, splat(-1.0 + 1e-12)), vneg(l_s), minimal);
-                    let about =
-                        vadd(vadd(vscale(s1, co), vscale(cross(n, s1), sn)), vscale(n, mul(dot(n, s1), sub(one, co))));
-                    let s2 = vsel(phi_zero, s1, about);
-                    vsel(active, vsub(s2, vscale(n, dot(n, s2))), vzero())
-                };
-                let n_force = max0(mul(kl, depth));
-                let trial = vsub(s_rot, vscale(du_s, ksl));
-                let limit = mul(splat(lp.friction), n_force);
-                let tn = sqrt(dot(trial, trial));
-                let slipping = gt(tn, limit);
-                let s_new = vsel(slipping, vsel(gt(tn, zero), vscale(trial, div(limit, tn)), trial), trial);
-                let slips = and(slipping, gt(ksl, zero));
-                // (no lane slipping, the usual case: both are zero, as the selects would give)
-                let (du_slip, slip_j) = if mask_bits(slips) == 0 {
-                    (vzero(), zero)
-                } else {
-                    let du_slip = vsel(slips, vadd(du_s, vdiv(vsub(s_new, s_rot), ksl)), vzero());
-                    (du_slip, sel(slips, max0(mul(splat(-0.5), dot(vadd(s_rot, s_new), du_slip))), zero))
-                };
-                let elastic = vsub(du_s, du_slip);
-                let l_fnorm = ld(&g.l_fn);
-                let l_energy = ld(&g.l_e);
-                let e_kept = sub(
-                    sub(l_energy, mul(mul(half, add(l_fnorm, n_force)), du_n)),
-                    mul(half, dot(vadd(s_rot, s_new), elastic)),
-                );
-                let e_fresh = sub(mul(mul(half, n_force), max0(depth)), mul(half, dot(s_new, elastic)));
-                let energy = sel(active, e_kept, e_fresh);
-                let fl = vadd(vscale(n, n_force), s_new);
-                f = vsel(pos, vadd(f, fl), f);
-                torque_b = vsel(pos, vadd(torque_b, cross(rb_arm, fl)), torque_b);
-                torque_a = vsel(pos, vsub(torque_a, cross(ra_arm, fl)), torque_a);
-                kn_all = sel(pos, add(kn, kl), kn);
-                ks_all = sel(pos, add(ks, ksl), ks);
-                slip_out = sel(pos, slip_j, zero);
-                residual_out = andnot(pos, and(active, l_energy));
-                strain_out = sel(pos, energy, zero);
-                // the new linear state: updated where the face is compressed; else deactivated (an active
-                // one reset to the defaults) with the bond's normal, point and the face's overlap
-                let kept = |v: D| sel(pos, zero, andnot(active, v)); // closed: 0 if it was active, else as it was
-
-                // area and stiffnesses: the face's where compressed; else zero, whether the part just
-                // closed (reset to its defaults) or stayed open (an open part's are its defaults,
-                // zero: the lanes do not keep them)
-                let area = sel(pos, face, zero);
-                let lkn = sel(pos, kl, zero);
-                let lks = sel(pos, ksl, zero);
-                let lfn = sel(pos, n_force, kept(l_fnorm));
-                let lsf = V3 {
-                    x: sel(pos, s_new.x, kept(l_s.x)),
-                    y: sel(pos, s_new.y, kept(l_s.y)),
-                    z: sel(pos, s_new.z, kept(l_s.z)),
-                };
-                let len = sel(pos, energy, kept(l_energy));
-                // flags word: active (byte 0) = compressed, slipping (byte 1)
-                let posi = _mm256_castpd_si256(pos);
-                let slip_i = _mm256_or_si256(
-                    _mm256_and_si256(posi, _mm256_castpd_si256(slipping)),
-                    _mm256_andnot_si256(posi, _mm256_andnot_si256(_mm256_castpd_si256(active), old_slipping)),
-                );
-                let word = _mm256_castsi256_pd(_mm256_or_si256(
-                    _mm256_and_si256(posi, _mm256_set1_epi64x(1)),
-                    _mm256_and_si256(slip_i, _mm256_set1_epi64x(1 << 8)),
-                ));
-                put3(&mut g.l_p, point);
-                put(&mut g.l_overlap, depth);
-                put(&mut g.l_fn, lfn);
-                put3(&mut g.l_s, lsf);
-                put(&mut g.l_e, len);
-                put(&mut g.l_word, word);
-                lin = Some(LinOut { n, point, area, depth, kn: lkn, ks: lks, fnorm: lfn, s: lsf, energy: len, word });
-            }
-            let kmax = fmax(kn_all, ks_all);
-            let k_tr = gersh(n, kn_all, ks_all);
-            let rbound = p.bound_r.as_ptr() as *const u8;
-            let rmax_a = gather(&rows(rbound, &g.ia, 8), 0);
-            let rmax_b = gather(&rows(rbound, &g.ib, 8), 0);
-            let k_rot_a = rot_k(ra_arm, kmax, rmax_a, k_rot);
-            let k_rot_b = rot_k(rb_arm, kmax, rmax_b, k_rot);
-
+            let broke_bits = mask_bits(r.broke);
+            let was = if r.lin.is_some() { mask_bits(r.active) } else { 0 };
+            let (f, torque_a, torque_b, k_tr, k_rot_a, k_rot_b) =
+                (r.f, r.torque_a, r.torque_b, r.k_tr, r.k_rot_a, r.k_rot_b);
+            let (slip_out, residual_out, strain_out, point) = (r.slip_out, r.residual_out, r.strain_out, r.point);
             // ---- the scatter values and energy terms ----
-            let mode = sel(tension, one, sel(broke, splat(2.0), zero));
             // the scatter values straight into the model's scatter records where their layout allows
             // (18 consecutive f64, `SCATTER_BYTES` each), else into `out`
             let srec = match scatter {
@@ -961,7 +1146,7 @@ macro_rules! kernel {
                     _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
                 }
                 // the contact loop's additions, bond by bond in contact order
-                let (sl, rs, se, bs) = (lanes(slip_out), lanes(residual_out), lanes(strain_out), lanes(bond_strain));
+                let (sl, rs, se, bs) = (lanes(slip_out), lanes(residual_out), lanes(strain_out), lanes(r.bond_strain));
                 if p.lob.is_some() {
                     for l in 0..valid {
                         fs.acc[2] += sl[l];
@@ -982,13 +1167,13 @@ macro_rules! kernel {
                     _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
                     _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
                 }
-                store4(orec, valid, 160, [strain_out, bond_strain, released, point.x]);
-                store4(orec, valid, 192, [point.y, point.z, mode, zero]);
+                store4(orec, valid, 160, [strain_out, r.bond_strain, r.released, point.x]);
+                store4(orec, valid, 192, [point.y, point.z, r.mode, zero]);
             }
             let rec = group_records(cp, g);
             if write_records || broke_bits != 0 {
                 // eager mode, or a break: the records take the new state now
-                put_records(rec, bond_off, valid, &st, ld(&g.tensile), lin.as_ref(), f);
+                put_records(rec, bond_off, valid, &r.st, ld(&g.tensile), r.lin.as_ref(), f);
             }
             // rare, per lane: breaks, and without the linear part an active linear state to close
             // (with the linear part and no break, the usual case, there is nothing to do:
@@ -1013,8 +1198,8 @@ macro_rules! kernel {
                 }
                 if broke_bits & (1 << l) != 0 {
                     let ev = BreakEvent {
-                        mode: if mask_bits(tension) & (1 << l) != 0 { BreakMode::Tension } else { BreakMode::Shear },
-                        released_energy_j: lanes(released)[l],
+                        mode: if mask_bits(r.tension) & (1 << l) != 0 { BreakMode::Tension } else { BreakMode::Shear },
+                        released_energy_j: lanes(r.released)[l],
                         point: Point3::new(lanes(point.x)[l], lanes(point.y)[l], lanes(point.z)[l]),
                     };
                     let bond = c.bond.as_mut().expect("an intact bond");
@@ -1039,5 +1224,362 @@ macro_rules! kernel {
     };
 }
 
-kernel!(step_bonds_avx2, group4_avx2, "avx2");
-kernel!(step_bonds_evex, group4_evex, "avx2,avx512f,avx512vl");
+kernel!(step_bonds_avx2, group4_avx2, stores_avx2, "avx2", false);
+kernel!(step_bonds_evex, group4_evex, stores_evex, "avx2,avx512f,avx512vl", false);
+kernel!(step_bonds_wide, group4_wide, stores_wide, "avx2,avx512f,avx512dq,avx512vl", true);
+
+/// Eight lanes (two [`Group`]s) of [`lane_step`] in AVX-512 registers: the primitives of the
+/// four-lane kernel on `__m512d`, with the lane masks kept as all-ones vectors (as AVX2's compares
+/// give them) so that the shared step reads the same; each lane performs the same IEEE operations,
+/// so the same bits as two groups of four.
+mod w8 {
+    use super::{small_sin_cos, Body, BondStateT, Group, LinOutT, Pass, ResT, BODY_V, BODY_W, BODY_X, L, V3T};
+    use nalgebra::Matrix3;
+    use std::arch::x86_64::*;
+
+    type D = __m512d;
+    type V3 = V3T<D>;
+    type BondState = BondStateT<D>;
+    type LinOut = LinOutT<D>;
+    type Res = ResT<D>;
+    type Rows = [*const u8; 8];
+    const ALL: i32 = 0xff;
+
+    /// Two groups, lanes 0–3 and 4–7.
+    struct Pair<'a>(&'a mut Group, &'a mut Group);
+
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn splat(x: f64) -> D {
+        _mm512_set1_pd(x)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn dzero() -> D {
+        _mm512_setzero_pd()
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn bits(u: u64) -> D {
+        _mm512_castsi512_pd(_mm512_set1_epi64(u as i64))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn add(a: D, b: D) -> D {
+        _mm512_add_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn sub(a: D, b: D) -> D {
+        _mm512_sub_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn mul(a: D, b: D) -> D {
+        _mm512_mul_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn div(a: D, b: D) -> D {
+        _mm512_div_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn sqrt(a: D) -> D {
+        _mm512_sqrt_pd(a)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn neg(a: D) -> D {
+        _mm512_xor_pd(a, _mm512_set1_pd(-0.0))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn abs(a: D) -> D {
+        _mm512_andnot_pd(_mm512_set1_pd(-0.0), a)
+    }
+    /// `a.max(0.0)`: vmaxpd gives its second operand (0) where `a` is NaN, as AVX2's does.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn max0(a: D) -> D {
+        _mm512_max_pd(a, _mm512_setzero_pd())
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn fmax(a: D, b: D) -> D {
+        let m = _mm512_max_pd(a, b); // b where either is NaN
+        _mm512_mask_blend_pd(_mm512_cmp_pd_mask::<_CMP_UNORD_Q>(b, b), m, a)
+    }
+    /// A compare's lane mask as all-ones lanes.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn vmask(k: __mmask8) -> D {
+        _mm512_castsi512_pd(_mm512_movm_epi64(k))
+    }
+    /// All-ones lanes as a lane mask (their sign bits, as AVX2's blends read them).
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn kmask(m: D) -> __mmask8 {
+        _mm512_movepi64_mask(_mm512_castpd_si512(m))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn gt(a: D, b: D) -> D {
+        vmask(_mm512_cmp_pd_mask::<_CMP_GT_OQ>(a, b))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn le(a: D, b: D) -> D {
+        vmask(_mm512_cmp_pd_mask::<_CMP_LE_OQ>(a, b))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn lt(a: D, b: D) -> D {
+        vmask(_mm512_cmp_pd_mask::<_CMP_LT_OQ>(a, b))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn eq(a: D, b: D) -> D {
+        vmask(_mm512_cmp_pd_mask::<_CMP_EQ_OQ>(a, b))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn and(a: D, b: D) -> D {
+        _mm512_and_pd(a, b)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn or(a: D, b: D) -> D {
+        _mm512_or_pd(a, b)
+    }
+    /// `!a & b`.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn andnot(a: D, b: D) -> D {
+        _mm512_andnot_pd(a, b)
+    }
+    /// `if m { a } else { b }` per lane.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn sel(m: D, a: D, b: D) -> D {
+        _mm512_mask_blend_pd(kmask(m), b, a)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn mask_bits(m: D) -> i32 {
+        i32::from(kmask(m))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn lanes(a: D) -> [f64; 8] {
+        let mut out = [0.0; 8];
+        _mm512_storeu_pd(out.as_mut_ptr(), a);
+        out
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn from_lanes(a: [f64; 8]) -> D {
+        _mm512_loadu_pd(a.as_ptr())
+    }
+    /// All-ones lanes where the flags word has bit `b`.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn flag_pd(word: D, b: i64) -> D {
+        let m = _mm512_set1_epi64(b);
+        vmask(_mm512_cmpeq_epi64_mask(_mm512_and_si512(_mm512_castpd_si512(word), m), m))
+    }
+    /// As the four-lane `gather`: scalar loads.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn gather(r: &Rows, off: usize) -> D {
+        let f = |l: usize| *(r[l].add(off) as *const f64);
+        _mm512_set_pd(f(7), f(6), f(5), f(4), f(3), f(2), f(1), f(0))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn gather3(r: &Rows, off: usize) -> V3 {
+        V3 { x: gather(r, off), y: gather(r, off + 8), z: gather(r, off + 16) }
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn ldf(g: &Pair, f: impl Fn(&Group) -> &L) -> D {
+        let lo = _mm512_castpd256_pd512(_mm256_load_pd(f(g.0).as_ptr()));
+        _mm512_insertf64x4::<1>(lo, _mm256_load_pd(f(g.1).as_ptr()))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn ldf3(g: &Pair, f: impl Fn(&Group) -> &[L; 3]) -> V3 {
+        V3 { x: ldf(g, |x| &f(x)[0]), y: ldf(g, |x| &f(x)[1]), z: ldf(g, |x| &f(x)[2]) }
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn putf(g: &mut Pair, f: impl Fn(&mut Group) -> &mut L, x: D) {
+        _mm256_store_pd(f(g.0).as_mut_ptr(), lo(x));
+        _mm256_store_pd(f(g.1).as_mut_ptr(), hi(x));
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn putf3(g: &mut Pair, f: impl Fn(&mut Group) -> &mut [L; 3], x: V3) {
+        putf(g, |y| &mut f(y)[0], x.x);
+        putf(g, |y| &mut f(y)[1], x.y);
+        putf(g, |y| &mut f(y)[2], x.z);
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn rows_g(g: &Pair, idx: impl Fn(&Group) -> &[u32; 4], base: *const u8, size: usize) -> Rows {
+        let (a, b) = (idx(g.0), idx(g.1));
+        let r = |k: u32| base.add(k as usize * size);
+        [r(a[0]), r(a[1]), r(a[2]), r(a[3]), r(b[0]), r(b[1]), r(b[2]), r(b[3])]
+    }
+
+    v3_ops!("avx512f,avx512dq");
+
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn lo(a: D) -> __m256d {
+        _mm512_castpd512_pd256(a)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn hi(a: D) -> __m256d {
+        _mm512_extractf64x4_pd::<1>(a)
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn halves(a: D) -> (__m256d, __m256d) {
+        (lo(a), hi(a))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn halves3(v: V3) -> (V3T<__m256d>, V3T<__m256d>) {
+        let ((x0, x1), (y0, y1), (z0, z1)) = (halves(v.x), halves(v.y), halves(v.z));
+        (V3T { x: x0, y: y0, z: z0 }, V3T { x: x1, y: y1, z: z1 })
+    }
+
+    /// The results of eight lanes as those of their two groups.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn split(r: Res) -> (ResT<__m256d>, ResT<__m256d>) {
+        let h = |a: D| halves(a);
+        let h3 = |v: V3| halves3(v);
+        let st = |s: &BondState| {
+            let ((n0, n1), (f0, f1), (s0, s1), (m0, m1), (b0, b1)) = (h3(s.n), h(s.fnorm), h3(s.sf), h(s.mt), h3(s.bm));
+            (
+                BondStateT { n: n0, fnorm: f0, sf: s0, mt: m0, bm: b0 },
+                BondStateT { n: n1, fnorm: f1, sf: s1, mt: m1, bm: b1 },
+            )
+        };
+        let lin = |l: &LinOut| {
+            let (n, p, a, d, kn, ks, f, s, e, w) = (
+                h3(l.n),
+                h3(l.point),
+                h(l.area),
+                h(l.depth),
+                h(l.kn),
+                h(l.ks),
+                h(l.fnorm),
+                h3(l.s),
+                h(l.energy),
+                h(l.word),
+            );
+            (
+                LinOutT {
+                    n: n.0,
+                    point: p.0,
+                    area: a.0,
+                    depth: d.0,
+                    kn: kn.0,
+                    ks: ks.0,
+                    fnorm: f.0,
+                    s: s.0,
+                    energy: e.0,
+                    word: w.0,
+                },
+                LinOutT {
+                    n: n.1,
+                    point: p.1,
+                    area: a.1,
+                    depth: d.1,
+                    kn: kn.1,
+                    ks: ks.1,
+                    fnorm: f.1,
+                    s: s.1,
+                    energy: e.1,
+                    word: w.1,
+                },
+            )
+        };
+        let (st0, st1) = st(&r.st);
+        let (lin0, lin1) = match r.lin.as_ref().map(lin) {
+            Some((a, b)) => (Some(a), Some(b)),
+            None => (None, None),
+        };
+        let (active, f, ta, tb, ktr, kra, krb) =
+            (h(r.active), h3(r.f), h3(r.torque_a), h3(r.torque_b), h3(r.k_tr), h3(r.k_rot_a), h3(r.k_rot_b));
+        let (so, ro, sto, bs, rel, pt, md, te, br) = (
+            h(r.slip_out),
+            h(r.residual_out),
+            h(r.strain_out),
+            h(r.bond_strain),
+            h(r.released),
+            h3(r.point),
+            h(r.mode),
+            h(r.tension),
+            h(r.broke),
+        );
+        (
+            ResT {
+                st: st0,
+                lin: lin0,
+                active: active.0,
+                f: f.0,
+                torque_a: ta.0,
+                torque_b: tb.0,
+                k_tr: ktr.0,
+                k_rot_a: kra.0,
+                k_rot_b: krb.0,
+                slip_out: so.0,
+                residual_out: ro.0,
+                strain_out: sto.0,
+                bond_strain: bs.0,
+                released: rel.0,
+                point: pt.0,
+                mode: md.0,
+                tension: te.0,
+                broke: br.0,
+            },
+            ResT {
+                st: st1,
+                lin: lin1,
+                active: active.1,
+                f: f.1,
+                torque_a: ta.1,
+                torque_b: tb.1,
+                k_tr: ktr.1,
+                k_rot_a: kra.1,
+                k_rot_b: krb.1,
+                slip_out: so.1,
+                residual_out: ro.1,
+                strain_out: sto.1,
+                bond_strain: bs.1,
+                released: rel.1,
+                point: pt.1,
+                mode: md.1,
+                tension: te.1,
+                broke: br.1,
+            },
+        )
+    }
+
+    /// [`lane_step`] of the groups `g0` and `g1` as eight lanes; their results as two groups'.
+    ///
+    /// # Safety
+    /// AVX-512F/DQ/VL; the groups' lanes index valid bodies of `p`.
+    #[inline]
+    #[target_feature(enable = "avx2,avx512f,avx512dq,avx512vl")]
+    pub(super) unsafe fn step(g0: &mut Group, g1: &mut Group, p: &Pass) -> (ResT<__m256d>, ResT<__m256d>) {
+        let g = &mut Pair(g0, g1);
+        let r = lane_step!(g, p);
+        split(r)
+    }
+}
