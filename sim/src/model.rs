@@ -73,6 +73,9 @@ struct ChunkSums {
     hits: Vec<u32>,
     /// Contacts whose bond broke this step, and the event.
     broke: Vec<(u32, crate::contact::BreakEvent)>,
+    /// The bond kernel added the chunk's scatter values into the bodies' sums itself
+    /// (`simd::Fused::body_sums`, one thread): no records to add.
+    summed: bool,
 }
 
 /// The bonded path of the contact loop for an intact bond (no narrow phase, no linear part):
@@ -1605,6 +1608,30 @@ impl Model {
             enclosing_radius_m: shapes[i].enclosing_radius_m,
             posed: posed[i].posed(),
         };
+        // One thread: the chunks in order, each chunk's scatter values added into its bodies'
+        // sums right after it (still in cache), in contact order, which is the gather's order per
+        // body (its contacts in contact order), so the sums have the gather's bits. A chunk of
+        // intact bonds only has the kernel add them itself (`Fused::body_sums`).
+        let direct = self.pool.current_num_threads() == 1;
+        if direct {
+            // (zero: the last gather zeroed every entry it read)
+            self.acc.resize(bodies.len(), [Vector3::zeros(); 4]);
+        }
+        /// The bodies' sums for the kernel, or null (two threads: the records and the gather).
+        #[derive(Clone, Copy)]
+        struct BodySums(*mut f64);
+        // SAFETY: only the one-thread loop below runs chunks with a non-null pointer
+        unsafe impl Sync for BodySums {}
+        unsafe impl Send for BodySums {}
+        impl BodySums {
+            // (a method, so that closures capture the whole `Sync` wrapper, not its field)
+            fn ptr(self) -> *mut f64 {
+                self.0
+            }
+        }
+        let body_sums =
+            BodySums(if direct && SCATTER_PACKED { self.acc.as_mut_ptr() as *mut f64 } else { std::ptr::null_mut() });
+        const { assert!(std::mem::size_of::<[Vector3<f64>; 4]>() == 96, "the bodies' sums are 12 f64 each") };
         let eps_rel = 1e-12;
         // status per contact: 0 = not evaluated or found separated while dead (nothing to scatter,
         // its record untouched but for the cached axis), 1 = evaluated, dead after, 3 = evaluated, live
@@ -1674,6 +1701,7 @@ impl Model {
                     acc: [sums.strain, sums.bond_strain, sums.slip, sums.residual],
                     broke: &mut sums.broke,
                     base: (k * CHUNK) as u32,
+                    body_sums: body_sums.ptr(),
                 };
                 let into = if all { Some(&mut fused) } else { None };
                 let broke = unsafe {
@@ -1693,6 +1721,7 @@ impl Model {
                 // (the chunk of intact bonds only: nothing left of the walk below but its flags)
                 if all {
                     let base = k * CHUNK;
+                    sums.summed = !body_sums.ptr().is_null();
                     [sums.strain, sums.bond_strain, sums.slip, sums.residual] = fused_acc;
                     sums.evaluated += cs.len() as u64;
                     sums.hits.extend(base as u32..(base + cs.len()) as u32);
@@ -1796,14 +1825,7 @@ impl Model {
             BATCH.with_borrow_mut(|b| *b = batched);
             sums
         };
-        // One thread: the chunks in order, each chunk's scatter records added into its bodies'
-        // sums right after it (still in cache), in contact order, which is the gather's order per
-        // body (its contacts in contact order), so the sums have the gather's bits.
-        let direct = self.pool.current_num_threads() == 1;
         let chunks: Vec<ChunkSums> = if direct {
-            let acc = &mut self.acc;
-            // (zero: the last gather zeroed every entry it read)
-            acc.resize(bodies.len(), [Vector3::zeros(); 4]);
             // one chunk's records, reused (the whole list's would be written and read back
             // from memory: 144 bytes per contact)
             let local = &mut self.scatter_chunk;
@@ -1821,7 +1843,11 @@ impl Model {
             {
                 let scs = &mut local[..cs.len()];
                 let sums = eval_chunk((k, ((((((cs, sts), lives), &mut *scs), kys), ints), lanes)));
-                add_chunk_scatter(acc, &sums.hits, k * CHUNK, scs, kys);
+                if !sums.summed {
+                    // SAFETY (of the kernel's own additions): `body_sums` points into `acc`,
+                    // which is not otherwise touched while the kernel runs
+                    add_chunk_scatter(&mut self.acc, &sums.hits, k * CHUNK, scs, kys);
+                }
                 out.push(sums);
             }
             out

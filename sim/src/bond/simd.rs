@@ -108,6 +108,11 @@ pub(crate) struct Fused<'a> {
     pub broke: &'a mut Vec<(u32, BreakEvent)>,
     /// Index of the chunk's first contact.
     pub base: u32,
+    /// Where not null: the bodies' contact sums (12 f64 per body: force, torque, translational and
+    /// rotational stiffness, as `Model::acc`), which the kernel then adds each bond's scatter
+    /// values into, bond by bond in contact order, instead of writing its scatter record: the
+    /// additions `add_chunk_scatter` makes from the records, in its order (one thread only).
+    pub body_sums: *mut f64,
 }
 
 /// The data every bond of one pass reads besides its contact record.
@@ -1019,14 +1024,194 @@ macro_rules! lane_step {
     }};
 }
 
-/// The kernel ([`step_bonds`]), its group of four and the stores of a group's results, compiled
+/// Adds the scatter values `v` (force on B, torques on A and B, translational stiffness,
+/// rotational stiffnesses on A and B) of a group's first `valid` lanes into the bodies' sums
+/// (12 f64 per body, `Fused::body_sums`), lane by lane in order, A's then B's: what
+/// `add_chunk_scatter` adds from the scatter records, in its order. A subtracts the force as
+/// the sum of its negation (x − F = x + (−F) exactly, signed zeros included). Lanes set in
+/// `zeroed` add the zero record of a bond that broke alone. Always inlined, in the build of the
+/// kernel that calls it (see [`stores`]).
+#[inline(always)]
+unsafe fn add_body_sums(sums: *mut f64, ia: &[u32; 4], ib: &[u32; 4], valid: usize, zeroed: D, v: [V3; 6]) {
+    let [mut f, mut ta, mut tb, mut ktr, mut kra, mut krb] = v;
+    if mask_bits(zeroed) != 0 {
+        let z = vzero();
+        (f, ta, tb) = (vsel(zeroed, z, f), vsel(zeroed, z, ta), vsel(zeroed, z, tb));
+        (ktr, kra, krb) = (vsel(zeroed, z, ktr), vsel(zeroed, z, kra), vsel(zeroed, z, krb));
+    }
+    let nf = vneg(f);
+    // each lane's twelve values for A and for B, as three rows of four (the sums' layout)
+    let a = [
+        transpose([nf.x, nf.y, nf.z, ta.x]),
+        transpose([ta.y, ta.z, ktr.x, ktr.y]),
+        transpose([ktr.z, kra.x, kra.y, kra.z]),
+    ];
+    let b = [
+        transpose([f.x, f.y, f.z, tb.x]),
+        transpose([tb.y, tb.z, ktr.x, ktr.y]),
+        transpose([ktr.z, krb.x, krb.y, krb.z]),
+    ];
+    let add_into = |base: *mut f64, rows: [D; 3]| {
+        for (k, row) in rows.into_iter().enumerate() {
+            let p = base.add(4 * k);
+            _mm256_storeu_pd(p, _mm256_add_pd(_mm256_loadu_pd(p), row));
+        }
+    };
+    for l in 0..valid {
+        add_into(sums.add(12 * ia[l] as usize), [a[0][l], a[1][l], a[2][l]]);
+        add_into(sums.add(12 * ib[l] as usize), [b[0][l], b[1][l], b[2][l]]);
+    }
+}
+
+/// The stores of group `g`'s results `r`: the scatter values (into the model's records or
+/// `out`), the energy sums or terms, the contact records where they are written, and the
+/// breaks. Returns whether a bond broke.
+///
+/// Always inlined and built for no target features of its own: it takes those of the kernel it
+/// is inlined into (AVX2, AVX-512VL or AVX-512), whose primitives it then inlines in turn.
+#[inline(always)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)] // one lane index into arrays and masks
+unsafe fn stores(
+    cp: *mut Contact,
+    bond_off: usize,
+    g: &Group,
+    p: &Pass,
+    out: *mut BondOut,
+    scatter: Option<*mut u8>,
+    write_records: bool,
+    mut fused: Option<&mut Fused>,
+    r: &Res,
+) -> bool {
+    let ju = [g.ju[0] as usize, g.ju[1] as usize, g.ju[2] as usize, g.ju[3] as usize];
+    let valid = g.valid as usize;
+    let last = valid - 1;
+    let orec = [
+        out as *mut u8,
+        out.add(1.min(last)) as *mut u8,
+        out.add(2.min(last)) as *mut u8,
+        out.add(3.min(last)) as *mut u8,
+    ];
+    let zero = _mm256_setzero_pd();
+    let broke_bits = mask_bits(r.broke);
+    let was = if r.lin.is_some() { mask_bits(r.active) } else { 0 };
+    let (f, torque_a, torque_b, k_tr, k_rot_a, k_rot_b) = (r.f, r.torque_a, r.torque_b, r.k_tr, r.k_rot_a, r.k_rot_b);
+    let (slip_out, residual_out, strain_out, point) = (r.slip_out, r.residual_out, r.strain_out, r.point);
+    // ---- the scatter values and energy terms ----
+    // the scatter values straight into the model's scatter records where their layout allows
+    // (18 consecutive f64, `SCATTER_BYTES` each), else into `out`
+    let srec = match scatter {
+        Some(b) => [
+            b.add(ju[0] * SCATTER_BYTES),
+            b.add(ju[1] * SCATTER_BYTES),
+            b.add(ju[2] * SCATTER_BYTES),
+            b.add(ju[3] * SCATTER_BYTES),
+        ],
+        None => orec,
+    };
+    let body_sums = fused.as_deref().map_or(std::ptr::null_mut(), |fs| fs.body_sums);
+    if body_sums.is_null() {
+        store4(srec, valid, 0, [f.x, f.y, f.z, torque_a.x]);
+        store4(srec, valid, 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
+        store4(srec, valid, 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
+        store4(srec, valid, 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
+    } else {
+        // the bodies' sums take the values straight away; a bond that broke alone
+        // (without the linear part) adds the zero record the scalar path leaves
+        let zeroed = if p.lob.is_none() && broke_bits != 0 { r.broke } else { zero };
+        add_body_sums(body_sums, &g.ia, &g.ib, valid, zeroed, [f, torque_a, torque_b, k_tr, k_rot_a, k_rot_b]);
+    }
+    let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
+    if let Some(fs) = fused.as_deref_mut() {
+        if body_sums.is_null() {
+            for l in 0..valid {
+                _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
+            }
+        }
+        // the contact loop's additions, bond by bond in contact order
+        let (sl, rs, se, bs) = (lanes(slip_out), lanes(residual_out), lanes(strain_out), lanes(r.bond_strain));
+        if p.lob.is_some() {
+            for l in 0..valid {
+                fs.acc[2] += sl[l];
+                fs.acc[3] += rs[l];
+                fs.acc[0] += se[l];
+                fs.acc[1] += bs[l];
+            }
+        } else {
+            // (a broken bond adds no strain; a closing linear part's residual: below)
+            for l in 0..valid {
+                if broke_bits & (1 << l) == 0 {
+                    fs.acc[1] += bs[l];
+                }
+            }
+        }
+    } else {
+        for l in 0..valid {
+            _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
+            _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
+        }
+        store4(orec, valid, 160, [strain_out, r.bond_strain, r.released, point.x]);
+        store4(orec, valid, 192, [point.y, point.z, r.mode, zero]);
+    }
+    let rec = group_records(cp, g);
+    if write_records || broke_bits != 0 {
+        // eager mode, or a break: the records take the new state now
+        put_records(rec, bond_off, valid, &r.st, ld(&g.tensile), r.lin.as_ref(), f);
+    }
+    // rare, per lane: breaks, and without the linear part an active linear state to close
+    // (with the linear part and no break, the usual case, there is nothing to do:
+    // `residual_first` is read only without the linear part)
+    let lanes_left = if p.lob.is_some() && broke_bits == 0 { 0 } else { valid };
+    for l in 0..lanes_left {
+        let c = &mut *cp.add(ju[l]);
+        match fused.as_deref_mut() {
+            Some(fs) => {
+                if p.lob.is_none() && c.linear.active {
+                    fs.acc[3] += c.linear.deactivate();
+                }
+            }
+            None => {
+                let o = &mut *out.add(l);
+                o.residual_first = false;
+                if p.lob.is_none() && c.linear.active {
+                    o.residual_first = true;
+                    o.residual_first_j = c.linear.deactivate();
+                }
+            }
+        }
+        if broke_bits & (1 << l) != 0 {
+            let ev = BreakEvent {
+                mode: if mask_bits(r.tension) & (1 << l) != 0 { BreakMode::Tension } else { BreakMode::Shear },
+                released_energy_j: lanes(r.released)[l],
+                point: Point3::new(lanes(point.x)[l], lanes(point.y)[l], lanes(point.z)[l]),
+            };
+            let bond = c.bond.as_mut().expect("an intact bond");
+            bond.broken = Some(ev.mode);
+            if let Some(fs) = fused.as_deref_mut() {
+                fs.broke.push((fs.base + ju[l] as u32, ev));
+                if p.lob.is_none() && fs.body_sums.is_null() {
+                    // the scalar path's scatter record of a bond that broke alone
+                    std::ptr::write_bytes(srec[l], 0, SCATTER_BYTES);
+                }
+            }
+            if p.lob.is_some() {
+                c.fresh_break = was & (1 << l) == 0;
+            } else {
+                c.fresh_break = true;
+                c.out = Default::default();
+            }
+        }
+    }
+    broke_bits != 0
+}
+
+/// The kernel ([`step_bonds`]) and its group of four, compiled
 /// for the target features `$feat`: the same source (hence the same IEEE operations per lane, the
 /// same bits) for plain AVX2, for AVX-512VL, where the 256-bit operations may use 32 vector
 /// registers (EVEX encoding) instead of 16 and the straight-line kernel spills far less, and
 /// (`pairs`) for AVX-512 proper, where two groups run as eight lanes ([`w8::step`]) and only a
 /// chunk's odd last group runs alone.
 macro_rules! kernel {
-    ($step:ident, $group:ident, $stores:ident, $feat:literal, $pairs:literal) => {
+    ($step:ident, $group:ident, $feat:literal, $pairs:literal) => {
         #[target_feature(enable = $feat)]
         #[allow(clippy::too_many_arguments)]
         unsafe fn $step(
@@ -1059,8 +1244,8 @@ macro_rules! kernel {
                     let (g0, g1) = (&mut *gp.add(gi), &mut *gp.add(gi + 1));
                     let (r0, r1) = w8::step(g0, g1, p);
                     let o = out.as_mut_ptr().add(4 * gi);
-                    broke |= $stores(cp, bond_off, g0, p, o, scatter, write_records, fused.as_deref_mut(), &r0);
-                    broke |= $stores(cp, bond_off, g1, p, o.add(4), scatter, write_records, fused.as_deref_mut(), &r1);
+                    broke |= stores(cp, bond_off, g0, p, o, scatter, write_records, fused.as_deref_mut(), &r0);
+                    broke |= stores(cp, bond_off, g1, p, o.add(4), scatter, write_records, fused.as_deref_mut(), &r1);
                     gi += 2;
                 } else {
                     if gi + PREFETCH_GROUPS < ng {
@@ -1089,144 +1274,14 @@ macro_rules! kernel {
             fused: Option<&mut Fused>,
         ) -> bool {
             let r = lane_step!(g, p);
-            $stores(cp, bond_off, g, p, out, scatter, write_records, fused, &r)
-        }
-
-        /// The stores of group `g`'s results `r`: the scatter values (into the model's records or
-        /// `out`), the energy sums or terms, the contact records where they are written, and the
-        /// breaks. Returns whether a bond broke.
-        #[inline]
-        #[target_feature(enable = $feat)]
-        #[allow(clippy::too_many_arguments)]
-        unsafe fn $stores(
-            cp: *mut Contact,
-            bond_off: usize,
-            g: &Group,
-            p: &Pass,
-            out: *mut BondOut,
-            scatter: Option<*mut u8>,
-            write_records: bool,
-            mut fused: Option<&mut Fused>,
-            r: &Res,
-        ) -> bool {
-            let ju = [g.ju[0] as usize, g.ju[1] as usize, g.ju[2] as usize, g.ju[3] as usize];
-            let valid = g.valid as usize;
-            let last = valid - 1;
-            let orec = [
-                out as *mut u8,
-                out.add(1.min(last)) as *mut u8,
-                out.add(2.min(last)) as *mut u8,
-                out.add(3.min(last)) as *mut u8,
-            ];
-            let zero = _mm256_setzero_pd();
-            let broke_bits = mask_bits(r.broke);
-            let was = if r.lin.is_some() { mask_bits(r.active) } else { 0 };
-            let (f, torque_a, torque_b, k_tr, k_rot_a, k_rot_b) =
-                (r.f, r.torque_a, r.torque_b, r.k_tr, r.k_rot_a, r.k_rot_b);
-            let (slip_out, residual_out, strain_out, point) = (r.slip_out, r.residual_out, r.strain_out, r.point);
-            // ---- the scatter values and energy terms ----
-            // the scatter values straight into the model's scatter records where their layout allows
-            // (18 consecutive f64, `SCATTER_BYTES` each), else into `out`
-            let srec = match scatter {
-                Some(b) => [
-                    b.add(ju[0] * SCATTER_BYTES),
-                    b.add(ju[1] * SCATTER_BYTES),
-                    b.add(ju[2] * SCATTER_BYTES),
-                    b.add(ju[3] * SCATTER_BYTES),
-                ],
-                None => orec,
-            };
-            store4(srec, valid, 0, [f.x, f.y, f.z, torque_a.x]);
-            store4(srec, valid, 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
-            store4(srec, valid, 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
-            store4(srec, valid, 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
-            let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
-            if let Some(fs) = fused.as_deref_mut() {
-                for l in 0..valid {
-                    _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
-                }
-                // the contact loop's additions, bond by bond in contact order
-                let (sl, rs, se, bs) = (lanes(slip_out), lanes(residual_out), lanes(strain_out), lanes(r.bond_strain));
-                if p.lob.is_some() {
-                    for l in 0..valid {
-                        fs.acc[2] += sl[l];
-                        fs.acc[3] += rs[l];
-                        fs.acc[0] += se[l];
-                        fs.acc[1] += bs[l];
-                    }
-                } else {
-                    // (a broken bond adds no strain; a closing linear part's residual: below)
-                    for l in 0..valid {
-                        if broke_bits & (1 << l) == 0 {
-                            fs.acc[1] += bs[l];
-                        }
-                    }
-                }
-            } else {
-                for l in 0..valid {
-                    _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
-                    _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
-                }
-                store4(orec, valid, 160, [strain_out, r.bond_strain, r.released, point.x]);
-                store4(orec, valid, 192, [point.y, point.z, r.mode, zero]);
-            }
-            let rec = group_records(cp, g);
-            if write_records || broke_bits != 0 {
-                // eager mode, or a break: the records take the new state now
-                put_records(rec, bond_off, valid, &r.st, ld(&g.tensile), r.lin.as_ref(), f);
-            }
-            // rare, per lane: breaks, and without the linear part an active linear state to close
-            // (with the linear part and no break, the usual case, there is nothing to do:
-            // `residual_first` is read only without the linear part)
-            let lanes_left = if p.lob.is_some() && broke_bits == 0 { 0 } else { valid };
-            for l in 0..lanes_left {
-                let c = &mut *cp.add(ju[l]);
-                match fused.as_deref_mut() {
-                    Some(fs) => {
-                        if p.lob.is_none() && c.linear.active {
-                            fs.acc[3] += c.linear.deactivate();
-                        }
-                    }
-                    None => {
-                        let o = &mut *out.add(l);
-                        o.residual_first = false;
-                        if p.lob.is_none() && c.linear.active {
-                            o.residual_first = true;
-                            o.residual_first_j = c.linear.deactivate();
-                        }
-                    }
-                }
-                if broke_bits & (1 << l) != 0 {
-                    let ev = BreakEvent {
-                        mode: if mask_bits(r.tension) & (1 << l) != 0 { BreakMode::Tension } else { BreakMode::Shear },
-                        released_energy_j: lanes(r.released)[l],
-                        point: Point3::new(lanes(point.x)[l], lanes(point.y)[l], lanes(point.z)[l]),
-                    };
-                    let bond = c.bond.as_mut().expect("an intact bond");
-                    bond.broken = Some(ev.mode);
-                    if let Some(fs) = fused.as_deref_mut() {
-                        fs.broke.push((fs.base + ju[l] as u32, ev));
-                        if p.lob.is_none() {
-                            // the scalar path's scatter record of a bond that broke alone
-                            std::ptr::write_bytes(srec[l], 0, SCATTER_BYTES);
-                        }
-                    }
-                    if p.lob.is_some() {
-                        c.fresh_break = was & (1 << l) == 0;
-                    } else {
-                        c.fresh_break = true;
-                        c.out = Default::default();
-                    }
-                }
-            }
-            broke_bits != 0
+            stores(cp, bond_off, g, p, out, scatter, write_records, fused, &r)
         }
     };
 }
 
-kernel!(step_bonds_avx2, group4_avx2, stores_avx2, "avx2", false);
-kernel!(step_bonds_evex, group4_evex, stores_evex, "avx2,avx512f,avx512vl", false);
-kernel!(step_bonds_wide, group4_wide, stores_wide, "avx2,avx512f,avx512dq,avx512vl", true);
+kernel!(step_bonds_avx2, group4_avx2, "avx2", false);
+kernel!(step_bonds_evex, group4_evex, "avx2,avx512f,avx512vl", false);
+kernel!(step_bonds_wide, group4_wide, "avx2,avx512f,avx512dq,avx512vl", true);
 
 /// Eight lanes (two [`Group`]s) of [`lane_step`] in AVX-512 registers: the primitives of the
 /// four-lane kernel on `__m512d`, with the lane masks kept as all-ones vectors (as AVX2's compares
