@@ -2,7 +2,9 @@
 # Side-by-side: bbm-sim's bonded cube (the pipeline's 1 mm cube, ~6,600 tetrahedra, every shared face
 # bonded) against YADE bonded spheres (CohFrictPhys) with the same body and bond counts, in one run
 # (docs/bench/sim.md). Installs Debian's yade with apt-get if missing (only here, never a build dependency).
-# Env: BLOCKS (bbm-mesh --blocks, default 6600), STEPS (timed steps, default 400), THREADS (bbm threads,
+# Env: BLOCKS (bbm-mesh --blocks, default 6600), STEPS (timed steps, default 1600: bbm's rate is the difference
+# of two whole runs of STEPS/4 and 5·STEPS/4 steps, and each run's ~0.3 s of setup noise lands in that
+# difference; at 400 it moved bbm's rate 3× within one run, at 1600 1.26×, docs/bench/sim.md session 18), THREADS (bbm threads,
 # default "1 2"), YADE_STEPS (default 400), LOB (1 = linear contact in parallel on intact bonded faces,
 # `bbm-scene --linear-on-bonded-faces`, PFC's linearpbond and the coming scene default; 0 = off; default 1).
 # Rates are interaction-steps per CPU-second of the whole step (both codes), with setup removed by
@@ -11,7 +13,7 @@
 # (this host's speed moves within minutes, so one ratio can be off by a third).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-400}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}; LOB=${LOB:-1}
+BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-1600}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}; LOB=${LOB:-1}
 export ROUNDS=${ROUNDS:-1}
 OUT=bench/out/sim/bonded
 mkdir -p "$OUT"
