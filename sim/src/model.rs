@@ -1629,8 +1629,10 @@ impl Model {
                 self.0
             }
         }
-        let body_sums =
-            BodySums(if direct && SCATTER_PACKED { self.acc.as_mut_ptr() as *mut f64 } else { std::ptr::null_mut() });
+        // (one pointer for the kernel's additions and the loop's: a `&mut` to the sums taken
+        // between them would invalidate the kernel's)
+        let (acc_base, acc_len) = (self.acc.as_mut_ptr(), self.acc.len());
+        let body_sums = BodySums(if direct && SCATTER_PACKED { acc_base as *mut f64 } else { std::ptr::null_mut() });
         const { assert!(std::mem::size_of::<[Vector3<f64>; 4]>() == 96, "the bodies' sums are 12 f64 each") };
         let eps_rel = 1e-12;
         // status per contact: 0 = not evaluated or found separated while dead (nothing to scatter,
@@ -1844,9 +1846,11 @@ impl Model {
                 let scs = &mut local[..cs.len()];
                 let sums = eval_chunk((k, ((((((cs, sts), lives), &mut *scs), kys), ints), lanes)));
                 if !sums.summed {
-                    // SAFETY (of the kernel's own additions): `body_sums` points into `acc`,
-                    // which is not otherwise touched while the kernel runs
-                    add_chunk_scatter(&mut self.acc, &sums.hits, k * CHUNK, scs, kys);
+                    // SAFETY: `acc_base` is `self.acc`'s buffer of `acc_len` entries, neither
+                    // resized nor borrowed otherwise in this loop; the kernel's additions through
+                    // the same pointer are done
+                    let acc = unsafe { std::slice::from_raw_parts_mut(acc_base, acc_len) };
+                    add_chunk_scatter(acc, &sums.hits, k * CHUNK, scs, kys);
                 }
                 out.push(sums);
             }
