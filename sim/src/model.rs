@@ -1632,7 +1632,8 @@ impl Model {
         // (one pointer for the kernel's additions and the loop's: a `&mut` to the sums taken
         // between them would invalidate the kernel's)
         let (acc_base, acc_len) = (self.acc.as_mut_ptr(), self.acc.len());
-        let body_sums = BodySums(if direct && SCATTER_PACKED { acc_base as *mut f64 } else { std::ptr::null_mut() });
+        // (read only by chunks of intact bonds only, which need `SCATTER_PACKED` themselves)
+        let body_sums = BodySums(if direct { acc_base as *mut f64 } else { std::ptr::null_mut() });
         const { assert!(std::mem::size_of::<[Vector3<f64>; 4]>() == 96, "the bodies' sums are 12 f64 each") };
         let eps_rel = 1e-12;
         // status per contact: 0 = not evaluated or found separated while dead (nothing to scatter,

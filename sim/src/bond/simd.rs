@@ -1108,25 +1108,24 @@ unsafe fn stores(
         ],
         None => orec,
     };
+    // the record's last two values, then (without `fused`) `out`'s slip and residual
+    let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
     let body_sums = fused.as_deref().map_or(std::ptr::null_mut(), |fs| fs.body_sums);
     if body_sums.is_null() {
         store4(srec, valid, 0, [f.x, f.y, f.z, torque_a.x]);
         store4(srec, valid, 32, [torque_a.y, torque_a.z, torque_b.x, torque_b.y]);
         store4(srec, valid, 64, [torque_b.z, k_tr.x, k_tr.y, k_tr.z]);
         store4(srec, valid, 96, [k_rot_a.x, k_rot_a.y, k_rot_a.z, k_rot_b.x]);
+        for l in 0..valid {
+            _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
+        }
     } else {
         // the bodies' sums take the values straight away; a bond that broke alone
         // (without the linear part) adds the zero record the scalar path leaves
         let zeroed = if p.lob.is_none() && broke_bits != 0 { r.broke } else { zero };
         add_body_sums(body_sums, &g.ia, &g.ib, valid, zeroed, [f, torque_a, torque_b, k_tr, k_rot_a, k_rot_b]);
     }
-    let t = transpose([k_rot_b.y, k_rot_b.z, slip_out, residual_out]);
     if let Some(fs) = fused.as_deref_mut() {
-        if body_sums.is_null() {
-            for l in 0..valid {
-                _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
-            }
-        }
         // the contact loop's additions, bond by bond in contact order
         let (sl, rs, se, bs) = (lanes(slip_out), lanes(residual_out), lanes(strain_out), lanes(r.bond_strain));
         if p.lob.is_some() {
@@ -1146,7 +1145,6 @@ unsafe fn stores(
         }
     } else {
         for l in 0..valid {
-            _mm_storeu_pd(srec[l].add(128) as *mut f64, _mm256_castpd256_pd128(t[l]));
             _mm_storeu_pd(orec[l].add(144) as *mut f64, _mm256_extractf128_pd::<1>(t[l]));
         }
         store4(orec, valid, 160, [strain_out, r.bond_strain, r.released, point.x]);
