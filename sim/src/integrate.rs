@@ -144,67 +144,67 @@ pub struct LaneFlags {
 }
 
 #[cfg(target_arch = "x86_64")]
-mod avx {
+pub(crate) mod avx {
     use super::{LaneFlags, LaneTests};
     use crate::model::Body;
     use nalgebra::{Matrix3, Vector3};
     use std::arch::x86_64::*;
 
-    type V = __m256d;
-    type V3 = [V; 3];
+    pub(crate) type V = __m256d;
+    pub(crate) type V3 = [V; 3];
 
     #[inline(always)]
-    unsafe fn ld(a: &[f64; 4]) -> V {
+    pub(crate) unsafe fn ld(a: &[f64; 4]) -> V {
         _mm256_loadu_pd(a.as_ptr())
     }
     #[inline(always)]
-    unsafe fn st(a: &mut [f64; 4], v: V) {
+    pub(crate) unsafe fn st(a: &mut [f64; 4], v: V) {
         _mm256_storeu_pd(a.as_mut_ptr(), v)
     }
     #[inline(always)]
-    unsafe fn add(a: V, b: V) -> V {
+    pub(crate) unsafe fn add(a: V, b: V) -> V {
         _mm256_add_pd(a, b)
     }
     #[inline(always)]
-    unsafe fn sub(a: V, b: V) -> V {
+    pub(crate) unsafe fn sub(a: V, b: V) -> V {
         _mm256_sub_pd(a, b)
     }
     #[inline(always)]
-    unsafe fn mul(a: V, b: V) -> V {
+    pub(crate) unsafe fn mul(a: V, b: V) -> V {
         _mm256_mul_pd(a, b)
     }
     #[inline(always)]
-    unsafe fn splat(x: f64) -> V {
+    pub(crate) unsafe fn splat(x: f64) -> V {
         _mm256_set1_pd(x)
     }
     #[inline(always)]
-    unsafe fn neg(a: V) -> V {
+    pub(crate) unsafe fn neg(a: V) -> V {
         _mm256_xor_pd(a, splat(-0.0))
     }
     #[inline(always)]
-    unsafe fn add3(a: V3, b: V3) -> V3 {
+    pub(crate) unsafe fn add3(a: V3, b: V3) -> V3 {
         [add(a[0], b[0]), add(a[1], b[1]), add(a[2], b[2])]
     }
     #[inline(always)]
-    unsafe fn sub3(a: V3, b: V3) -> V3 {
+    pub(crate) unsafe fn sub3(a: V3, b: V3) -> V3 {
         [sub(a[0], b[0]), sub(a[1], b[1]), sub(a[2], b[2])]
     }
     #[inline(always)]
-    unsafe fn scale3(a: V3, k: V) -> V3 {
+    pub(crate) unsafe fn scale3(a: V3, k: V) -> V3 {
         [mul(a[0], k), mul(a[1], k), mul(a[2], k)]
     }
     #[inline(always)]
-    unsafe fn cmul3(a: V3, b: V3) -> V3 {
+    pub(crate) unsafe fn cmul3(a: V3, b: V3) -> V3 {
         [mul(a[0], b[0]), mul(a[1], b[1]), mul(a[2], b[2])]
     }
     /// nalgebra's `dot` for 3-vectors: (a₀b₀ + a₁b₁) + a₂b₂.
     #[inline(always)]
-    unsafe fn dot3(a: V3, b: V3) -> V {
+    pub(crate) unsafe fn dot3(a: V3, b: V3) -> V {
         add(add(mul(a[0], b[0]), mul(a[1], b[1])), mul(a[2], b[2]))
     }
     /// nalgebra's `cross`.
     #[inline(always)]
-    unsafe fn cross(a: V3, b: V3) -> V3 {
+    pub(crate) unsafe fn cross(a: V3, b: V3) -> V3 {
         [
             sub(mul(a[1], b[2]), mul(a[2], b[1])),
             sub(mul(a[2], b[0]), mul(a[0], b[2])),

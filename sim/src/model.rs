@@ -910,6 +910,8 @@ pub struct Model {
     wall_any: Vec<bool>,
     /// Blocks the last wall pass visited (the next one's list capacity).
     wall_todo_len: usize,
+    /// The plate lanes' (block, wall) pairs of the last wall pass (a buffer kept between steps).
+    plate_jobs: Vec<(u32, u32)>,
     wall_near_valid: bool,
     wall_near_shapes: Vec<crate::wall::WallShape>,
     /// The half-step contact work added to `energy.strain_j` by the last integration, J.
@@ -1114,6 +1116,7 @@ impl Model {
             wall_near: vec![0; n],
             wall_any: vec![false; n],
             wall_todo_len: 0,
+            plate_jobs: Vec::new(),
             wall_near_valid: false,
             wall_near_shapes: Vec::new(),
             params,
@@ -1976,30 +1979,38 @@ impl Model {
             }
             self.wall_todo_len = todo.len();
             /// The block–wall pair arrays as the workers share them: each worker touches only the
-            /// pairs of its own block, and `todo` lists each block once, so the ranges are disjoint.
+            /// pairs of its own block (or, in the plate lanes, its own pairs), and `todo` lists
+            /// each block once, so the ranges are disjoint.
             struct Pairs {
                 st: *mut LinearState,
                 out: *mut WallOut,
                 live: *mut bool,
-                any: *mut bool,
                 nw: usize,
                 n: usize,
             }
-            // SAFETY: the pointers are only dereferenced through `Pairs::of`, for distinct blocks
+            // SAFETY: the pointers are only dereferenced through `Pairs::of` and `Pairs::one`, for
+            // distinct blocks or pairs
             unsafe impl Sync for Pairs {}
             impl Pairs {
                 /// Block `i`'s pairs. SAFETY: no other reference to block `i`'s pairs is live.
                 #[allow(clippy::mut_from_ref)]
                 #[inline(always)]
-                unsafe fn of(&self, i: usize) -> (&mut [LinearState], &mut [WallOut], &mut [bool], &mut bool) {
+                unsafe fn of(&self, i: usize) -> (&mut [LinearState], &mut [WallOut], &mut [bool]) {
                     assert!(i < self.n, "wall pass block out of range");
                     let (a, nw) = (i * self.nw, self.nw);
                     (
                         std::slice::from_raw_parts_mut(self.st.add(a), nw),
                         std::slice::from_raw_parts_mut(self.out.add(a), nw),
                         std::slice::from_raw_parts_mut(self.live.add(a), nw),
-                        &mut *self.any.add(i),
                     )
+                }
+                /// Block `i`'s pair with wall `k`. SAFETY: no other reference to it is live.
+                #[allow(clippy::mut_from_ref)]
+                #[inline(always)]
+                unsafe fn one(&self, i: usize, k: usize) -> (&mut LinearState, &mut WallOut, &mut bool) {
+                    assert!(i < self.n && k < self.nw, "wall pass pair out of range");
+                    let a = i * self.nw + k;
+                    (&mut *self.st.add(a), &mut *self.out.add(a), &mut *self.live.add(a))
                 }
             }
             let n = bodies.len();
@@ -2014,19 +2025,41 @@ impl Model {
                 st: self.wall_states.as_mut_ptr(),
                 out: self.wall_out.as_mut_ptr(),
                 live: self.wall_live.as_mut_ptr(),
-                any: self.wall_any.as_mut_ptr(),
                 nw,
                 n,
             };
             let pairs = &pairs;
+            // the plate lanes' (block, wall) pairs (a buffer kept between steps)
+            let mut jobs = std::mem::take(&mut self.plate_jobs);
+            // with the reach masks: a wall is far exactly when its bit is clear (the same
+            // `is_far` test at the same poses and wall positions)
+            let far_of = |i: usize, k: usize, w: &Wall| {
+                if use_near {
+                    near[i] & (1 << k) == 0
+                } else {
+                    w.is_far(&bodies[i].position(), shapes[i].bounding_radius_m)
+                }
+            };
+            // a tetrahedron's pair with a plate in reach goes to the plate lanes (four at a time)
+            #[cfg(target_arch = "x86_64")]
+            let lanes = crate::plate::lanes_available();
+            #[cfg(not(target_arch = "x86_64"))]
+            let lanes = false;
+            let to_lanes =
+                |i: usize, w: &Wall| lanes && tet[i] && matches!(w.shape, crate::wall::WallShape::Plane { .. });
+            let tet_pose = |i: usize| crate::plate::TetPose {
+                verts: &shapes[i].verts,
+                rotation: &rotm[i],
+                centroid: bodies[i].position(),
+                velocity: bodies[i].velocity,
+                omega: bodies[i].omega,
+                enclosing_radius_m: shapes[i].enclosing_radius_m,
+            };
             self.pool.install(|| {
                 todo.par_iter().with_min_len(16).for_each(|&i| {
                     let i = i as usize;
                     // SAFETY: `todo` holds distinct blocks, each visited by one worker
-                    let (st, out, live, any) = unsafe { pairs.of(i) };
-                    // with the reach masks: a wall is far exactly when its bit is clear (the same
-                    // `is_far` test at the same poses and wall positions)
-                    let mask = if use_near { near[i] } else { 0 };
+                    let (st, out, live) = unsafe { pairs.of(i) };
                     // the block view only for a wall in reach (most blocks have none)
                     let wb = || WallBody {
                         pose: bodies[i].pose,
@@ -2036,41 +2069,87 @@ impl Model {
                         bounding_radius_m: shapes[i].bounding_radius_m,
                         posed: posed[i].posed(),
                     };
-                    let x = bodies[i].position();
-                    let r = shapes[i].bounding_radius_m;
                     for (k, w) in walls.iter().enumerate() {
-                        let far = if use_near { mask & (1 << k) == 0 } else { w.is_far(&x, r) };
-                        if far && !live[k] {
+                        let far = far_of(i, k, w);
+                        if far && !live[k] || !far && to_lanes(i, w) {
                             continue;
                         }
                         out[k] = if far {
                             WallOut { residual_j: st[k].deactivate(), ..WallOut::default() }
                         } else if tet[i] {
-                            let (rm, t) = (&rotm[i], &x.coords);
-                            let v = &shapes[i].verts;
-                            let tb = crate::plate::TetBody {
-                                // written out (`array::map` stays a call here)
-                                verts: [
-                                    Point3::from(rm * v[0].coords + t),
-                                    Point3::from(rm * v[1].coords + t),
-                                    Point3::from(rm * v[2].coords + t),
-                                    Point3::from(rm * v[3].coords + t),
-                                ],
-                                centroid: x,
-                                velocity: bodies[i].velocity,
-                                omega: bodies[i].omega,
-                                enclosing_radius_m: shapes[i].enclosing_radius_m,
-                            };
-                            crate::plate::evaluate_wall_tet(&mut st[k], w, &tb, dt)
+                            crate::plate::evaluate_wall_tet(&mut st[k], w, &tet_pose(i).world(), dt)
                         } else {
                             debug_assert!(fresh[i], "pose cache of a block at a wall is stale");
                             with_scratch(|s| evaluate_wall(&mut st[k], w, &wb(), dt, s))
                         };
                         live[k] = st[k].active || out[k] != WallOut::default();
                     }
-                    *any = live.iter().any(|&l| l);
                 });
+                #[cfg(target_arch = "x86_64")]
+                if lanes {
+                    // each pair's result is its own (the sums come later, in the gather), so the
+                    // lanes' order is free
+                    jobs.clear();
+                    for &i in &todo {
+                        for (k, w) in walls.iter().enumerate() {
+                            if !far_of(i as usize, k, w) && to_lanes(i as usize, w) {
+                                jobs.push((i, k as u32));
+                            }
+                        }
+                    }
+                    // Asks the cache for a group's blocks, vertices and pair records: they lie
+                    // anywhere in a few MB, and their misses otherwise stall the lanes.
+                    let prefetch = |g: &[(u32, u32)]| {
+                        use std::arch::x86_64::*;
+                        for &(i, k) in g {
+                            let (i, k) = (i as usize, k as usize);
+                            // SAFETY: addresses inside the arrays (prefetches never fault anyway)
+                            unsafe {
+                                let b = (&bodies[i] as *const Body).cast::<i8>();
+                                _mm_prefetch::<_MM_HINT_T0>(b.add(std::mem::offset_of!(Body, pose)));
+                                _mm_prefetch::<_MM_HINT_T0>(b.add(std::mem::offset_of!(Body, omega)));
+                                _mm_prefetch::<_MM_HINT_T0>((&rotm[i] as *const Matrix3<f64>).cast::<i8>());
+                                _mm_prefetch::<_MM_HINT_T0>(shapes[i].verts.as_ptr().cast::<i8>());
+                                _mm_prefetch::<_MM_HINT_T0>(shapes[i].verts.as_ptr().cast::<i8>().add(64));
+                                let st = pairs.st.add(i * nw + k).cast::<i8>();
+                                _mm_prefetch::<_MM_HINT_T0>(st);
+                                _mm_prefetch::<_MM_HINT_T0>(st.add(64));
+                                _mm_prefetch::<_MM_HINT_T0>(pairs.out.add(i * nw + k).cast::<i8>());
+                            }
+                        }
+                    };
+                    jobs.par_chunks(64).for_each(|c| {
+                        let mut sts: Vec<&mut LinearState> = Vec::with_capacity(4);
+                        let mut outs: Vec<(&mut WallOut, &mut bool)> = Vec::with_capacity(4);
+                        let mut ws: Vec<&Wall> = Vec::with_capacity(4);
+                        prefetch(&c[..c.len().min(4)]);
+                        for (gi, g) in c.chunks(4).enumerate() {
+                            prefetch(c.get(4 * gi + 4..(4 * gi + 8).min(c.len())).unwrap_or(&[]));
+                            sts.clear();
+                            outs.clear();
+                            ws.clear();
+                            for &(i, k) in g {
+                                // SAFETY: `jobs` holds distinct pairs, each visited by one worker
+                                let (s, o, l) = unsafe { pairs.one(i as usize, k as usize) };
+                                sts.push(s);
+                                outs.push((o, l));
+                                ws.push(&walls[k as usize]);
+                            }
+                            let res =
+                                crate::plate::evaluate_plates_tet4(&mut sts, &ws, |l| tet_pose(g[l].0 as usize), dt);
+                            for ((o, l), (s, r)) in outs.drain(..).zip(sts.iter().zip(res)) {
+                                *o = r;
+                                *l = s.active || r != WallOut::default();
+                            }
+                        }
+                    });
+                }
             });
+            self.plate_jobs = jobs;
+            for &i in &todo {
+                let i = i as usize;
+                self.wall_any[i] = self.wall_live[i * nw..(i + 1) * nw].iter().any(|&l| l);
+            }
         }
     }
 

@@ -13,10 +13,15 @@
 //! overlap (the property `halfspace_overlap` documents). The result equals the polygon clipper
 //! to rounding (test `tet_overlap_matches_polygon_clipping`).
 
+#[cfg(target_arch = "x86_64")]
+mod lanes;
+#[cfg(target_arch = "x86_64")]
+pub use lanes::{available as lanes_available, evaluate_plates_tet4};
+
 use crate::contact::LinearState;
 use crate::geom::OverlapVolume;
 use crate::wall::{wall_response, Wall, WallOut};
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Matrix3, Point3, Vector3};
 
 /// Volume ≥ 0 and centroid (about the reference `r`) of the tetrahedron (a, b, c, d), all given
 /// relative to `r`; accumulated into `vol` and `mom` (first moment about `r`).
@@ -113,12 +118,48 @@ pub fn tet_halfspace_overlap(v: &[Point3<f64>; 4], p: &Point3<f64>, n: &Vector3<
 }
 
 /// A tetrahedral block as a wall contact reads it (world frame, SI).
+#[derive(Debug, Clone, Copy)]
 pub struct TetBody {
     pub verts: [Point3<f64>; 4],
     pub centroid: Point3<f64>,
     pub velocity: Vector3<f64>,
     pub omega: Vector3<f64>,
     pub enclosing_radius_m: f64,
+}
+
+/// A tetrahedral block as the plate lanes read it: its body-frame vertices and the rotation
+/// matrix of its pose (the world vertices rm·v + x are formed in the lanes; [`TetPose::world`]
+/// forms them for the scalar path, with the same operations).
+#[derive(Debug, Clone, Copy)]
+pub struct TetPose<'a> {
+    /// The four vertices in the body frame, m.
+    pub verts: &'a [Point3<f64>],
+    pub rotation: &'a Matrix3<f64>,
+    pub centroid: Point3<f64>,
+    pub velocity: Vector3<f64>,
+    pub omega: Vector3<f64>,
+    pub enclosing_radius_m: f64,
+}
+
+impl TetPose<'_> {
+    /// The block in the world frame.
+    #[inline]
+    pub fn world(&self) -> TetBody {
+        let (rm, v, t) = (self.rotation, self.verts, &self.centroid.coords);
+        TetBody {
+            // written out (`array::map` stays a call here)
+            verts: [
+                Point3::from(rm * v[0].coords + t),
+                Point3::from(rm * v[1].coords + t),
+                Point3::from(rm * v[2].coords + t),
+                Point3::from(rm * v[3].coords + t),
+            ],
+            centroid: self.centroid,
+            velocity: self.velocity,
+            omega: self.omega,
+            enclosing_radius_m: self.enclosing_radius_m,
+        }
+    }
 }
 
 /// [`crate::wall::evaluate_wall`] for a tetrahedral block whose bounding sphere reaches the
