@@ -2317,6 +2317,7 @@ impl Model {
             tet: &self.tet,
         };
         let simd = crate::integrate::free4_available();
+        let wide = simd && crate::integrate::free8_available();
         // the plates' planes for the reach masks (at most 8 walls are masked)
         let planes: Vec<Option<(Point3<f64>, Vector3<f64>)>> = self
             .walls
@@ -2347,13 +2348,18 @@ impl Model {
                      rms: &mut [Matrix3<f64>],
                      frs: &mut [bool],
                      brs: &mut [BoxRef],
-                     nears: &mut [u8]|
+                     nears: &mut [u8],
+                     done: Option<crate::integrate::LaneFlags<4>>|
          -> (bool, usize) {
             // per body: its new ω and rotation matrix are already set (by the lane kernel)
             let mut pre = [false; 4];
             let mut flags = crate::integrate::LaneFlags { near: [0; 4], fast: 0 };
             let lanes = simd && bs.len() == 4 && bs.iter().all(|b| b.fix == Fix::Free);
-            if let (true, Ok(b4), Ok(e4), Ok(r4)) = (
+            if let Some(f) = done {
+                // the eight-lane kernel has kicked and drifted these four
+                flags = f;
+                pre = [true; 4];
+            } else if let (true, Ok(b4), Ok(e4), Ok(r4)) = (
                 lanes,
                 <&mut [Body; 4]>::try_from(&mut *bs),
                 <&mut [[f64; 5]; 4]>::try_from(&mut *es),
@@ -2422,17 +2428,51 @@ impl Model {
                 .zip(self.wall_near.par_chunks_mut(INTEGRATE_RUN))
                 .enumerate()
                 .map(|(ri, (((((((bs, es), ps), ts), rms), frs), brs), nears))| {
-                    bs.chunks_mut(4)
-                        .zip(es.chunks_mut(4))
-                        .zip(ps.chunks_mut(4))
-                        .zip(ts.chunks_mut(4))
-                        .zip(rms.chunks_mut(4))
-                        .zip(frs.chunks_mut(4))
-                        .zip(brs.chunks_mut(4))
-                        .zip(nears.chunks_mut(4))
+                    // eight free bodies at a time in AVX-512 registers where the CPU has them
+                    // (the same bits as two groups of four), then each four's caches
+                    bs.chunks_mut(8)
+                        .zip(es.chunks_mut(8))
+                        .zip(ps.chunks_mut(8))
+                        .zip(ts.chunks_mut(8))
+                        .zip(rms.chunks_mut(8))
+                        .zip(frs.chunks_mut(8))
+                        .zip(brs.chunks_mut(8))
+                        .zip(nears.chunks_mut(8))
                         .enumerate()
-                        .map(|(gr, (((((((bs, es), ps), ts), rms), frs), brs), nears))| {
-                            group(ri * (INTEGRATE_RUN / 4) + gr, bs, es, ps, ts, rms, frs, brs, nears)
+                        .map(|(g8, (((((((bs, es), ps), ts), rms), frs), brs), nears))| {
+                            let i0 = ri * INTEGRATE_RUN + 8 * g8;
+                            let mut done = [None, None];
+                            if let (true, Ok(b8), Ok(e8), Ok(r8)) = (
+                                wide && bs.iter().all(|b| b.fix == Fix::Free),
+                                <&mut [Body; 8]>::try_from(&mut *bs),
+                                <&mut [[f64; 5]; 8]>::try_from(&mut *es),
+                                <&mut [Matrix3<f64>; 8]>::try_from(&mut *rms),
+                            ) {
+                                let tests = crate::integrate::LaneTests {
+                                    planes: &lane_planes,
+                                    radius_m: std::array::from_fn(|l| ctx.bound_r[i0 + l]),
+                                };
+                                let f = crate::integrate::kick_drift_free8(b8, e8, r8, dt, h, alpha, &g, &tests);
+                                let half = |k: usize| crate::integrate::LaneFlags {
+                                    near: std::array::from_fn(|l| f.near[4 * k + l]),
+                                    fast: (f.fast >> (4 * k)) & 0xf,
+                                };
+                                done = [Some(half(0)), Some(half(1))];
+                            }
+                            bs.chunks_mut(4)
+                                .zip(es.chunks_mut(4))
+                                .zip(ps.chunks_mut(4))
+                                .zip(ts.chunks_mut(4))
+                                .zip(rms.chunks_mut(4))
+                                .zip(frs.chunks_mut(4))
+                                .zip(brs.chunks_mut(4))
+                                .zip(nears.chunks_mut(4))
+                                .zip(done)
+                                .enumerate()
+                                .map(|(k, ((((((((bs, es), ps), ts), rms), frs), brs), nears), done))| {
+                                    group(i0 / 4 + k, bs, es, ps, ts, rms, frs, brs, nears, done)
+                                })
+                                .fold((false, usize::MAX), |x, y| (x.0 || y.0, x.1.min(y.1)))
                         })
                         .fold((false, usize::MAX), |x, y| (x.0 || y.0, x.1.min(y.1)))
                 })
@@ -2696,10 +2736,75 @@ mod body_step_tests {
         }
     }
 
+    /// Runs `kick` on N random free bodies and checks every lane against the scalar path
+    /// (`integrate_body`): state, energy terms, the new angular velocity and rotation matrix,
+    /// the reach masks and the speed test.
+    #[allow(clippy::too_many_arguments)]
+    fn check_lanes<const N: usize>(
+        xs: &[Vec<f64>],
+        zeros: &[u32],
+        spins: &[f64],
+        radii: &[f64],
+        dt: f64,
+        first: bool,
+        damped: bool,
+        tilt: f64,
+        kick: impl Fn(
+            &mut [Body; N],
+            &mut [[f64; 5]; N],
+            &mut [Matrix3<f64>; N],
+            f64,
+            f64,
+            f64,
+            &Vector3<f64>,
+            &crate::integrate::LaneTests<N>,
+        ) -> crate::integrate::LaneFlags<N>,
+    ) -> Result<(), TestCaseError> {
+        let h = if first { 0.5 * dt } else { dt };
+        let alpha = if damped { 0.7 } else { 0.0 };
+        let g = Vector3::new(0.0, -0.0, -9.81);
+        let mut lanes: [Body; N] = std::array::from_fn(|l| body(&xs[l], zeros[l], spins[l]));
+        let mut scalar = lanes.clone();
+        let mut es = [[0.0; 5]; N];
+        let mut rms = [Matrix3::zeros(); N];
+        // two plates (walls 0 and 2 of the masks) for the reach tests
+        let planes = [
+            (0u8, Point3::new(0.0, 0.0, -0.2), Vector3::z()),
+            (2u8, Point3::new(0.1, 0.3, 0.5), Vector3::new(1.0, -2.0, tilt).normalize()),
+        ];
+        let radius_m: [f64; N] = std::array::from_fn(|l| radii[l]);
+        let tests = crate::integrate::LaneTests { planes: &planes, radius_m };
+        let flags = kick(&mut lanes, &mut es, &mut rms, dt, h, alpha, &g, &tests);
+        for l in 0..N {
+            let mut e = [0.0; 5];
+            let b = &mut scalar[l];
+            integrate_body(b, &mut e, dt, h, alpha, g);
+            // what CacheCtx::body computes for a body the kernel did not handle
+            let w = b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia);
+            let rm = *b.pose.rotation.to_rotation_matrix().matrix();
+            prop_assert_eq!(bits(&lanes[l]), bits(b), "lane {}", l);
+            prop_assert_eq!(e.map(f64::to_bits), es[l].map(f64::to_bits), "energies of lane {}", l);
+            prop_assert_eq!(w.map(f64::to_bits), lanes[l].omega.map(f64::to_bits), "omega of lane {}", l);
+            prop_assert_eq!(rm.map(f64::to_bits), rms[l].map(f64::to_bits), "rotation matrix of lane {}", l);
+            // the integration pass's scalar reach masks and speed test
+            let (x, r) = (b.position(), radius_m[l]);
+            let mut near = 0u8;
+            for &(k, p, n) in &planes {
+                if n.dot(&(x - p)) <= r || n.dot(&(x - p)).is_nan() {
+                    near |= 1 << k;
+                }
+            }
+            prop_assert_eq!(near, flags.near[l], "reach mask of lane {}", l);
+            let lim = 0.2 * r;
+            let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
+            prop_assert_eq!(fast, flags.fast & (1 << l) != 0, "speed test of lane {}", l);
+        }
+        Ok(())
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
-        /// The four-lane kick–drift gives every free body the bits of the scalar path
-        /// (`integrate_body`): state, energy terms and the new angular velocity.
+        /// The four-lane kick–drift gives every free body the bits of the scalar path.
         #[test]
         fn free4_lanes_equal_scalar_bodies(
             xs in proptest::collection::vec(proptest::collection::vec(-1.0f64..1.0, 22), 4),
@@ -2712,45 +2817,24 @@ mod body_step_tests {
             tilt in -1.0f64..1.0,
         ) {
             prop_assume!(crate::integrate::free4_available());
-            let h = if first { 0.5 * dt } else { dt };
-            let alpha = if damped { 0.7 } else { 0.0 };
-            let g = Vector3::new(0.0, -0.0, -9.81);
-            let mut lanes: [Body; 4] = std::array::from_fn(|l| body(&xs[l], zeros[l], spins[l]));
-            let mut scalar = lanes.clone();
-            let mut es = [[0.0; 5]; 4];
-            let mut rms = [Matrix3::zeros(); 4];
-            // two plates (walls 0 and 2 of the masks) for the reach tests
-            let planes = [
-                (0u8, Point3::new(0.0, 0.0, -0.2), Vector3::z()),
-                (2u8, Point3::new(0.1, 0.3, 0.5), Vector3::new(1.0, -2.0, tilt).normalize()),
-            ];
-            let radius_m = [radii[0], radii[1], radii[2], radii[3]];
-            let tests = crate::integrate::LaneTests { planes: &planes, radius_m };
-            let flags = crate::integrate::kick_drift_free4(&mut lanes, &mut es, &mut rms, dt, h, alpha, &g, &tests);
-            for l in 0..4 {
-                let mut e = [0.0; 5];
-                let b = &mut scalar[l];
-                integrate_body(b, &mut e, dt, h, alpha, g);
-                // what CacheCtx::body computes for a body the kernel did not handle
-                let w = b.pose.rotation * b.ang_mom_body.component_mul(&b.inv_inertia);
-                let rm = *b.pose.rotation.to_rotation_matrix().matrix();
-                prop_assert_eq!(bits(&lanes[l]), bits(b), "lane {}", l);
-                prop_assert_eq!(e.map(f64::to_bits), es[l].map(f64::to_bits), "energies of lane {}", l);
-                prop_assert_eq!(w.map(f64::to_bits), lanes[l].omega.map(f64::to_bits), "omega of lane {}", l);
-                prop_assert_eq!(rm.map(f64::to_bits), rms[l].map(f64::to_bits), "rotation matrix of lane {}", l);
-                // the integration pass's scalar reach masks and speed test
-                let (x, r) = (b.position(), radius_m[l]);
-                let mut near = 0u8;
-                for &(k, p, n) in &planes {
-                    if n.dot(&(x - p)) <= r || n.dot(&(x - p)).is_nan() {
-                        near |= 1 << k;
-                    }
-                }
-                prop_assert_eq!(near, flags.near[l], "reach mask of lane {}", l);
-                let lim = 0.2 * r;
-                let fast = b.is_free() && b.velocity.norm_squared() * dt * dt > lim * lim;
-                prop_assert_eq!(fast, flags.fast & (1 << l) != 0, "speed test of lane {}", l);
-            }
+            check_lanes::<4>(&xs, &zeros, &spins, &radii, dt, first, damped, tilt, crate::integrate::kick_drift_free4)?;
+        }
+
+        /// The eight-lane kick–drift (AVX-512) gives every free body the bits of the scalar path:
+        /// a value swapped between the two halves, or a lane of the upper half left out, fails.
+        #[test]
+        fn free8_lanes_equal_scalar_bodies(
+            xs in proptest::collection::vec(proptest::collection::vec(-1.0f64..1.0, 22), 8),
+            zeros in proptest::collection::vec(0u32..(1 << 15), 8),
+            spins in proptest::collection::vec(prop_oneof![Just(0.0), 1e-9f64..1e-6, 1e-4f64..1e-2], 8),
+            dt in prop_oneof![1e-8f64..1e-6, 1e-4f64..1e-2],
+            first in any::<bool>(),
+            damped in any::<bool>(),
+            radii in proptest::collection::vec(prop_oneof![1e-5f64..1e-2, 0.1f64..1.0], 8),
+            tilt in -1.0f64..1.0,
+        ) {
+            prop_assume!(crate::integrate::free8_available());
+            check_lanes::<8>(&xs, &zeros, &spins, &radii, dt, first, damped, tilt, crate::integrate::kick_drift_free8)?;
         }
     }
 }
