@@ -167,6 +167,12 @@ const C_OUT_FORCE: usize = offset_of!(Contact, out) + offset_of!(crate::contact:
 const BODY_X: usize = offset_of!(Body, pose.translation.vector);
 const BODY_V: usize = offset_of!(Body, velocity);
 const BODY_W: usize = offset_of!(Body, omega);
+// The kernel's transposed loads read eight f64 fields from BODY_X (position, velocity, two of
+// the angular momentum) and four from BODY_W − 8 (the momentum's last, the angular velocity),
+// and eight of a rotation matrix's nine: all inside initialised f64 fields of one record.
+const _: () = assert!(BODY_V == BODY_X + 24);
+const _: () = assert!(offset_of!(Body, ang_mom_body) == BODY_V + 24 && BODY_W == BODY_V + 48);
+const _: () = assert!(std::mem::size_of::<nalgebra::Matrix3<f64>>() == 72);
 /// Size of the model's scatter record when [`step_bonds`] writes it directly: force on B,
 /// torques on A and B, translational and rotational stiffnesses, 18 consecutive f64.
 pub(crate) const SCATTER_BYTES: usize = 144;
@@ -315,10 +321,32 @@ unsafe fn gather(r: &Rows, off: usize) -> D {
     let f = |l: usize| *(r[l].add(off) as *const f64);
     _mm256_set_pd(f(3), f(2), f(1), f(0))
 }
+/// The four consecutive f64 fields at byte offset `off` of each lane's record, one vector per
+/// field: one unaligned load per record and a 4×4 transpose (4 loads and 8 shuffles where four
+/// `gather`s take 16 loads and 12 shuffles; the same values).
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn gather3(r: &Rows, off: usize) -> V3 {
-    V3 { x: gather(r, off), y: gather(r, off + 8), z: gather(r, off + 16) }
+unsafe fn cols4(r: &Rows, off: usize) -> [D; 4] {
+    let a = _mm256_loadu_pd(r[0].add(off) as *const f64);
+    let b = _mm256_loadu_pd(r[1].add(off) as *const f64);
+    let c = _mm256_loadu_pd(r[2].add(off) as *const f64);
+    let d = _mm256_loadu_pd(r[3].add(off) as *const f64);
+    let (t0, t1) = (_mm256_unpacklo_pd(a, b), _mm256_unpackhi_pd(a, b));
+    let (t2, t3) = (_mm256_unpacklo_pd(c, d), _mm256_unpackhi_pd(c, d));
+    [
+        _mm256_permute2f128_pd::<0x20>(t0, t2),
+        _mm256_permute2f128_pd::<0x20>(t1, t3),
+        _mm256_permute2f128_pd::<0x31>(t0, t2),
+        _mm256_permute2f128_pd::<0x31>(t1, t3),
+    ]
+}
+/// [`cols4`] for eight consecutive fields.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn cols8(r: &Rows, off: usize) -> [D; 8] {
+    let [a, b, c, d] = cols4(r, off);
+    let [e, f, g, h] = cols4(r, off + 32);
+    [a, b, c, d, e, f, g, h]
 }
 
 /// The 3-vector operations on lanes (nalgebra's operation order), from the width's primitives in
@@ -785,22 +813,19 @@ macro_rules! lane_step {
         let half = splat(0.5);
 
         // ---- geometry (Bond::current_geometry_rm) ----
-        let xa = gather3(&xa_i, BODY_X);
-        let xb = gather3(&xb_i, BODY_X);
+        // the bodies' position and velocity (six consecutive fields, then two of the angular
+        // momentum) and angular velocity (after the momentum's last field), transposed
+        let (xva, xvb) = (cols8(&xa_i, BODY_X), cols8(&xb_i, BODY_X));
+        let xa = V3 { x: xva[0], y: xva[1], z: xva[2] };
+        let xb = V3 { x: xvb[0], y: xvb[1], z: xvb[2] };
         let (n, point) = {
-            // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes (written out: a
-            // function or closure here is not always inlined)
+            // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes; the first eight
+            // transposed, the last gathered (written out: a function or closure here is not
+            // always inlined)
             let (a, b) = (&ra_i, &rb_i);
-            let ra = [
-                [gather(a, 0), gather(a, 24), gather(a, 48)],
-                [gather(a, 8), gather(a, 32), gather(a, 56)],
-                [gather(a, 16), gather(a, 40), gather(a, 64)],
-            ];
-            let rb = [
-                [gather(b, 0), gather(b, 24), gather(b, 48)],
-                [gather(b, 8), gather(b, 32), gather(b, 56)],
-                [gather(b, 16), gather(b, 40), gather(b, 64)],
-            ];
+            let (ca, cb) = (cols8(a, 0), cols8(b, 0));
+            let ra = [[ca[0], ca[3], ca[6]], [ca[1], ca[4], ca[7]], [ca[2], ca[5], gather(a, 64)]];
+            let rb = [[cb[0], cb[3], cb[6]], [cb[1], cb[4], cb[7]], [cb[2], cb[5], gather(b, 64)]];
             let pa = vadd(matvec(&ra, ldf3(&*$g, |x| &x.pia)), xa);
             let pb = vadd(matvec(&rb, ldf3(&*$g, |x| &x.pib)), xb);
             let s = vadd(matvec(&ra, ldf3(&*$g, |x| &x.nia)), matvec(&rb, ldf3(&*$g, |x| &x.nib)));
@@ -812,10 +837,11 @@ macro_rules! lane_step {
         let rb_arm = vsub(point, xb);
         let dt = splat($p.dt_s);
         let (du, dth, phi) = {
-            let va = gather3(&xa_i, BODY_V);
-            let vb = gather3(&xb_i, BODY_V);
-            let wa = gather3(&xa_i, BODY_W);
-            let wb = gather3(&xb_i, BODY_W);
+            let va = V3 { x: xva[3], y: xva[4], z: xva[5] };
+            let vb = V3 { x: xvb[3], y: xvb[4], z: xvb[5] };
+            let (lwa, lwb) = (cols4(&xa_i, BODY_W - 8), cols4(&xb_i, BODY_W - 8));
+            let wa = V3 { x: lwa[1], y: lwa[2], z: lwa[3] };
+            let wb = V3 { x: lwb[1], y: lwb[2], z: lwb[3] };
             let ua = vadd(va, cross(wa, ra_arm));
             let ub = vadd(vb, cross(wb, rb_arm));
             (vscale(vsub(ub, ua), dt), vscale(vsub(wb, wa), dt), mul(mul(half, dot(vadd(wa, wb), n)), dt))
@@ -1286,7 +1312,7 @@ kernel!(step_bonds_wide, group4_wide, "avx2,avx512f,avx512dq,avx512vl", true);
 /// give them) so that the shared step reads the same; each lane performs the same IEEE operations,
 /// so the same bits as two groups of four.
 mod w8 {
-    use super::{small_sin_cos, Body, BondStateT, Group, LinOutT, Pass, ResT, BODY_V, BODY_W, BODY_X, L, V3T};
+    use super::{small_sin_cos, Body, BondStateT, Group, LinOutT, Pass, ResT, BODY_W, BODY_X, L, V3T};
     use nalgebra::Matrix3;
     use std::arch::x86_64::*;
 
@@ -1448,10 +1474,44 @@ mod w8 {
         let f = |l: usize| *(r[l].add(off) as *const f64);
         _mm512_set_pd(f(7), f(6), f(5), f(4), f(3), f(2), f(1), f(0))
     }
+    /// As the four-lane `cols8`: one unaligned 512-bit load per record and an 8×8 transpose
+    /// (8 loads and 24 shuffles where eight `gather`s take 64 loads and 56 shuffles).
     #[inline]
     #[target_feature(enable = "avx512f,avx512dq")]
-    unsafe fn gather3(r: &Rows, off: usize) -> V3 {
-        V3 { x: gather(r, off), y: gather(r, off + 8), z: gather(r, off + 16) }
+    unsafe fn cols8(r: &Rows, off: usize) -> [D; 8] {
+        let row = |l: usize| r[l].add(off) as *const f64;
+        let (a, b) = (_mm512_loadu_pd(row(0)), _mm512_loadu_pd(row(1)));
+        let (c, d) = (_mm512_loadu_pd(row(2)), _mm512_loadu_pd(row(3)));
+        let (e, f) = (_mm512_loadu_pd(row(4)), _mm512_loadu_pd(row(5)));
+        let (g, h) = (_mm512_loadu_pd(row(6)), _mm512_loadu_pd(row(7)));
+        // pairs of rows interleaved: [a0 b0 a2 b2 a4 b4 a6 b6], [a1 b1 a3 b3 ...], ...
+        let (t0, t1) = (_mm512_unpacklo_pd(a, b), _mm512_unpackhi_pd(a, b));
+        let (t2, t3) = (_mm512_unpacklo_pd(c, d), _mm512_unpackhi_pd(c, d));
+        let (t4, t5) = (_mm512_unpacklo_pd(e, f), _mm512_unpackhi_pd(e, f));
+        let (t6, t7) = (_mm512_unpacklo_pd(g, h), _mm512_unpackhi_pd(g, h));
+        // 128-bit lanes 0, 2 of each of two (0x88) or 1, 3 (0xdd)
+        let (u0, u1) = (_mm512_shuffle_f64x2::<0x88>(t0, t2), _mm512_shuffle_f64x2::<0xdd>(t0, t2));
+        let (u2, u3) = (_mm512_shuffle_f64x2::<0x88>(t1, t3), _mm512_shuffle_f64x2::<0xdd>(t1, t3));
+        let (u4, u5) = (_mm512_shuffle_f64x2::<0x88>(t4, t6), _mm512_shuffle_f64x2::<0xdd>(t4, t6));
+        let (u6, u7) = (_mm512_shuffle_f64x2::<0x88>(t5, t7), _mm512_shuffle_f64x2::<0xdd>(t5, t7));
+        [
+            _mm512_shuffle_f64x2::<0x88>(u0, u4),
+            _mm512_shuffle_f64x2::<0x88>(u2, u6),
+            _mm512_shuffle_f64x2::<0x88>(u1, u5),
+            _mm512_shuffle_f64x2::<0x88>(u3, u7),
+            _mm512_shuffle_f64x2::<0xdd>(u0, u4),
+            _mm512_shuffle_f64x2::<0xdd>(u2, u6),
+            _mm512_shuffle_f64x2::<0xdd>(u1, u5),
+            _mm512_shuffle_f64x2::<0xdd>(u3, u7),
+        ]
+    }
+    /// As the four-lane `cols4`: two 4×4 transposes of 256-bit loads, joined.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn cols4(r: &Rows, off: usize) -> [D; 4] {
+        let lo = super::cols4(&[r[0], r[1], r[2], r[3]], off);
+        let hi = super::cols4(&[r[4], r[5], r[6], r[7]], off);
+        [0, 1, 2, 3].map(|k| _mm512_insertf64x4::<1>(_mm512_castpd256_pd512(lo[k]), hi[k]))
     }
     #[inline]
     #[target_feature(enable = "avx512f,avx512dq")]
