@@ -167,11 +167,12 @@ const C_OUT_FORCE: usize = offset_of!(Contact, out) + offset_of!(crate::contact:
 const BODY_X: usize = offset_of!(Body, pose.translation.vector);
 const BODY_V: usize = offset_of!(Body, velocity);
 const BODY_W: usize = offset_of!(Body, omega);
-// The kernel's transposed loads read eight f64 fields from BODY_X (position, velocity, two of
-// the angular momentum) and four from BODY_W − 8 (the momentum's last, the angular velocity),
-// and eight of a rotation matrix's nine: all inside initialised f64 fields of one record.
-const _: () = assert!(BODY_V == BODY_X + 24);
-const _: () = assert!(offset_of!(Body, ang_mom_body) == BODY_V + 24 && BODY_W == BODY_V + 48);
+/// Whether the kernel's transposed loads apply: eight f64 fields from BODY_X (position, velocity,
+/// two of the angular momentum) and four from BODY_W − 8 (the momentum's last, the angular
+/// velocity), all initialised f64 fields of one record. Rust's layout of `Body` has them so
+/// (rustc 1.95); another layout takes the field-by-field loads.
+const BODY_ROWS: bool = BODY_V == BODY_X + 24 && offset_of!(Body, ang_mom_body) == BODY_V + 24 && BODY_W == BODY_V + 48;
+// a rotation matrix is nine f64 in column order (the first eight are read as a row)
 const _: () = assert!(std::mem::size_of::<nalgebra::Matrix3<f64>>() == 72);
 /// Size of the model's scatter record when [`step_bonds`] writes it directly: force on B,
 /// torques on A and B, translational and rotational stiffnesses, 18 consecutive f64.
@@ -320,6 +321,11 @@ unsafe fn rows(base: *const u8, idx: &[u32; 4], size: usize) -> Rows {
 unsafe fn gather(r: &Rows, off: usize) -> D {
     let f = |l: usize| *(r[l].add(off) as *const f64);
     _mm256_set_pd(f(3), f(2), f(1), f(0))
+}
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn gather3(r: &Rows, off: usize) -> V3 {
+    V3 { x: gather(r, off), y: gather(r, off + 8), z: gather(r, off + 16) }
 }
 /// The four consecutive f64 fields at byte offset `off` of each lane's record, one vector per
 /// field: one unaligned load per record and a 4×4 transpose (4 loads and 8 shuffles where four
@@ -814,10 +820,29 @@ macro_rules! lane_step {
 
         // ---- geometry (Bond::current_geometry_rm) ----
         // the bodies' position and velocity (six consecutive fields, then two of the angular
-        // momentum) and angular velocity (after the momentum's last field), transposed
-        let (xva, xvb) = (cols8(&xa_i, BODY_X), cols8(&xb_i, BODY_X));
-        let xa = V3 { x: xva[0], y: xva[1], z: xva[2] };
-        let xb = V3 { x: xvb[0], y: xvb[1], z: xvb[2] };
+        // momentum) and angular velocity (after the momentum's last field), transposed where
+        // `Body`'s layout has them in that order (field by field otherwise: the same values)
+        let (xa, xb, va, vb, wa, wb) = if BODY_ROWS {
+            let (xva, xvb) = (cols8(&xa_i, BODY_X), cols8(&xb_i, BODY_X));
+            let (lwa, lwb) = (cols4(&xa_i, BODY_W - 8), cols4(&xb_i, BODY_W - 8));
+            (
+                V3 { x: xva[0], y: xva[1], z: xva[2] },
+                V3 { x: xvb[0], y: xvb[1], z: xvb[2] },
+                V3 { x: xva[3], y: xva[4], z: xva[5] },
+                V3 { x: xvb[3], y: xvb[4], z: xvb[5] },
+                V3 { x: lwa[1], y: lwa[2], z: lwa[3] },
+                V3 { x: lwb[1], y: lwb[2], z: lwb[3] },
+            )
+        } else {
+            (
+                gather3(&xa_i, BODY_X),
+                gather3(&xb_i, BODY_X),
+                gather3(&xa_i, BODY_V),
+                gather3(&xb_i, BODY_V),
+                gather3(&xa_i, BODY_W),
+                gather3(&xb_i, BODY_W),
+            )
+        };
         let (n, point) = {
             // nalgebra matrices are column-major: (i, j) at (3 j + i) × 8 bytes; the first eight
             // transposed, the last gathered (written out: a function or closure here is not
@@ -837,11 +862,6 @@ macro_rules! lane_step {
         let rb_arm = vsub(point, xb);
         let dt = splat($p.dt_s);
         let (du, dth, phi) = {
-            let va = V3 { x: xva[3], y: xva[4], z: xva[5] };
-            let vb = V3 { x: xvb[3], y: xvb[4], z: xvb[5] };
-            let (lwa, lwb) = (cols4(&xa_i, BODY_W - 8), cols4(&xb_i, BODY_W - 8));
-            let wa = V3 { x: lwa[1], y: lwa[2], z: lwa[3] };
-            let wb = V3 { x: lwb[1], y: lwb[2], z: lwb[3] };
             let ua = vadd(va, cross(wa, ra_arm));
             let ub = vadd(vb, cross(wb, rb_arm));
             (vscale(vsub(ub, ua), dt), vscale(vsub(wb, wa), dt), mul(mul(half, dot(vadd(wa, wb), n)), dt))
@@ -1312,7 +1332,9 @@ kernel!(step_bonds_wide, group4_wide, "avx2,avx512f,avx512dq,avx512vl", true);
 /// give them) so that the shared step reads the same; each lane performs the same IEEE operations,
 /// so the same bits as two groups of four.
 mod w8 {
-    use super::{small_sin_cos, Body, BondStateT, Group, LinOutT, Pass, ResT, BODY_W, BODY_X, L, V3T};
+    use super::{
+        small_sin_cos, Body, BondStateT, Group, LinOutT, Pass, ResT, BODY_ROWS, BODY_V, BODY_W, BODY_X, L, V3T,
+    };
     use nalgebra::Matrix3;
     use std::arch::x86_64::*;
 
@@ -1473,6 +1495,11 @@ mod w8 {
     unsafe fn gather(r: &Rows, off: usize) -> D {
         let f = |l: usize| *(r[l].add(off) as *const f64);
         _mm512_set_pd(f(7), f(6), f(5), f(4), f(3), f(2), f(1), f(0))
+    }
+    #[inline]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn gather3(r: &Rows, off: usize) -> V3 {
+        V3 { x: gather(r, off), y: gather(r, off + 8), z: gather(r, off + 16) }
     }
     /// As the four-lane `cols8`: one unaligned 512-bit load per record and an 8×8 transpose
     /// (8 loads and 24 shuffles where eight `gather`s take 64 loads and 56 shuffles).
