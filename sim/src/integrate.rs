@@ -109,66 +109,63 @@ pub fn free8_available() -> bool {
     }
 }
 
-/// Four free bodies' kick, damping, drift and free rotation at once, one body per AVX lane:
-/// what the model's per-body integration (`integrate_body`) does for a free body, with the
-/// same IEEE operations in the same order per lane (no fused multiply–add; nalgebra's
-/// quaternion rotation, cross and dot products written out in its order), so each body gets
-/// the bits of the scalar path. Also writes each body's new world angular velocity (`omega`),
-/// the rotation matrix of its new pose (nalgebra's `to_rotation_matrix`, same bits) into `rm`
-/// and its energy terms into `e` (damping, body work, 0, kinetic, half-step contact work).
-/// `h` is the kick's step (half the first), `dt` the drift's. The caller checks
-/// [`free4_available`] and that the four bodies are free.
-#[inline]
-#[allow(clippy::too_many_arguments)]
-pub fn kick_drift_free4(
-    bs: &mut [Body; 4],
-    e: &mut [[f64; 5]; 4],
-    rm: &mut [Matrix3<f64>; 4],
-    dt: f64,
-    h: f64,
-    alpha: f64,
-    g: &Vector3<f64>,
-    tests: &LaneTests<4>,
-) -> LaneFlags<4> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        assert!(free4_available(), "kick_drift_free4 needs AVX");
-        // SAFETY: AVX is present (checked above).
-        unsafe { avx::kick_drift(bs, e, rm, dt, h, alpha, g, tests) }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = (bs, e, rm, dt, h, alpha, g, tests);
-        unreachable!("kick_drift_free4 without AVX");
-    }
+/// The public entry of one lane width: `$name` runs `$module::kick_drift` on `$n` bodies after
+/// checking `$available`.
+macro_rules! kick_drift_entry {
+    ($(#[$doc:meta])* $name:ident, $n:literal, $module:ident, $available:ident, $needs:literal) => {
+        $(#[$doc])*
+        #[inline]
+        #[allow(clippy::too_many_arguments)]
+        pub fn $name(
+            bs: &mut [Body; $n],
+            e: &mut [[f64; 5]; $n],
+            rm: &mut [Matrix3<f64>; $n],
+            dt: f64,
+            h: f64,
+            alpha: f64,
+            g: &Vector3<f64>,
+            tests: &LaneTests<$n>,
+        ) -> LaneFlags<$n> {
+            #[cfg(target_arch = "x86_64")]
+            {
+                assert!($available(), concat!(stringify!($name), " needs ", $needs));
+                // SAFETY: the instruction sets are present (checked above).
+                unsafe { $module::kick_drift(bs, e, rm, dt, h, alpha, g, tests) }
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                let _ = (bs, e, rm, dt, h, alpha, g, tests);
+                unreachable!(concat!(stringify!($name), " without ", $needs));
+            }
+        }
+    };
 }
 
-/// [`kick_drift_free4`] for eight free bodies in AVX-512 registers (the same text, the same
-/// bits per body). The caller checks [`free8_available`].
-#[inline]
-#[allow(clippy::too_many_arguments)]
-pub fn kick_drift_free8(
-    bs: &mut [Body; 8],
-    e: &mut [[f64; 5]; 8],
-    rm: &mut [Matrix3<f64>; 8],
-    dt: f64,
-    h: f64,
-    alpha: f64,
-    g: &Vector3<f64>,
-    tests: &LaneTests<8>,
-) -> LaneFlags<8> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        assert!(free8_available(), "kick_drift_free8 needs AVX-512F/DQ/VL");
-        // SAFETY: AVX-512F/DQ/VL are present (checked above).
-        unsafe { avx8::kick_drift(bs, e, rm, dt, h, alpha, g, tests) }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let _ = (bs, e, rm, dt, h, alpha, g, tests);
-        unreachable!("kick_drift_free8 without AVX-512");
-    }
-}
+kick_drift_entry!(
+    /// Four free bodies' kick, damping, drift and free rotation at once, one body per AVX lane:
+    /// what the model's per-body integration (`integrate_body`) does for a free body, with the
+    /// same IEEE operations in the same order per lane (no fused multiply–add; nalgebra's
+    /// quaternion rotation, cross and dot products written out in its order), so each body gets
+    /// the bits of the scalar path. Also writes each body's new world angular velocity (`omega`),
+    /// the rotation matrix of its new pose (nalgebra's `to_rotation_matrix`, same bits) into `rm`
+    /// and its energy terms into `e` (damping, body work, 0, kinetic, half-step contact work).
+    /// `h` is the kick's step (half the first), `dt` the drift's. The caller checks
+    /// [`free4_available`] and that the four bodies are free.
+    kick_drift_free4,
+    4,
+    avx,
+    free4_available,
+    "AVX"
+);
+kick_drift_entry!(
+    /// [`kick_drift_free4`] for eight free bodies in AVX-512 registers (the same text, the same
+    /// bits per body). The caller checks [`free8_available`].
+    kick_drift_free8,
+    8,
+    avx8,
+    free8_available,
+    "AVX-512F/DQ/VL"
+);
 
 /// What [`kick_drift_free4`] also tests at the N new poses, for the integration pass (the
 /// tests it would otherwise make body by body with the same arithmetic).
@@ -186,6 +183,55 @@ pub struct LaneTests<'a, const N: usize> {
 pub struct LaneFlags<const N: usize> {
     pub near: [u8; N],
     pub fast: u8,
+}
+
+/// The arithmetic primitives of one width (`V` lanes, `M` a compare's mask) from its
+/// intrinsics: `$add` … `$xor`, `$andnot`, and `$cmp` (a compare taking the predicate as a
+/// const parameter).
+#[cfg(target_arch = "x86_64")]
+macro_rules! lane_prims {
+    ($add:ident, $sub:ident, $mul:ident, $div:ident, $set1:ident, $xor:ident, $andnot:ident, $cmp:ident) => {
+        #[inline(always)]
+        pub(crate) unsafe fn add(a: V, b: V) -> V {
+            $add(a, b)
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn sub(a: V, b: V) -> V {
+            $sub(a, b)
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn mul(a: V, b: V) -> V {
+            $mul(a, b)
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn div(a: V, b: V) -> V {
+            $div(a, b)
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn splat(x: f64) -> V {
+            $set1(x)
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn neg(a: V) -> V {
+            $xor(a, splat(-0.0))
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn abs(a: V) -> V {
+            $andnot(splat(-0.0), a)
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn cmp_neq(a: V, b: V) -> M {
+            $cmp::<_CMP_NEQ_UQ>(a, b)
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn cmp_lt(a: V, b: V) -> M {
+            $cmp::<_CMP_LT_OQ>(a, b)
+        }
+        #[inline(always)]
+        pub(crate) unsafe fn cmp_gt(a: V, b: V) -> M {
+            $cmp::<_CMP_GT_OQ>(a, b)
+        }
+    };
 }
 
 /// The lane kernel's text, expanded once per width (module `avx`: four lanes of `__m256d`;
@@ -444,7 +490,7 @@ pub(crate) mod avx {
     use std::arch::x86_64::*;
 
     pub(crate) type V = __m256d;
-    type M = __m256d;
+    pub(crate) type M = __m256d;
     const LANES: usize = 4;
 
     #[inline(always)]
@@ -457,46 +503,16 @@ pub(crate) mod avx {
     }
     use ld as load;
     use st as store;
-    #[inline(always)]
-    pub(crate) unsafe fn add(a: V, b: V) -> V {
-        _mm256_add_pd(a, b)
-    }
-    #[inline(always)]
-    pub(crate) unsafe fn sub(a: V, b: V) -> V {
-        _mm256_sub_pd(a, b)
-    }
-    #[inline(always)]
-    pub(crate) unsafe fn mul(a: V, b: V) -> V {
-        _mm256_mul_pd(a, b)
-    }
-    #[inline(always)]
-    unsafe fn div(a: V, b: V) -> V {
-        _mm256_div_pd(a, b)
-    }
-    #[inline(always)]
-    pub(crate) unsafe fn splat(x: f64) -> V {
-        _mm256_set1_pd(x)
-    }
-    #[inline(always)]
-    pub(crate) unsafe fn neg(a: V) -> V {
-        _mm256_xor_pd(a, splat(-0.0))
-    }
-    #[inline(always)]
-    unsafe fn abs(a: V) -> V {
-        _mm256_andnot_pd(splat(-0.0), a)
-    }
-    #[inline(always)]
-    unsafe fn cmp_neq(a: V, b: V) -> M {
-        _mm256_cmp_pd::<_CMP_NEQ_UQ>(a, b)
-    }
-    #[inline(always)]
-    unsafe fn cmp_lt(a: V, b: V) -> M {
-        _mm256_cmp_pd::<_CMP_LT_OQ>(a, b)
-    }
-    #[inline(always)]
-    unsafe fn cmp_gt(a: V, b: V) -> M {
-        _mm256_cmp_pd::<_CMP_GT_OQ>(a, b)
-    }
+    lane_prims!(
+        _mm256_add_pd,
+        _mm256_sub_pd,
+        _mm256_mul_pd,
+        _mm256_div_pd,
+        _mm256_set1_pd,
+        _mm256_xor_pd,
+        _mm256_andnot_pd,
+        _mm256_cmp_pd
+    );
     /// `!a & b`.
     #[inline(always)]
     unsafe fn m_andnot(a: M, b: M) -> M {
@@ -506,9 +522,9 @@ pub(crate) mod avx {
     unsafe fn movemask(m: M) -> i32 {
         _mm256_movemask_pd(m)
     }
-    /// `b` where `m`'s lane is set, else `a`.
+    /// `b` where `m`'s lane is set, else `a` (the sign bit of `m`'s lane selects).
     #[inline(always)]
-    unsafe fn blend(a: V, b: V, m: M) -> V {
+    pub(crate) unsafe fn blend(a: V, b: V, m: M) -> V {
         _mm256_blendv_pd(a, b, m)
     }
     /// Lane l = `f(bs[l])`.
@@ -601,46 +617,16 @@ mod avx8 {
     unsafe fn store(a: &mut [f64; 8], v: V) {
         _mm512_storeu_pd(a.as_mut_ptr(), v)
     }
-    #[inline(always)]
-    unsafe fn add(a: V, b: V) -> V {
-        _mm512_add_pd(a, b)
-    }
-    #[inline(always)]
-    unsafe fn sub(a: V, b: V) -> V {
-        _mm512_sub_pd(a, b)
-    }
-    #[inline(always)]
-    unsafe fn mul(a: V, b: V) -> V {
-        _mm512_mul_pd(a, b)
-    }
-    #[inline(always)]
-    unsafe fn div(a: V, b: V) -> V {
-        _mm512_div_pd(a, b)
-    }
-    #[inline(always)]
-    unsafe fn splat(x: f64) -> V {
-        _mm512_set1_pd(x)
-    }
-    #[inline(always)]
-    unsafe fn neg(a: V) -> V {
-        _mm512_xor_pd(a, splat(-0.0))
-    }
-    #[inline(always)]
-    unsafe fn abs(a: V) -> V {
-        _mm512_andnot_pd(splat(-0.0), a)
-    }
-    #[inline(always)]
-    unsafe fn cmp_neq(a: V, b: V) -> M {
-        _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(a, b)
-    }
-    #[inline(always)]
-    unsafe fn cmp_lt(a: V, b: V) -> M {
-        _mm512_cmp_pd_mask::<_CMP_LT_OQ>(a, b)
-    }
-    #[inline(always)]
-    unsafe fn cmp_gt(a: V, b: V) -> M {
-        _mm512_cmp_pd_mask::<_CMP_GT_OQ>(a, b)
-    }
+    lane_prims!(
+        _mm512_add_pd,
+        _mm512_sub_pd,
+        _mm512_mul_pd,
+        _mm512_div_pd,
+        _mm512_set1_pd,
+        _mm512_xor_pd,
+        _mm512_andnot_pd,
+        _mm512_cmp_pd_mask
+    );
     /// `!a & b`.
     #[inline(always)]
     unsafe fn m_andnot(a: M, b: M) -> M {

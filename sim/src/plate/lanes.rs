@@ -25,7 +25,10 @@
 
 use super::TetPose;
 use crate::contact::LinearState;
-use crate::integrate::avx::{add, add3, cross, dot3, ld, mul, neg, scale3, splat, st, sub, sub3, V, V3};
+use crate::integrate::avx::{
+    abs, add, add3, blend as pick, cmp_gt as gt, cmp_lt as lt, cross, div, dot3, ld, mul, neg, scale3, splat, st, sub,
+    sub3, V, V3,
+};
 use crate::wall::{Wall, WallOut, WallShape, WallStiffness};
 use std::arch::x86_64::*;
 
@@ -239,31 +242,11 @@ unsafe fn st3(a: &mut [L; 3], v: V3) {
     st(&mut a[1], v[1]);
     st(&mut a[2], v[2]);
 }
-#[inline(always)]
-unsafe fn div(a: V, b: V) -> V {
-    _mm256_div_pd(a, b)
-}
 /// `b` where the mask's lane is set, else `a` (`m` an all-ones / zero compare result or any
 /// vector whose sign bit selects).
 #[inline(always)]
-unsafe fn pick(a: V, b: V, m: V) -> V {
-    _mm256_blendv_pd(a, b, m)
-}
-#[inline(always)]
 unsafe fn pick3(a: V3, b: V3, m: V) -> V3 {
     [pick(a[0], b[0], m), pick(a[1], b[1], m), pick(a[2], b[2], m)]
-}
-#[inline(always)]
-unsafe fn abs(a: V) -> V {
-    _mm256_andnot_pd(splat(-0.0), a)
-}
-#[inline(always)]
-unsafe fn lt(a: V, b: V) -> V {
-    _mm256_cmp_pd::<_CMP_LT_OQ>(a, b)
-}
-#[inline(always)]
-unsafe fn gt(a: V, b: V) -> V {
-    _mm256_cmp_pd::<_CMP_GT_OQ>(a, b)
 }
 /// Bit 63 − SH of each lane of `p` moved into the sign bit (a mask for [`pick`]).
 #[inline(always)]
