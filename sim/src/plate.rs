@@ -18,6 +18,17 @@ mod lanes;
 #[cfg(target_arch = "x86_64")]
 pub use lanes::{available as lanes_available, evaluate_plates_tet4};
 
+/// Whether the wall pass may take the plate lanes ([`evaluate_plates_tet4`]; default true, false:
+/// the scalar path, as with `BBM_NO_PLATE_LANES=1`). Process-wide; both give the same bits, so this
+/// is for comparing them (sim/tests/lane_builds.rs).
+#[doc(hidden)]
+pub fn allow_plate_lanes(allow: bool) {
+    #[cfg(target_arch = "x86_64")]
+    lanes::ALLOW.store(allow, std::sync::atomic::Ordering::Relaxed);
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = allow;
+}
+
 use crate::contact::LinearState;
 use crate::geom::OverlapVolume;
 use crate::wall::{wall_response, Wall, WallOut};

@@ -111,9 +111,17 @@ struct Out {
     torque: [L; 3],
 }
 
-/// Whether [`evaluate_plates_tet4`] runs here (x86-64 with AVX2; `BBM_NO_PLATE_LANES` set: the
-/// scalar path everywhere, for comparisons).
+/// Whether the wall pass takes [`evaluate_plates_tet4`] (x86-64 with AVX2; `BBM_NO_PLATE_LANES`
+/// set, or [`super::allow_plate_lanes`] cleared: the scalar path everywhere, for comparisons).
 pub fn available() -> bool {
+    ALLOW.load(std::sync::atomic::Ordering::Relaxed) && avx2()
+}
+
+/// Cleared by [`super::allow_plate_lanes`] (tests: both paths compared in one process).
+pub(crate) static ALLOW: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// AVX2 present and the lanes not switched off by `BBM_NO_PLATE_LANES` (checked once).
+fn avx2() -> bool {
     static OK: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *OK.get_or_init(|| std::arch::is_x86_feature_detected!("avx2") && std::env::var_os("BBM_NO_PLATE_LANES").is_none())
 }
@@ -129,7 +137,7 @@ pub fn evaluate_plates_tet4<'a>(
 ) -> [WallOut; 4] {
     let n = st.len();
     assert!((1..=4).contains(&n) && w.len() == n, "plate lanes take 1 to 4 contacts");
-    assert!(available(), "plate lanes need AVX2");
+    assert!(avx2(), "plate lanes need AVX2");
     let mut inp = In::default();
     for l in 0..4 {
         // padding lanes repeat lane 0 (their results are dropped)
