@@ -163,9 +163,18 @@ kick_drift_entry!(
     kick_drift_free8,
     8,
     avx8,
-    free8_available,
+    avx512_present,
     "AVX-512F/DQ/VL"
 );
+
+/// The CPU has what [`kick_drift_free8`] runs on (whatever [`free8_available`]'s switches say:
+/// a switch may flip between a caller's check and the call, and both builds are safe here).
+#[cfg(target_arch = "x86_64")]
+fn avx512_present() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+}
 
 /// What [`kick_drift_free4`] also tests at the N new poses, for the integration pass (the
 /// tests it would otherwise make body by body with the same arithmetic).
