@@ -641,7 +641,14 @@ impl GatherCtx<'_> {
     /// The rest of body `i`'s gather after its contacts: its walls, the sums into the body, and
     /// its time-step candidate (Δt², 0 = translation / 1 = rotation, free) for `choose_dt`.
     #[inline(always)]
-    fn finish(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool), sums: [Vector3<f64>; 4]) {
+    fn finish(
+        &self,
+        i: usize,
+        b: &mut Body,
+        dc: &mut (f64, u8, bool),
+        ks: &mut [Vector3<f64>; 2],
+        sums: [Vector3<f64>; 4],
+    ) {
         let [mut f, mut t, mut ktr, mut krot] = sums;
         // (a block with no live wall pair, most of them, adds nothing: its walls are not visited)
         let nw = self.nw;
@@ -663,19 +670,18 @@ impl GatherCtx<'_> {
         }
         b.force = f;
         b.torque = t;
-        b.k_tr = ktr;
-        b.k_rot = krot;
+        *ks = [ktr, krot];
         let (kf, kfr) = self.k_floor[i];
-        let dtt2 = b.inertial_mass_kg / b.k_tr.max().max(kf);
-        let dtr2 = b.inertia.min() / b.k_rot.max().max(kfr);
+        let dtt2 = b.inertial_mass_kg / ktr.max().max(kf);
+        let dtr2 = b.inertia.min() / krot.max().max(kfr);
         *dc = if dtr2 < dtt2 { (dtr2, 1, b.is_free()) } else { (dtt2, 0, b.is_free()) };
     }
 
     /// Body `i`'s whole gather.
     #[inline]
-    fn body(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool)) {
+    fn body(&self, i: usize, b: &mut Body, dc: &mut (f64, u8, bool), ks: &mut [Vector3<f64>; 2]) {
         let sums = self.contacts(i);
-        self.finish(i, b, dc, sums);
+        self.finish(i, b, dc, ks, sums);
     }
 
     /// [`GatherCtx::body`] for the bodies `i0..` of `bs` (and their candidates `dcs`), compiled
@@ -683,14 +689,20 @@ impl GatherCtx<'_> {
     /// the call and the loop's constants are paid once per run, not per body.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn bodies_avx(&self, i0: usize, bs: &mut [Body], dcs: &mut [(f64, u8, bool)]) {
+    unsafe fn bodies_avx(
+        &self,
+        i0: usize,
+        bs: &mut [Body],
+        dcs: &mut [(f64, u8, bool)],
+        kss: &mut [[Vector3<f64>; 2]],
+    ) {
         let n = bs.len();
-        for (j, (b, dc)) in bs.iter_mut().zip(dcs.iter_mut()).enumerate() {
+        for (j, ((b, dc), ks)) in bs.iter_mut().zip(dcs.iter_mut()).zip(kss.iter_mut()).enumerate() {
             if j + GATHER_PREFETCH < n {
                 self.prefetch_records(i0 + j + GATHER_PREFETCH);
             }
             let sums = self.contacts_avx(i0 + j);
-            self.finish(i0 + j, b, dc, sums);
+            self.finish(i0 + j, b, dc, ks, sums);
         }
     }
 }
@@ -744,9 +756,6 @@ pub struct Body {
     /// Force and torque about the centroid from contacts this step, N and N m.
     pub force: Vector3<f64>,
     pub torque: Vector3<f64>,
-    /// Gershgorin stiffness sums for the timestep (per world axis).
-    k_tr: Vector3<f64>,
-    k_rot: Vector3<f64>,
 }
 
 impl Body {
@@ -932,6 +941,10 @@ pub struct Model {
     /// Per body, from the last gather: time-step candidate Δt², its kind (0 = translation,
     /// 1 = rotation) and whether the body is free ([`Model::choose_dt`] reduces these).
     dt_cand: Vec<(f64, u8, bool)>,
+    /// Per body: the Gershgorin stiffness sums for the time step (translational N/m and
+    /// rotational N m/rad per world axis) of the last gather (kept apart from `Body`: only the
+    /// gather writes them, and the passes over the bodies then move fewer bytes).
+    k_sums: Vec<[Vector3<f64>; 2]>,
     /// (body, kind) that `dt_limit` describes.
     dt_limit_key: (usize, u8),
     pub energy: Energy,
@@ -1048,8 +1061,6 @@ impl Model {
                 fix: fixes[i],
                 force: Vector3::zeros(),
                 torque: Vector3::zeros(),
-                k_tr: Vector3::zeros(),
-                k_rot: Vector3::zeros(),
             });
         }
         let posed: Vec<PosedBuf> = shapes.iter().map(PosedBuf::from_shape).collect();
@@ -1128,6 +1139,7 @@ impl Model {
             dt_limit: String::new(),
             k_floor,
             dt_cand: Vec::new(),
+            k_sums: Vec::new(),
             dt_limit_key: (usize::MAX, u8::MAX),
             energy: Energy::default(),
             breaks: Vec::new(),
@@ -2211,17 +2223,26 @@ impl Model {
         };
         let mut dt_cand = std::mem::take(&mut self.dt_cand);
         dt_cand.resize(self.bodies.len(), (0.0, 0, false));
+        let mut k_sums = std::mem::take(&mut self.k_sums);
+        k_sums.resize(self.bodies.len(), [Vector3::zeros(); 2]);
         #[cfg(target_arch = "x86_64")]
         let avx = crate::integrate::free4_available();
         if direct {
             // from the last body back: the integration pass that follows starts at the first,
             // whose records are then the ones still in cache (each body's finish is its own)
-            for (i, ((b, dc), sums)) in
-                self.bodies.iter_mut().zip(dt_cand.iter_mut()).zip(self.acc.iter_mut()).enumerate().rev()
+            for (i, (((b, dc), ks), sums)) in self
+                .bodies
+                .iter_mut()
+                .zip(dt_cand.iter_mut())
+                .zip(k_sums.iter_mut())
+                .zip(self.acc.iter_mut())
+                .enumerate()
+                .rev()
             {
-                ctx.finish(i, b, dc, std::mem::replace(sums, [Vector3::zeros(); 4]));
+                ctx.finish(i, b, dc, ks, std::mem::replace(sums, [Vector3::zeros(); 4]));
             }
             self.dt_cand = dt_cand;
+            self.k_sums = k_sums;
             return;
         }
         self.pool.install(|| {
@@ -2230,22 +2251,24 @@ impl Model {
             self.bodies
                 .par_chunks_mut(GATHER_RUN)
                 .zip(dt_cand.par_chunks_mut(GATHER_RUN))
+                .zip(k_sums.par_chunks_mut(GATHER_RUN))
                 .enumerate()
                 .with_min_len(4)
-                .for_each(|(c, (bs, dcs))| {
+                .for_each(|(c, ((bs, dcs), kss))| {
                     let i0 = c * GATHER_RUN;
                     #[cfg(target_arch = "x86_64")]
                     if avx {
                         // SAFETY: AVX is present (`avx`)
-                        unsafe { ctx.bodies_avx(i0, bs, dcs) };
+                        unsafe { ctx.bodies_avx(i0, bs, dcs, kss) };
                         return;
                     }
-                    for (j, (b, dc)) in bs.iter_mut().zip(dcs.iter_mut()).enumerate() {
-                        ctx.body(i0 + j, b, dc);
+                    for (j, ((b, dc), ks)) in bs.iter_mut().zip(dcs.iter_mut()).zip(kss.iter_mut()).enumerate() {
+                        ctx.body(i0 + j, b, dc, ks);
                     }
                 });
         });
         self.dt_cand = dt_cand;
+        self.k_sums = k_sums;
     }
 
     /// Critical time step from the current contact stiffnesses (with the a-priori floor), and
@@ -2579,7 +2602,7 @@ impl Model {
     /// Stiffness sums of body `i` used by the time step (translational N/m per world axis,
     /// rotational N m/rad per world axis), as gathered by the last force evaluation.
     pub fn stiffness_sums(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
-        (self.bodies[i].k_tr, self.bodies[i].k_rot)
+        self.k_sums.get(i).map_or((Vector3::zeros(), Vector3::zeros()), |k| (k[0], k[1]))
     }
 
     /// Contact counts at the current step.
@@ -2731,8 +2754,6 @@ mod body_step_tests {
             fix: Fix::Free,
             force: v3(19, 9),
             torque: v3(16, 12) * 1e-3,
-            k_tr: Vector3::zeros(),
-            k_rot: Vector3::zeros(),
         }
     }
 
