@@ -2130,10 +2130,9 @@ impl Model {
                             }
                         }
                     };
-                    jobs.par_chunks(64).for_each(|c| {
-                        let mut sts: Vec<&mut LinearState> = Vec::with_capacity(4);
-                        let mut outs: Vec<(&mut WallOut, &mut bool)> = Vec::with_capacity(4);
-                        let mut ws: Vec<&Wall> = Vec::with_capacity(4);
+                    // one group's references, their buffers made once per worker task (not per chunk)
+                    let bufs = || (Vec::with_capacity(4), Vec::with_capacity(4), Vec::with_capacity(4));
+                    jobs.par_chunks(64).for_each_init(bufs, |(sts, outs, ws), c| {
                         prefetch(&c[..c.len().min(4)]);
                         for (gi, g) in c.chunks(4).enumerate() {
                             prefetch(c.get(4 * gi + 4..(4 * gi + 8).min(c.len())).unwrap_or(&[]));
@@ -2147,8 +2146,7 @@ impl Model {
                                 outs.push((o, l));
                                 ws.push(&walls[k as usize]);
                             }
-                            let res =
-                                crate::plate::evaluate_plates_tet4(&mut sts, &ws, |l| tet_pose(g[l].0 as usize), dt);
+                            let res = crate::plate::evaluate_plates_tet4(sts, ws, |l| tet_pose(g[l].0 as usize), dt);
                             for ((o, l), (s, r)) in outs.drain(..).zip(sts.iter().zip(res)) {
                                 *o = r;
                                 *l = s.active || r != WallOut::default();
