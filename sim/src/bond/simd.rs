@@ -433,7 +433,10 @@ macro_rules! v3_ops {
         #[target_feature(enable = $feat)]
         unsafe fn rot_k(r: V3, k: D, rmax: D, krot: D) -> V3 {
             let l2 = dot(r, r);
-            let r = vsel(gt(l2, mul(rmax, rmax)), vscale(r, div(rmax, sqrt(l2))), r);
+            // a contact point lies in its block, so the cap (a square root and a division)
+            // is almost never taken: skipped where no lane needs it (the same bits)
+            let over = gt(l2, mul(rmax, rmax));
+            let r = if mask_bits(over) == 0 { r } else { vsel(over, vscale(r, div(rmax, sqrt(l2))), r) };
             let (x2, y2, z2) = (mul(r.x, r.x), mul(r.y, r.y), mul(r.z, r.z));
             V3 {
                 x: add(mul(add(y2, z2), k), krot),
