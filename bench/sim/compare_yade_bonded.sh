@@ -10,7 +10,9 @@
 # Rates are interaction-steps per CPU-second of the whole step (both codes), with setup removed by
 # timing two run lengths and taking the difference. ROUNDS (default 1): with more, bbm on 1 thread and
 # YADE then alternate ROUNDS more times and each round's ratio is printed with their median and range
-# (this host's speed moves within minutes, so one ratio can be off by a third).
+# (this host's speed moves within minutes, so one ratio can be off by a third). Each bbm rate is also given
+# from the longer run alone as YADE's is (its contact-steps over the stage loops' CPU time, summary.json
+# `loop_cpu_s`: no setup in it, so no difference of two runs' setup noise), with the rounds' median of both.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-1600}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}; LOB=${LOB:-1}
@@ -59,6 +61,7 @@ for t in threads:
     d_cpu, d_cs = c2 - c1, s2["contact_steps"] - s1["contact_steps"]
     d_wall = s2["wall_time_s"] - s1["wall_time_s"]
     res[t] = (d_cs / d_cpu, 1e3 * d_cpu / steps, 1e3 * d_wall / steps, s2)
+    loop_rate = s2["contact_steps"] / s2["loop_cpu_s"] if s2.get("loop_cpu_s") else float("nan")
     bonds = s2["bonds"]["bonds_created"] if s2.get("bonds") else 0
     # plate contacts active at the end (last history row): interactions YADE's scene does not have
     hist = open(f"{out}/run{t}_{steps + steps // 4}/history.csv").read().splitlines()
@@ -67,7 +70,8 @@ for t in threads:
     print(f"bbm-sim threads={t} linear_on_bonded_faces={lob}: {nb} blocks, {bonds} bonds, {d_cs / steps:.0f} contact evaluations/step, "
           f"{1e3 * d_cpu / steps:.3f} ms cpu/step, {1e3 * d_wall / steps:.3f} ms wall/step, "
           f"{d_cs / d_cpu:.3e} interaction-steps per cpu-s ({1e9 * d_cpu / d_cs:.0f} ns each), dt {s2['dt_s']:.3e} s; "
-          f"with the {walls} active plate contacts: {(d_cs + walls * steps) / d_cpu:.3e} per cpu-s")
+          f"with the {walls} active plate contacts: {(d_cs + walls * steps) / d_cpu:.3e} per cpu-s; "
+          f"the {steps + steps // 4}-step run's stage loops alone: {loop_rate:.3e} per cpu-s")
 # YADE: a near-cubic lattice nx*ny*nz >= nb holding the first nb sites (an exact factorisation can be a
 # column: 6,471 = 3 x 3 x 719), the same number of bonds
 nx = ny = max(1, round(nb ** (1 / 3)))
@@ -83,21 +87,31 @@ def yade(n):
 y = yade(ysteps)
 print(y)
 yr = float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", y).group(1))
-for t, (rate, ms, wms, _) in res.items():
-    print(f"ratio bbm threads={t} / YADE per cpu-s: {rate / yr:.2f}x")
+for t, (rate, ms, wms, s2) in res.items():
+    loop = f"; stage loops alone {s2['contact_steps'] / s2['loop_cpu_s'] / yr:.2f}x" if s2.get("loop_cpu_s") else ""
+    print(f"ratio bbm threads={t} / YADE per cpu-s: {rate / yr:.2f}x{loop}")
 rounds = int(os.environ.get("ROUNDS", "1"))
 if rounds > 1:
     # Paired rounds: bbm (1 thread) and YADE alternate, each round's ratio kept.
-    ratios = []
+    ratios, loop_ratios = [], []
     for r in range(rounds):
         c1, s1 = bbm(1, steps // 4)
         c2, s2 = bbm(1, steps + steps // 4)
         rate = (s2["contact_steps"] - s1["contact_steps"]) / (c2 - c1)
         yr_r = float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", yade(ysteps)).group(1))
         ratios.append(rate / yr_r)
-        print(f"round {r + 1}: bbm 1 thread {rate:.3e}, YADE {yr_r:.3e} interaction-steps per cpu-s: {rate / yr_r:.2f}x")
-    ratios.sort()
-    med = ratios[len(ratios) // 2] if len(ratios) % 2 else 0.5 * (ratios[len(ratios) // 2 - 1] + ratios[len(ratios) // 2])
-    print(f"paired rounds ({rounds}): bbm 1 thread / YADE per cpu-s median {med:.2f}x (range {ratios[0]:.2f}-{ratios[-1]:.2f})")
+        loop = ""
+        if s2.get("loop_cpu_s"):
+            lr = s2["contact_steps"] / s2["loop_cpu_s"]
+            loop_ratios.append(lr / yr_r)
+            loop = f"; stage loops alone {lr:.3e}: {lr / yr_r:.2f}x"
+        print(f"round {r + 1}: bbm 1 thread {rate:.3e}, YADE {yr_r:.3e} interaction-steps per cpu-s: {rate / yr_r:.2f}x{loop}")
+    def median(v):
+        v = sorted(v)
+        return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
+    print(f"paired rounds ({rounds}): bbm 1 thread / YADE per cpu-s median {median(ratios):.2f}x (range {min(ratios):.2f}-{max(ratios):.2f})")
+    if loop_ratios:
+        print(f"paired rounds ({rounds}), stage loops alone: median {median(loop_ratios):.2f}x "
+              f"(range {min(loop_ratios):.2f}-{max(loop_ratios):.2f})")
 print(f"load at the end: {open('/proc/loadavg').read().split()[:3]}")
 PY

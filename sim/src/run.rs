@@ -75,6 +75,30 @@ pub fn stiffness_fit(samples: &[(f64, f64)], peak_n: f64, frac: [f64; 2]) -> Opt
     Some((sxy / sxx, [dmin, dmax]))
 }
 
+/// CPU time this process has used (user + system, all threads), s: the stage loops' share is
+/// reported beside their wall time (a shared host's other load shows in the wall time, not in
+/// the CPU time; peers such as YADE time their step loops this way). None where the platform
+/// gives none.
+fn process_cpu_s() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let mut u = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+        // SAFETY: getrusage writes the struct it is given; RUSAGE_SELF is always valid.
+        let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, u.as_mut_ptr()) };
+        if rc != 0 {
+            return None;
+        }
+        // SAFETY: initialised by the successful call above (and zeroed before).
+        let u = unsafe { u.assume_init() };
+        let s = |t: libc::timeval| t.tv_sec as f64 + 1e-6 * t.tv_usec as f64;
+        Some(s(u.ru_utime) + s(u.ru_stime))
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
+
 fn frame_name(k: usize) -> String {
     format!("frames/{k:05}.vtu")
 }
@@ -143,6 +167,7 @@ pub fn run_scene(
     let mut plate_disp = 0.0;
     let mut stages = Vec::new();
     let t_loop = Instant::now();
+    let cpu_loop = process_cpu_s();
     let mut last_progress = Instant::now();
     for stage in scene.stages.clone() {
         let (kind, max_steps) = match &stage {
@@ -262,6 +287,7 @@ pub fn run_scene(
             break;
         }
     }
+    let loop_cpu_s = cpu_loop.zip(process_cpu_s()).map(|(a, b)| b - a);
     model.sync_contacts();
     if frames.last().map(|f| f.0) != Some(model.time_s) {
         write_frame(&model, &mut frames)?;
@@ -322,6 +348,7 @@ pub fn run_scene(
         simulated_time_s: model.time_s,
         wall_time_s,
         steps_per_s: model.step as f64 / loop_s.max(1e-9),
+        loop_cpu_s,
         contact_steps: model.contact_steps,
         contact_steps_per_s: model.contact_steps as f64 / loop_s.max(1e-9),
         energy: e,

@@ -69,6 +69,17 @@ fn run_writes_every_output_and_same_bits_on_one_and_two_threads() {
     assert!(s.dt_s > 0.0 && s.dt_s <= 0.8 * s.dt_critical_s * 1.0000001, "{} vs {}", s.dt_s, s.dt_critical_s);
     assert!(s.peak_load_n > 0.0, "the top plate never touched the pack");
     assert!(s.contact_steps > 0);
+    // the loops' CPU time (getrusage), in seconds: positive and within what the pool's threads
+    // and the main thread could use in the run's wall time (a unit slip of 10⁶ fails this)
+    #[cfg(unix)]
+    {
+        let cpu = s.loop_cpu_s.expect("loop_cpu_s on unix");
+        assert!(
+            cpu > 0.0 && cpu <= (s.threads + 1) as f64 * s.wall_time_s + 0.01,
+            "{cpu} s against {} s",
+            s.wall_time_s
+        );
+    }
     assert_eq!(s.stages.len(), 2);
     for f in ["run.pvd", "force_displacement.svg", "frames/00000.vtu"] {
         assert!(out1.join(f).exists(), "{f} missing");

@@ -41,7 +41,13 @@ pub struct SummaryFile {
     pub steps: u64,
     pub simulated_time_s: f64,
     pub wall_time_s: f64,
+    /// Steps per wall-clock second of the stage loops.
     pub steps_per_s: f64,
+    /// CPU time (user + system, all threads) of the stage loops, s: setup and output files
+    /// excluded, and unlike the wall time not stretched by other load on a shared host (absent
+    /// where the platform gives no process CPU time).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loop_cpu_s: Option<f64>,
     /// Block–block contact evaluations (pairs that reached the narrow phase or a bond update), summed over steps.
     pub contact_steps: u64,
     pub contact_steps_per_s: f64,
