@@ -184,7 +184,7 @@ pub struct BondGeometry {
 /// One linear-parallel bond. Cheap to update (no allocation, two square roots per step).
 ///
 /// `repr(C)`: the state block (normal, normal force, shear force, twist, bending moment, then
-/// the tensile strength) is 12 consecutive f64, which [`simd`] writes four bonds at a time.
+/// the tensile strength) is 12 consecutive f64, which `bond::simd` writes four bonds at a time.
 #[derive(Debug, Clone, PartialEq)]
 #[repr(C)]
 pub struct Bond {

@@ -133,7 +133,7 @@ const STACK_EDGES: usize = 32;
 ///
 /// Only the faces of the Minkowski difference A ⊕ (−B) are tested: each face of A along its
 /// outward normal (B's support only: A's is the face's own offset), each face of B along its
-/// inward normal, and the edge pairs that pass [`is_minkowski_face`] (for two tetrahedra a
+/// inward normal, and the edge pairs that pass `is_minkowski_face` (for two tetrahedra a
 /// handful of the 36). The minimum over these is the exact penetration depth, the same as over
 /// all 44 candidate axes with both orientations, which every other axis can only exceed.
 ///

@@ -1570,8 +1570,8 @@ impl Model {
     /// Evaluate every contact and wall contact at the current poses and gather forces,
     /// stiffnesses and energies.
     ///
-    /// Contacts are evaluated in parallel in fixed chunks of [`CHUNK`] contacts; each writes its
-    /// force, torques and timestep stiffness contributions into a compact [`Scatter`] record,
+    /// Contacts are evaluated in parallel in fixed chunks of `CHUNK` contacts; each writes its
+    /// force, torques and timestep stiffness contributions into a compact `Scatter` record,
     /// and each chunk sums its energies in contact order (chunk sums then combined in order).
     /// Bodies then gather in parallel, each over its own contacts in contact order (CSR
     /// adjacency), then its walls; on one thread the chunks run in order and each chunk's records

@@ -379,7 +379,7 @@ fn edge_removal(m: &Mesh, ring: &[u32], c: u32, d: u32) -> Option<(f64, Vec<[u32
 
 /// Improve blocks with a dihedral angle below `min_deg` by flips that keep every face in
 /// `surface` (sorted vertex triples) and every edge in `surface_edges`.
-/// Points inserted by [`Mesh::insert`] are appended to `points`.
+/// Points inserted by `Mesh::insert_points` are appended to `points`.
 pub fn flip_slivers(
     points: &mut Vec<P3>,
     tets: &mut Vec<[u32; 4]>,

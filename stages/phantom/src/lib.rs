@@ -3,7 +3,7 @@
 //! The stand-in for the synchrotron micro-CT scans of Jarrar, Alshibli & Al-Raoush
 //! (shared/reference): grains are analytic [`Shape`]s (sphere, ellipsoid, cube, rough
 //! perturbed ellipsoid) whose volume, centroid and contacts are known exactly; a scene
-//! places them (stacking by vertical drop until contact), and [`render`] turns the scene
+//! places them (stacking by vertical drop until contact), and [`render()`] turns the scene
 //! into a grey volume the way a scanner would (partial volume, point spread, noise) plus
 //! a truth label volume. docs/phantom.md describes the scenes and grey levels.
 

@@ -164,7 +164,7 @@ fn min_angle(p: &[V3; 3]) -> f64 {
 /// Triangles below this smallest angle (degrees) are reworked by the final quality pass.
 const QUALITY_DEG: f64 = 20.0;
 /// The smallest triangle angle (degrees) the remesher promises: the quality pass reworks every
-/// triangle below [`QUALITY_DEG`] (collapses, flips, then relocation of its corners) and what it
+/// triangle below `QUALITY_DEG` (collapses, flips, then relocation of its corners) and what it
 /// cannot lift this far is reported by [`angle_warning`] (e.g. a one-voxel pinch where every
 /// fix would fold or cross the surface).
 pub const MIN_ANGLE_DEG: f64 = 15.0;

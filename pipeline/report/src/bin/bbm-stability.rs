@@ -1,6 +1,8 @@
 //! `bbm-stability --docs DOCS --out PAGE.html [--dem-runs RUN...]`: one HTML page of every
 //! stage's failure map: the segmentation and surface maps kept in the docs (inlined, with how to
-//! regenerate them) and the DEM dt-factor map from a sweep of run folders named ds<S>-dt<F>.
+//! regenerate them) and the DEM dt-factor map from a sweep of run folders named `ds<S>-dt<F>`.
+// The options' doc comments are their `--help` text, where `<density scaling>` is meant literally.
+#![allow(rustdoc::invalid_html_tags)]
 use anyhow::Context;
 use bbm_report::stability::{self, Section};
 use clap::Parser;

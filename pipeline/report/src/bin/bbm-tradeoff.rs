@@ -1,6 +1,8 @@
 //! `bbm-tradeoff --stage STAGE RUN... --out FILE.svg`: accuracy against wall time of one stage's
 //! settings (each RUN a pipeline run folder named after its setting), labelled points and the
 //! Pareto front; a JSON record of the points beside the chart (same name, .json).
+// The options' doc comments are their `--help` text, where `<stage>` is meant literally.
+#![allow(rustdoc::invalid_html_tags)]
 use anyhow::Context;
 use bbm_report::tradeoff::{self, Stage};
 use clap::Parser;
