@@ -792,6 +792,14 @@ fn contour_rows<const VA: bool>(
     (mesh, (v6 / 6.0, 0.5 * a2), components)
 }
 
+/// How many cubes ahead [`edge_vertices`] prefetches the field.
+const EDGE_PREFETCH: usize = 48;
+/// The smallest field (grid points) [`edge_vertices`] prefetches: 8 MB of `f32`. Below it the
+/// field of a grain just smoothed is still in the last-level cache and the prefetches only
+/// cost (measured here: column3's 3·10⁶-point boxes 1.10× faster on one thread, the 512³
+/// pack's ~8·10⁵-point boxes 0.95× when every box prefetched).
+const EDGE_PREFETCH_MIN_POINTS: usize = 1 << 21;
+
 /// The row walk's pass 1 over `cubes` (whole cube rows): every crossed corner-0 edge's vertex,
 /// handed to `emit` (position, the edge's first grid point, its offset to the second, the
 /// grid point (x, y, z) and the axis) in id order from `first_id`, and each cube row's first
@@ -813,6 +821,10 @@ fn edge_vertices(
     let plane = nx * ny;
     let mut next = first_id;
     let mut i = 0;
+    // The field lines of the cubes `EDGE_PREFETCH` ahead are asked for early: the crossed
+    // edges' ends are a few scattered lines per row of a box too big for the cache, written
+    // by the smoothing long before (one line per 16 corners: repeats within a line skipped).
+    let (mut pc, mut last_line) = (0usize, usize::MAX);
     while i < cubes.len() {
         let lin0 = cubes[i].0 as usize;
         let z = lin0 / plane;
@@ -824,6 +836,30 @@ fn edge_vertices(
         }
         let seg = &cubes[i..j];
         i = j;
+        #[cfg(target_arch = "x86_64")]
+        if field.len() >= EDGE_PREFETCH_MIN_POINTS {
+            let target = (j + EDGE_PREFETCH).min(cubes.len());
+            while pc < target {
+                let lin = cubes[pc].0 as usize;
+                pc += 1;
+                if lin >> 4 == last_line {
+                    continue;
+                }
+                last_line = lin >> 4;
+                for o in [0, nx, plane] {
+                    if let Some(v) = field.get(lin + o) {
+                        // SAFETY: a prefetch of an address inside `field` has no effect on memory
+                        unsafe {
+                            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                                (v as *const f32).cast::<i8>(),
+                            )
+                        };
+                    }
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (&mut pc, &mut last_line);
         let row = z * ny + y - row_base;
         // The crossed `axis`-edges at corner 0 of the segment's cubes (corner 0 against
         // corner `bit`, `off` grid points along), each axis with its constants inlined.
