@@ -796,8 +796,9 @@ fn contour_rows<const VA: bool>(
 const EDGE_PREFETCH: usize = 48;
 /// The smallest field (grid points) [`edge_vertices`] prefetches: 8 MB of `f32`. Below it the
 /// field of a grain just smoothed is still in the last-level cache and the prefetches only
-/// cost (measured here: column3's 3·10⁶-point boxes 1.10× faster on one thread, the 512³
-/// pack's ~8·10⁵-point boxes 0.95× when every box prefetched).
+/// cost (measured on one thread of this project's 2-core VM, 32 MB L3: column3's 3·10⁶-point
+/// boxes 1.04–1.09× faster; the 512³ pack's ~8·10⁵-point boxes 0.95× when they prefetched too;
+/// docs/bench/surface.md, session 20).
 const EDGE_PREFETCH_MIN_POINTS: usize = 1 << 21;
 
 /// The row walk's pass 1 over `cubes` (whole cube rows): every crossed corner-0 edge's vertex,
