@@ -13,6 +13,12 @@
 # (this host's speed moves within minutes, so one ratio can be off by a third). Each bbm rate is also given
 # from the longer run alone as YADE's is (its contact-steps over the stage loops' CPU time, summary.json
 # `loop_cpu_s`: no setup in it, so no difference of two runs' setup noise), with the rounds' median of both.
+# Two comparisons, both printed: (a) every interaction counted on both sides: YADE's cube gets bbm's two
+# loading plates (yade_bonded.py PLATES=1: boxes on the bottom and top layers, their sphere-box contacts
+# real interactions, as YADE counts them) and bbm's count adds its active plate contacts (summary.json
+# `wall_contact_steps`); (b) bbm's block-block evaluations only against YADE's cube without plates (the
+# headline before session 21: bbm's time then includes its ~1,500 plate contacts, uncounted, and YADE's
+# has no plate work).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-1600}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}; LOB=${LOB:-1}
@@ -54,64 +60,75 @@ def bbm(t, n):
                     "--quiet"], check=True)
     return cpu() - c0, json.load(open(f"{out}/run{t}_{n}/summary.json"))
 
+def rates(c1, s1, c2, s2):
+    """bbm's rates from the two runs: block-block only and with the plate contacts, each from the
+    difference of the runs and from the longer run's stage loops alone (nan without loop_cpu_s)."""
+    d_cpu = c2 - c1
+    d_cs = s2["contact_steps"] - s1["contact_steps"]
+    d_all = d_cs + s2["wall_contact_steps"] - s1["wall_contact_steps"]
+    lc = s2.get("loop_cpu_s") or float("nan")
+    return {"bb": d_cs / d_cpu, "all": d_all / d_cpu,
+            "bb_loop": s2["contact_steps"] / lc, "all_loop": (s2["contact_steps"] + s2["wall_contact_steps"]) / lc}
+
 res = {}
 for t in threads:
     c1, s1 = bbm(t, steps // 4)
     c2, s2 = bbm(t, steps + steps // 4)
     d_cpu, d_cs = c2 - c1, s2["contact_steps"] - s1["contact_steps"]
     d_wall = s2["wall_time_s"] - s1["wall_time_s"]
-    res[t] = (d_cs / d_cpu, 1e3 * d_cpu / steps, 1e3 * d_wall / steps, s2)
-    loop_rate = s2["contact_steps"] / s2["loop_cpu_s"] if s2.get("loop_cpu_s") else float("nan")
+    r = rates(c1, s1, c2, s2)
+    res[t] = (r, 1e3 * d_cpu / steps, 1e3 * d_wall / steps, s2)
     bonds = s2["bonds"]["bonds_created"] if s2.get("bonds") else 0
-    # plate contacts active at the end (last history row): interactions YADE's scene does not have
-    hist = open(f"{out}/run{t}_{steps + steps // 4}/history.csv").read().splitlines()
-    cols = hist[0].split(",")
-    walls = int(float(hist[-1].split(",")[cols.index("wall_contacts_active")]))
+    walls = (s2["wall_contact_steps"] - s1["wall_contact_steps"]) / steps
     print(f"bbm-sim threads={t} linear_on_bonded_faces={lob}: {nb} blocks, {bonds} bonds, {d_cs / steps:.0f} contact evaluations/step, "
           f"{1e3 * d_cpu / steps:.3f} ms cpu/step, {1e3 * d_wall / steps:.3f} ms wall/step, "
-          f"{d_cs / d_cpu:.3e} interaction-steps per cpu-s ({1e9 * d_cpu / d_cs:.0f} ns each), dt {s2['dt_s']:.3e} s; "
-          f"with the {walls} active plate contacts: {(d_cs + walls * steps) / d_cpu:.3e} per cpu-s; "
-          f"the {steps + steps // 4}-step run's stage loops alone: {loop_rate:.3e} per cpu-s")
+          f"{r['bb']:.3e} block-block interaction-steps per cpu-s ({1e9 / r['bb']:.0f} ns each), dt {s2['dt_s']:.3e} s; "
+          f"with the {walls:.0f} active plate contacts per step: {r['all']:.3e} per cpu-s; "
+          f"the {steps + steps // 4}-step run's stage loops alone: {r['bb_loop']:.3e} and {r['all_loop']:.3e} per cpu-s")
 # YADE: a near-cubic lattice nx*ny*nz >= nb holding the first nb sites (an exact factorisation can be a
 # column: 6,471 = 3 x 3 x 719), the same number of bonds
 nx = ny = max(1, round(nb ** (1 / 3)))
 nz = -(-nb // (nx * ny))
 bonds = res[threads[0]][3]["bonds"]["bonds_created"]
-def yade(n):
-    p = subprocess.run(["yade", "-n", "-j1", "-x", "bench/sim/yade_bonded.py", str(nx), str(ny), str(nz), str(bonds), str(n), str(nb)],
+def yade(n, plates):
+    p = subprocess.run(["yade", "-n", "-j1", "-x", "bench/sim/yade_bonded.py", str(nx), str(ny), str(nz), str(bonds), str(n), str(nb),
+                        "1" if plates else "0"],
                        env=dict(os.environ, OMP_NUM_THREADS="1"), capture_output=True, text=True)
     line = [l for l in p.stdout.splitlines() if l.startswith("yade bonded")]
     if not line:
         sys.exit("yade failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
-    return line[0]
-y = yade(ysteps)
-print(y)
-yr = float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", y).group(1))
-for t, (rate, ms, wms, s2) in res.items():
-    loop = f"; stage loops alone {s2['contact_steps'] / s2['loop_cpu_s'] / yr:.2f}x" if s2.get("loop_cpu_s") else ""
-    print(f"ratio bbm threads={t} / YADE per cpu-s: {rate / yr:.2f}x{loop}")
+    print(line[0] + (" [with plates]" if plates else " [no plates]"))
+    return float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", line[0]).group(1))
+y_all, y_bb = yade(ysteps, True), yade(ysteps, False)
+for t, (r, ms, wms, s2) in res.items():
+    print(f"ratio bbm threads={t} / YADE per cpu-s, every interaction (plates on both sides): {r['all'] / y_all:.2f}x; "
+          f"stage loops alone {r['all_loop'] / y_all:.2f}x")
+    print(f"ratio bbm threads={t} / YADE per cpu-s, block-block only against YADE without plates: {r['bb'] / y_bb:.2f}x; "
+          f"stage loops alone {r['bb_loop'] / y_bb:.2f}x")
 rounds = int(os.environ.get("ROUNDS", "1"))
 if rounds > 1:
-    # Paired rounds: bbm (1 thread) and YADE alternate, each round's ratio kept.
-    ratios, loop_ratios = [], []
-    for r in range(rounds):
+    # Paired rounds: bbm (1 thread) and YADE (with and without plates) alternate, each round's ratios kept.
+    keys = ["all", "all_loop", "bb", "bb_loop"]
+    ratios = {k: [] for k in keys}
+    for rd in range(rounds):
         c1, s1 = bbm(1, steps // 4)
         c2, s2 = bbm(1, steps + steps // 4)
-        rate = (s2["contact_steps"] - s1["contact_steps"]) / (c2 - c1)
-        yr_r = float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", yade(ysteps)).group(1))
-        ratios.append(rate / yr_r)
-        loop = ""
-        if s2.get("loop_cpu_s"):
-            lr = s2["contact_steps"] / s2["loop_cpu_s"]
-            loop_ratios.append(lr / yr_r)
-            loop = f"; stage loops alone {lr:.3e}: {lr / yr_r:.2f}x"
-        print(f"round {r + 1}: bbm 1 thread {rate:.3e}, YADE {yr_r:.3e} interaction-steps per cpu-s: {rate / yr_r:.2f}x{loop}")
+        r = rates(c1, s1, c2, s2)
+        ya, yb = yade(ysteps, True), yade(ysteps, False)
+        q = {"all": r["all"] / ya, "all_loop": r["all_loop"] / ya, "bb": r["bb"] / yb, "bb_loop": r["bb_loop"] / yb}
+        for k in keys:
+            ratios[k].append(q[k])
+        print(f"round {rd + 1}: every interaction: bbm {r['all']:.3e}, YADE {ya:.3e}: {q['all']:.2f}x (loops alone {q['all_loop']:.2f}x); "
+              f"block-block only: bbm {r['bb']:.3e}, YADE {yb:.3e}: {q['bb']:.2f}x (loops alone {q['bb_loop']:.2f}x)")
     def median(v):
         v = sorted(v)
         return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
-    print(f"paired rounds ({rounds}): bbm 1 thread / YADE per cpu-s median {median(ratios):.2f}x (range {min(ratios):.2f}-{max(ratios):.2f})")
-    if loop_ratios:
-        print(f"paired rounds ({rounds}), stage loops alone: median {median(loop_ratios):.2f}x "
-              f"(range {min(loop_ratios):.2f}-{max(loop_ratios):.2f})")
+    names = {"all": "every interaction, plates on both sides", "all_loop": "every interaction, stage loops alone",
+             "bb": "block-block only, YADE without plates", "bb_loop": "block-block only, stage loops alone"}
+    for k in keys:
+        v = [x for x in ratios[k] if x == x]
+        if v:
+            print(f"paired rounds ({rounds}), {names[k]}: bbm 1 thread / YADE per cpu-s median {median(v):.2f}x "
+                  f"(range {min(v):.2f}-{max(v):.2f}, {sum(x >= 5 for x in v)} of {len(v)} >= 5x)")
 print(f"load at the end: {open('/proc/loadavg').read().split()[:3]}")
 PY

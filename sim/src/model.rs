@@ -951,6 +951,10 @@ pub struct Model {
     pub breaks: Vec<BreakRecord>,
     /// Block–block contact evaluations so far (narrow phase or bond update).
     pub contact_steps: u64,
+    /// Block–wall contacts active after each wall pass, summed over the passes so far (the
+    /// interactions a plate or the mold adds to `contact_steps`; YADE counts a body–wall
+    /// interaction as real in the same way).
+    pub wall_contact_steps: u64,
     pub broadphase_rebuilds: u64,
     /// A new sweep is due (set at start and by `translate_wall`-like edits).
     needs_rebuild: bool,
@@ -1144,6 +1148,7 @@ impl Model {
             energy: Energy::default(),
             breaks: Vec::new(),
             contact_steps: 0,
+            wall_contact_steps: 0,
             broadphase_rebuilds: 0,
             needs_rebuild: true,
             all_pairs: Vec::new(),
@@ -2156,10 +2161,14 @@ impl Model {
                 }
             });
             self.plate_jobs = jobs;
+            // (a block not in `todo` is far from every wall with no live pair: none active)
+            let mut active = 0u64;
             for &i in &todo {
                 let i = i as usize;
                 self.wall_any[i] = self.wall_live[i * nw..(i + 1) * nw].iter().any(|&l| l);
+                active += self.wall_states[i * nw..(i + 1) * nw].iter().filter(|s| s.active).count() as u64;
             }
+            self.wall_contact_steps += active;
         }
     }
 

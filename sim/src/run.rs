@@ -351,6 +351,7 @@ pub fn run_scene(
         loop_cpu_s,
         contact_steps: model.contact_steps,
         contact_steps_per_s: model.contact_steps as f64 / loop_s.max(1e-9),
+        wall_contact_steps: model.wall_contact_steps,
         energy: e,
         energy_balance_error: e.balance_error(),
         stages,

@@ -89,6 +89,39 @@ fn run_writes_every_output_and_same_bits_on_one_and_two_threads() {
     assert!(!std::fs::read_dir(&out1).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().starts_with(".bbm")));
 }
 
+/// `wall_contact_steps` is the plates' active contacts summed over the steps: with a history row
+/// every step, the sum of the rows' `wall_contacts_active` (a count per pass, so a pass counted
+/// twice or missed fails this).
+#[test]
+fn wall_contact_steps_sum_the_history_wall_contacts() {
+    let dir = tempfile::tempdir().unwrap();
+    let (bf, mut scene) = pack_case();
+    scene["output"]["history_every_steps"] = json!(1);
+    let p = write_case(dir.path(), &bf, scene);
+    let out = dir.path().join("out");
+    let (c, e) = run(&p, &out, &["--threads", "1"]);
+    assert_eq!(c, 0, "{e}");
+    let text = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let mut lines = text.lines();
+    let cols: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (step, walls) = (
+        cols.iter().position(|&c| c == "step").unwrap(),
+        cols.iter().position(|&c| c == "wall_contacts_active").unwrap(),
+    );
+    let rows: Vec<(u64, u64)> = lines
+        .map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            (v[step].parse().unwrap(), v[walls].parse::<f64>().unwrap() as u64)
+        })
+        .collect();
+    let s: bbm_contracts::summary::SummaryFile =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let per_step: u64 = rows.iter().filter(|r| r.0 >= 1).map(|r| r.1).sum();
+    assert_eq!(rows.iter().filter(|r| r.0 >= 1).count() as u64, s.steps, "a history row per step");
+    assert!(per_step > 0, "the plates never touched the pack");
+    assert_eq!(s.wall_contact_steps, per_step);
+}
+
 #[test]
 fn help_documents_every_option() {
     let o = bin().arg("--help").output().unwrap();

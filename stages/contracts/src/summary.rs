@@ -51,6 +51,10 @@ pub struct SummaryFile {
     /// Block–block contact evaluations (pairs that reached the narrow phase or a bond update), summed over steps.
     pub contact_steps: u64,
     pub contact_steps_per_s: f64,
+    /// Block–wall contacts (plates, mold) active after each step's wall pass, summed over
+    /// steps: the interactions the walls add to `contact_steps`.
+    #[serde(default)]
+    pub wall_contact_steps: u64,
     pub energy: EnergySummary,
     /// |E_in − E_stored − E_dissipated| / max(E_in, tiny), E_in = boundary work + body work.
     pub energy_balance_error: f64,
