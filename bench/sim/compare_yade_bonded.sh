@@ -18,7 +18,10 @@
 # real interactions, as YADE counts them) and bbm's count adds its active plate contacts (summary.json
 # `wall_contact_steps`); (b) bbm's block-block evaluations only against YADE's cube without plates (the
 # headline before session 21: bbm's time then includes its ~1,500 plate contacts, uncounted, and YADE's
-# has no plate work).
+# has no plate work); and (c) the same scene without walls in both codes: the bottom layer fixed and the top
+# layer moving down at 0.035 m/s (bbm `fixity` regions of the blocks whose centroids lie within 60 um of the
+# cube's bottom and top faces, the plates removed and one settle stage of the same steps; YADE
+# yade_bonded.py PLATES=fix, blockedDOFs on the bottom and top layers), the bonds every interaction in both.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 BLOCKS=${BLOCKS:-6600}; STEPS=${STEPS:-1600}; THREADS=${THREADS:-"1 2"}; YADE_STEPS=${YADE_STEPS:-400}; LOB=${LOB:-1}
@@ -48,17 +51,29 @@ def cpu():
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
     return r.ru_utime + r.ru_stime
 
-def bbm(t, n):
-    """Loading at the paper's plate speed 0.035 m/s with density scaling 1e4, n steps; (cpu s, summary)."""
+def bbm(t, n, fix=False):
+    """Loading at the paper's plate speed 0.035 m/s with density scaling 1e4, n steps; (cpu s, summary).
+    fix: no plates; the bottom layer fixed and the top layer prescribed at 0.035 m/s (comparison (c))."""
     sc = f"{out}/scene{n}"
     subprocess.run([f"{binp}/bbm-scene", f"{out}/mesh/blocks.json", "--out", sc, "--density-scaling", "1e4",
                     "--settle-steps", "0", "--max-load-steps", str(n), "--history-every", "1000"]
                    + (["--linear-on-bonded-faces"] if lob else []),
                    check=True, stdout=subprocess.DEVNULL)
+    scene, run = f"{sc}/scene.json", f"{out}/run{t}_{n}"
+    if fix:
+        s = json.load(open(scene))
+        zb, zt = s["walls"]["bottom_plate"]["point_m"][2], s["walls"]["top_plate"]["point_m"][2]
+        d = 60e-6
+        s["walls"] = {"bottom_plate": None, "top_plate": None, "mold": None}
+        s["fixity"] = [{"region": {"kind": "half_space", "point_m": [0, 0, zb + d], "normal": [0, 0, -1]}},
+                       {"region": {"kind": "half_space", "point_m": [0, 0, zt - d], "normal": [0, 0, 1]},
+                        "velocity_m_per_s": [0, 0, -0.035]}]
+        s["stages"] = [{"kind": "settle", "max_steps": n}]
+        scene, run = f"{sc}/scene_fixity.json", f"{run}_fixity"
+        json.dump(s, open(scene, "w"), indent=1)
     c0 = cpu()
-    subprocess.run([f"{binp}/bbm-simulate", f"{sc}/scene.json", "--out", f"{out}/run{t}_{n}", "--threads", str(t),
-                    "--quiet"], check=True)
-    return cpu() - c0, json.load(open(f"{out}/run{t}_{n}/summary.json"))
+    subprocess.run([f"{binp}/bbm-simulate", scene, "--out", run, "--threads", str(t), "--quiet"], check=True)
+    return cpu() - c0, json.load(open(f"{run}/summary.json"))
 
 def rates(c1, s1, c2, s2):
     """bbm's rates from the two runs: block-block only and with the plate contacts, each from the
@@ -85,46 +100,70 @@ for t in threads:
           f"{r['bb']:.3e} block-block interaction-steps per cpu-s ({1e9 / r['bb']:.0f} ns each), dt {s2['dt_s']:.3e} s; "
           f"with the {walls:.0f} active plate contacts per step: {r['all']:.3e} per cpu-s; "
           f"the {steps + steps // 4}-step run's stage loops alone: {r['bb_loop']:.3e} and {r['all_loop']:.3e} per cpu-s")
+    f1, g1 = bbm(t, steps // 4, True)
+    f2, g2 = bbm(t, steps + steps // 4, True)
+    rf = rates(f1, g1, f2, g2)
+    res[t][0]["fix"], res[t][0]["fix_loop"] = rf["bb"], rf["bb_loop"]
+    print(f"bbm-sim threads={t}, no walls (fixity): {(f2 - f1) * 1e3 / steps:.3f} ms cpu/step, {rf['bb']:.3e} bond-steps per cpu-s; "
+          f"stage loops alone {rf['bb_loop']:.3e}")
 # YADE: a near-cubic lattice nx*ny*nz >= nb holding the first nb sites (an exact factorisation can be a
 # column: 6,471 = 3 x 3 x 719), the same number of bonds
 nx = ny = max(1, round(nb ** (1 / 3)))
 nz = -(-nb // (nx * ny))
 bonds = res[threads[0]][3]["bonds"]["bonds_created"]
 def yade(n, plates):
+    """plates: True (two plates), False (a velocity field, no walls) or "fix" (fixed bottom and moving top layers)."""
+    mode = "fix" if plates == "fix" else ("1" if plates else "0")
     p = subprocess.run(["yade", "-n", "-j1", "-x", "bench/sim/yade_bonded.py", str(nx), str(ny), str(nz), str(bonds), str(n), str(nb),
-                        "1" if plates else "0"],
+                        mode],
                        env=dict(os.environ, OMP_NUM_THREADS="1"), capture_output=True, text=True)
     line = [l for l in p.stdout.splitlines() if l.startswith("yade bonded")]
     if not line:
         sys.exit("yade failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
-    print(line[0] + (" [with plates]" if plates else " [no plates]"))
+    print(line[0] + {"1": " [with plates]", "0": " [no plates]", "fix": " [no walls: fixity]"}[mode])
     return float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", line[0]).group(1))
-y_all, y_bb = yade(ysteps, True), yade(ysteps, False)
+y_all, y_bb, y_fix = yade(ysteps, True), yade(ysteps, False), yade(ysteps, "fix")
 for t, (r, ms, wms, s2) in res.items():
     print(f"ratio bbm threads={t} / YADE per cpu-s, every interaction (plates on both sides): {r['all'] / y_all:.2f}x; "
           f"stage loops alone {r['all_loop'] / y_all:.2f}x")
     print(f"ratio bbm threads={t} / YADE per cpu-s, block-block only against YADE without plates: {r['bb'] / y_bb:.2f}x; "
           f"stage loops alone {r['bb_loop'] / y_bb:.2f}x")
+    print(f"ratio bbm threads={t} / YADE per cpu-s, the same scene without walls (fixity) in both: {r['fix'] / y_fix:.2f}x; "
+          f"stage loops alone {r['fix_loop'] / y_fix:.2f}x")
 rounds = int(os.environ.get("ROUNDS", "1"))
 if rounds > 1:
     # Paired rounds: bbm (1 thread) and YADE (with and without plates) alternate, each round's ratios kept.
-    keys = ["all", "all_loop", "bb", "bb_loop"]
+    keys = ["all", "all_loop", "bb", "bb_loop", "fix", "fix_loop"]
     ratios = {k: [] for k in keys}
+    # each tool's rates per comparison, for fastest to fastest (each tool at its least disturbed)
+    best = {k: ([], []) for k in ("all", "bb", "fix")}
     for rd in range(rounds):
         c1, s1 = bbm(1, steps // 4)
         c2, s2 = bbm(1, steps + steps // 4)
         r = rates(c1, s1, c2, s2)
         ya, yb = yade(ysteps, True), yade(ysteps, False)
-        q = {"all": r["all"] / ya, "all_loop": r["all_loop"] / ya, "bb": r["bb"] / yb, "bb_loop": r["bb_loop"] / yb}
+        f1, g1 = bbm(1, steps // 4, True)
+        f2, g2 = bbm(1, steps + steps // 4, True)
+        rf = rates(f1, g1, f2, g2)
+        yf = yade(ysteps, "fix")
+        q = {"all": r["all"] / ya, "all_loop": r["all_loop"] / ya, "bb": r["bb"] / yb, "bb_loop": r["bb_loop"] / yb,
+             "fix": rf["bb"] / yf, "fix_loop": rf["bb_loop"] / yf}
         for k in keys:
             ratios[k].append(q[k])
+        for k, (b, y) in {"all": (r["all"], ya), "bb": (r["bb"], yb), "fix": (rf["bb"], yf)}.items():
+            best[k][0].append(b)
+            best[k][1].append(y)
         print(f"round {rd + 1}: every interaction: bbm {r['all']:.3e}, YADE {ya:.3e}: {q['all']:.2f}x (loops alone {q['all_loop']:.2f}x); "
-              f"block-block only: bbm {r['bb']:.3e}, YADE {yb:.3e}: {q['bb']:.2f}x (loops alone {q['bb_loop']:.2f}x)")
+              f"block-block only: bbm {r['bb']:.3e}, YADE {yb:.3e}: {q['bb']:.2f}x (loops alone {q['bb_loop']:.2f}x); "
+              f"no walls: bbm {rf['bb']:.3e}, YADE {yf:.3e}: {q['fix']:.2f}x (loops alone {q['fix_loop']:.2f}x)")
     def median(v):
         v = sorted(v)
         return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
     names = {"all": "every interaction, plates on both sides", "all_loop": "every interaction, stage loops alone",
-             "bb": "block-block only, YADE without plates", "bb_loop": "block-block only, stage loops alone"}
+             "bb": "block-block only, YADE without plates", "bb_loop": "block-block only, stage loops alone",
+             "fix": "no walls in either (fixity), bonds only", "fix_loop": "no walls, stage loops alone"}
+    for k, (b, y) in best.items():
+        print(f"paired rounds ({rounds}), {names[k]}: fastest to fastest {max(b):.3e} / {max(y):.3e} = {max(b) / max(y):.2f}x")
     for k in keys:
         v = [x for x in ratios[k] if x == x]
         if v:

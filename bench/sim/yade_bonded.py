@@ -8,6 +8,9 @@
 # PLATES = 1 adds bbm's loading plates: two fixed boxes (Ig2_Box_Sphere_ScGeom6D, a non-cohesive
 # material, so their contacts are frictional CohFrictPhys) touching the cube's bottom and top layers,
 # the top one moving with the top layer's speed; their contacts are real interactions, counted.
+# PLATES = fix: no walls and no velocity field; the bottom layer held fixed and the top layer moving
+# down at 0.035 m/s (blockedDOFs), the rest at rest: the scene bbm's `fixity` regions give (the bonds
+# are then every interaction in both codes).
 # Prints one line with the interaction-steps per CPU-second.
 # Usage: yade -n -j1 -x bench/sim/yade_bonded.py NX NY NZ BONDS STEPS [NB [PLATES]]
 import sys, time, math
@@ -18,6 +21,7 @@ steps = int(sys.argv[5]) if len(sys.argv) > 5 else 1000
 # optional: only the first NB lattice sites (z fastest), so that any body count fits a near-cubic lattice
 nbodies = int(sys.argv[6]) if len(sys.argv) > 6 else nx * ny * nz
 plates = len(sys.argv) > 7 and sys.argv[7] == "1"
+fixity = len(sys.argv) > 7 and sys.argv[7] == "fix"
 r = 25e-6
 s = 2 * r * (1 + 1e-2)
 mat = CohFrictMat(young=70e9, poisson=0.25, density=2650, frictionAngle=math.atan(0.5),
@@ -66,9 +70,16 @@ for a, b in chosen:
     i.phys.unp = i.geom.penetrationDepth  # the bond is unstressed at the lattice gap
 made = sum(1 for i in O.interactions if i.isReal)
 O.dt = 0.5 * utils.PWaveTimeStep()
-for b in O.bodies:
-    if not (plates and b.id in (bottom, top)):
-        b.state.vel = Vector3(0, 0, -rate * b.state.pos[2])
+if fixity:
+    ktop = max(k for (_, _, k) in idx)
+    for (i, j, k), b in idx.items():
+        if k in (0, ktop):
+            O.bodies[b].state.blockedDOFs = "xyzXYZ"
+            O.bodies[b].state.vel = Vector3(0, 0, -0.035 if k == ktop else 0.0)
+else:
+    for b in O.bodies:
+        if not (plates and b.id in (bottom, top)):
+            b.state.vel = Vector3(0, 0, -rate * b.state.pos[2])
 O.run(10, True)
 after = sum(1 for i in O.interactions if i.isReal)
 print("created %d, real after 10 steps %d" % (made, after))
