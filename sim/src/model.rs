@@ -2072,10 +2072,31 @@ impl Model {
                 omega: bodies[i].omega,
                 enclosing_radius_m: shapes[i].enclosing_radius_m,
             };
+            // One serial pass over `todo`: the plate lanes' (block, wall) pairs, and the blocks with a
+            // pair for the scalar path (one in reach that the lanes do not take, or a live one out of
+            // reach: none in a cube of tetrahedra between plates, whose pass then skips the parallel
+            // visit of every block in reach).
+            jobs.clear();
+            let mut scalar: Vec<u32> = Vec::new();
+            for &i in &todo {
+                let iu = i as usize;
+                let mut needs_scalar = false;
+                for (k, w) in walls.iter().enumerate() {
+                    let far = far_of(iu, k, w);
+                    if !far && to_lanes(iu, w) {
+                        jobs.push((i, k as u32));
+                    } else if !far || self.wall_live[iu * nw + k] {
+                        needs_scalar = true;
+                    }
+                }
+                if needs_scalar {
+                    scalar.push(i);
+                }
+            }
             self.pool.install(|| {
-                todo.par_iter().with_min_len(16).for_each(|&i| {
+                scalar.par_iter().with_min_len(16).for_each(|&i| {
                     let i = i as usize;
-                    // SAFETY: `todo` holds distinct blocks, each visited by one worker
+                    // SAFETY: `scalar` holds distinct blocks, each visited by one worker
                     let (st, out, live) = unsafe { pairs.of(i) };
                     // the block view only for a wall in reach (most blocks have none)
                     let wb = || WallBody {
@@ -2106,14 +2127,6 @@ impl Model {
                 if lanes {
                     // each pair's result is its own (the sums come later, in the gather), so the
                     // lanes' order is free
-                    jobs.clear();
-                    for &i in &todo {
-                        for (k, w) in walls.iter().enumerate() {
-                            if !far_of(i as usize, k, w) && to_lanes(i as usize, w) {
-                                jobs.push((i, k as u32));
-                            }
-                        }
-                    }
                     // Asks the cache for a group's blocks, vertices and pair records: they lie
                     // anywhere in a few MB, and their misses otherwise stall the lanes.
                     let prefetch = |g: &[(u32, u32)]| {
