@@ -4,7 +4,12 @@
 # Law2_PolyhedraGeom_PolyhedraPhys_Volumetric), one thread. Prints one line of rates.
 # Usage: yade -n -j1 -x bench/sim/yade_pack.py N STEPS INFLATE
 import sys, time, math
-from yade import polyhedra_utils
+from yade import polyhedra_utils, log
+
+# Polyhedra_support's do_intersect warns "Unhandled switch case" on nearly every candidate pair of this
+# pack every step (~17,500 lines per step, session 21): writing them is not the contact's cost, so they
+# are filtered at the source (YADE's log levels), not timed.
+log.setLevel("Polyhedra_support.cpp", log.ERROR)
 
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 4
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 20
