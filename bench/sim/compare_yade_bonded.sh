@@ -85,10 +85,15 @@ def rates(c1, s1, c2, s2):
     return {"bb": d_cs / d_cpu, "all": d_all / d_cpu,
             "bb_loop": s2["contact_steps"] / lc, "all_loop": (s2["contact_steps"] + s2["wall_contact_steps"]) / lc}
 
+def pair(t, fix=False):
+    """The two run lengths whose difference gives bbm's rates: (cpu, summary) of each, flattened."""
+    c1, s1 = bbm(t, steps // 4, fix)
+    c2, s2 = bbm(t, steps + steps // 4, fix)
+    return c1, s1, c2, s2
+
 res = {}
 for t in threads:
-    c1, s1 = bbm(t, steps // 4)
-    c2, s2 = bbm(t, steps + steps // 4)
+    c1, s1, c2, s2 = pair(t)
     d_cpu, d_cs = c2 - c1, s2["contact_steps"] - s1["contact_steps"]
     d_wall = s2["wall_time_s"] - s1["wall_time_s"]
     r = rates(c1, s1, c2, s2)
@@ -100,10 +105,9 @@ for t in threads:
           f"{r['bb']:.3e} block-block interaction-steps per cpu-s ({1e9 / r['bb']:.0f} ns each), dt {s2['dt_s']:.3e} s; "
           f"with the {walls:.0f} active plate contacts per step: {r['all']:.3e} per cpu-s; "
           f"the {steps + steps // 4}-step run's stage loops alone: {r['bb_loop']:.3e} and {r['all_loop']:.3e} per cpu-s")
-    f1, g1 = bbm(t, steps // 4, True)
-    f2, g2 = bbm(t, steps + steps // 4, True)
+    f1, g1, f2, g2 = pair(t, True)
     rf = rates(f1, g1, f2, g2)
-    res[t][0]["fix"], res[t][0]["fix_loop"] = rf["bb"], rf["bb_loop"]
+    r.update(fix=rf["bb"], fix_loop=rf["bb_loop"])
     print(f"bbm-sim threads={t}, no walls (fixity): {(f2 - f1) * 1e3 / steps:.3f} ms cpu/step, {rf['bb']:.3e} bond-steps per cpu-s; "
           f"stage loops alone {rf['bb_loop']:.3e}")
 # YADE: a near-cubic lattice nx*ny*nz >= nb holding the first nb sites (an exact factorisation can be a
@@ -111,9 +115,9 @@ for t in threads:
 nx = ny = max(1, round(nb ** (1 / 3)))
 nz = -(-nb // (nx * ny))
 bonds = res[threads[0]][3]["bonds"]["bonds_created"]
-def yade(n, plates):
-    """plates: True (two plates), False (a velocity field, no walls) or "fix" (fixed bottom and moving top layers)."""
-    mode = "fix" if plates == "fix" else ("1" if plates else "0")
+def yade(n, mode):
+    """mode (yade_bonded.py's PLATES): "1" two plates, "0" a velocity field and no walls, "fix" fixed
+    bottom and moving top layers."""
     p = subprocess.run(["yade", "-n", "-j1", "-x", "bench/sim/yade_bonded.py", str(nx), str(ny), str(nz), str(bonds), str(n), str(nb),
                         mode],
                        env=dict(os.environ, OMP_NUM_THREADS="1"), capture_output=True, text=True)
@@ -122,7 +126,7 @@ def yade(n, plates):
         sys.exit("yade failed:\n" + p.stdout[-2000:] + p.stderr[-2000:])
     print(line[0] + {"1": " [with plates]", "0": " [no plates]", "fix": " [no walls: fixity]"}[mode])
     return float(re.search(r"([0-9.e+]+) interaction-steps per cpu-s", line[0]).group(1))
-y_all, y_bb, y_fix = yade(ysteps, True), yade(ysteps, False), yade(ysteps, "fix")
+y_all, y_bb, y_fix = yade(ysteps, "1"), yade(ysteps, "0"), yade(ysteps, "fix")
 for t, (r, ms, wms, s2) in res.items():
     print(f"ratio bbm threads={t} / YADE per cpu-s, every interaction (plates on both sides): {r['all'] / y_all:.2f}x; "
           f"stage loops alone {r['all_loop'] / y_all:.2f}x")
@@ -138,13 +142,9 @@ if rounds > 1:
     # each tool's rates per comparison, for fastest to fastest (each tool at its least disturbed)
     best = {k: ([], []) for k in ("all", "bb", "fix")}
     for rd in range(rounds):
-        c1, s1 = bbm(1, steps // 4)
-        c2, s2 = bbm(1, steps + steps // 4)
-        r = rates(c1, s1, c2, s2)
-        ya, yb = yade(ysteps, True), yade(ysteps, False)
-        f1, g1 = bbm(1, steps // 4, True)
-        f2, g2 = bbm(1, steps + steps // 4, True)
-        rf = rates(f1, g1, f2, g2)
+        r = rates(*pair(1))
+        ya, yb = yade(ysteps, "1"), yade(ysteps, "0")
+        rf = rates(*pair(1, True))
         yf = yade(ysteps, "fix")
         q = {"all": r["all"] / ya, "all_loop": r["all_loop"] / ya, "bb": r["bb"] / yb, "bb_loop": r["bb_loop"] / yb,
              "fix": rf["bb"] / yf, "fix_loop": rf["bb_loop"] / yf}

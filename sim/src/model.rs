@@ -921,6 +921,8 @@ pub struct Model {
     wall_todo_len: usize,
     /// The plate lanes' (block, wall) pairs of the last wall pass (a buffer kept between steps).
     plate_jobs: Vec<(u32, u32)>,
+    /// The wall pass's blocks with a pair for the scalar path (a buffer kept between steps).
+    wall_scalar: Vec<u32>,
     wall_near_valid: bool,
     wall_near_shapes: Vec<crate::wall::WallShape>,
     /// The half-step contact work added to `energy.strain_j` by the last integration, J.
@@ -1132,6 +1134,7 @@ impl Model {
             wall_any: vec![false; n],
             wall_todo_len: 0,
             plate_jobs: Vec::new(),
+            wall_scalar: Vec::new(),
             wall_near_valid: false,
             wall_near_shapes: Vec::new(),
             params,
@@ -2077,7 +2080,8 @@ impl Model {
             // reach: none in a cube of tetrahedra between plates, whose pass then skips the parallel
             // visit of every block in reach).
             jobs.clear();
-            let mut scalar: Vec<u32> = Vec::new();
+            let mut scalar = std::mem::take(&mut self.wall_scalar);
+            scalar.clear();
             for &i in &todo {
                 let iu = i as usize;
                 let mut needs_scalar = false;
@@ -2174,6 +2178,7 @@ impl Model {
                 }
             });
             self.plate_jobs = jobs;
+            self.wall_scalar = scalar;
             // (a block not in `todo` is far from every wall with no live pair: none active)
             let mut active = 0u64;
             for &i in &todo {
