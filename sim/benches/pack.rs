@@ -163,18 +163,10 @@ fn inflated(
     });
 }
 
-/// CPU time of this process (all threads), s, from /proc/self/stat (utime + stime, in clock
-/// ticks of 1/100 s): on the shared machine wall time counts the other engineers' load too;
-/// YADE's side (bench/sim/yade_pack.py) reports CPU time as well.
+/// CPU time of this process (all threads), s: on the shared machine wall time counts the other
+/// load too; YADE's side (bench/sim/yade_pack.py) reports CPU time as well.
 fn cpu_time_s() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // fields after the parenthesised command name: state is field 3, utime 14, stime 15
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let f: Vec<f64> = rest.split_whitespace().map(|x| x.parse().unwrap_or(0.0)).collect();
-    match (f.get(11), f.get(12)) {
-        (Some(u), Some(s)) => (u + s) / 100.0,
-        _ => 0.0,
-    }
+    bbm_sim::run::process_cpu_s().unwrap_or(0.0)
 }
 
 criterion_group!(benches, bench);

@@ -79,7 +79,7 @@ pub fn stiffness_fit(samples: &[(f64, f64)], peak_n: f64, frac: [f64; 2]) -> Opt
 /// reported beside their wall time (a shared host's other load shows in the wall time, not in
 /// the CPU time; peers such as YADE time their step loops this way). None where the platform
 /// gives none.
-fn process_cpu_s() -> Option<f64> {
+pub fn process_cpu_s() -> Option<f64> {
     #[cfg(unix)]
     {
         let mut u = std::mem::MaybeUninit::<libc::rusage>::zeroed();
